@@ -1,0 +1,218 @@
+//! Step 1 of the handout: collision risk with hysteresis (Eq. 4.4–4.5) and the temporary goal
+//! from the collision-free sensor vectors (Eq. 4.6–4.11).
+//!
+//! ```
+//! use detour_core::avoidance::{AvoidanceConfig, Risk};
+//! let cfg = AvoidanceConfig::default();
+//! assert_eq!(Risk::Clear.update(0.07, &cfg), Risk::AtRisk);  // ≤ d_min = 0.08
+//! assert_eq!(Risk::AtRisk.update(0.09, &cfg), Risk::AtRisk); // between d_min and d_free
+//! assert_eq!(Risk::AtRisk.update(0.10, &cfg), Risk::Clear);  // ≥ d_free = 0.10
+//! ```
+
+use nalgebra::{Point2, Vector2};
+use serde::{Deserialize, Serialize};
+
+use crate::config::{ConfigError, require_positive};
+use crate::frames::{Pose, SENSOR_COUNT, SensorFrames, wrap_angle};
+
+/// Distances of the six sensors S_0 … S_5, metres.
+pub type Distances = [f64; SENSOR_COUNT];
+
+/// The two thresholds of Eq. (4.4) and (4.5).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AvoidanceConfig {
+    /// d_min: at or below this distance a sensor direction is blocked, metres (default 0.08).
+    pub d_min_m: f64,
+    /// d_free: at or above this distance a sensor direction is collision-free, metres
+    /// (default 1.25 · d_min = 0.10).
+    pub d_free_m: f64,
+}
+
+impl Default for AvoidanceConfig {
+    fn default() -> Self {
+        Self { d_min_m: 0.08, d_free_m: 1.25 * 0.08 }
+    }
+}
+
+impl AvoidanceConfig {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        require_positive("avoidance.d_min_m", self.d_min_m)?;
+        if !(self.d_free_m > self.d_min_m && self.d_free_m.is_finite()) {
+            return Err(ConfigError::new(
+                "avoidance.d_free_m",
+                format!(
+                    "must be larger than avoidance.d_min_m ({}) for the hysteresis of Eq. (4.5); the handout uses 1.25 · d_min",
+                    self.d_min_m
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Whether the robot is at risk of collision.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum Risk {
+    #[default]
+    Clear,
+    AtRisk,
+}
+
+impl Risk {
+    /// Eq. (4.4) enters the risk state, Eq. (4.5) leaves it; between d_min and d_free the
+    /// previous state holds, so the mode does not chatter at one threshold.
+    pub fn update(self, min_distance_m: f64, cfg: &AvoidanceConfig) -> Risk {
+        if min_distance_m <= cfg.d_min_m {
+            Risk::AtRisk
+        } else if min_distance_m >= cfg.d_free_m {
+            Risk::Clear
+        } else {
+            self
+        }
+    }
+}
+
+/// The temporary goal of Eq. (4.7)–(4.11).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TemporaryGoal {
+    /// δ_goal^R = (g_x, g_y): the sum of the collision-free sensor vectors, robot frame.
+    pub robot_frame: Vector2<f64>,
+    /// (x̄, ȳ): the temporary goal in the base frame.
+    pub base_frame: Point2<f64>,
+    /// ρ̄ of Eq. (4.10), metres.
+    pub rho: f64,
+    /// ᾱ, the heading error toward (x̄, ȳ), radians in (−π, π].
+    pub alpha: f64,
+    /// How many sensors read collision-free (d_i ≥ d_free).
+    pub free_sensors: usize,
+}
+
+/// Eq. (4.6)–(4.11): the temporary goal from the collision-free sensor vectors, or `None` when
+/// no sensor is collision-free or their sum cancels out (the caller must then escape some other
+/// way).
+///
+/// Two departures from the handout's literal formulas, both geometric corrections:
+/// - Eq. (4.8) sums n homogeneous vectors, whose third component is then n, not the 1 that
+///   Eq. (4.7) writes. The sum is a displacement from o_R, so it is taken as [g_x, g_y, 1]
+///   (a point at offset g from the robot) before H_R^0 maps it to the base frame.
+/// - Eq. (4.11) writes ᾱ = atan2(g_y, g_x) − θ, but (g_x, g_y) is already in the robot frame:
+///   subtracting θ counts the heading twice. The heading error toward (x̄, ȳ) is
+///   atan2(ȳ − y, x̄ − x) − θ, which equals atan2(g_y, g_x). That is what is computed here.
+pub fn temporary_goal(
+    distances: &Distances,
+    frames: &SensorFrames,
+    pose: &Pose,
+    cfg: &AvoidanceConfig,
+) -> Option<TemporaryGoal> {
+    let (sum, free_sensors) = distances
+        .iter()
+        .enumerate()
+        .filter(|&(_, &d)| d >= cfg.d_free_m)
+        .fold((Vector2::zeros(), 0), |(sum, n), (i, &d)| {
+            (sum + frames.measurement_point(i, d).coords, n + 1)
+        });
+    // Below a millimetre the direction of the sum is numerical noise.
+    if free_sensors == 0 || sum.norm() < 1e-3 {
+        return None;
+    }
+    let base_frame = pose.isometry() * Point2::from(sum);
+    let delta = base_frame - pose.position();
+    Some(TemporaryGoal {
+        robot_frame: sum,
+        base_frame,
+        rho: delta.norm(),
+        alpha: wrap_angle(delta.y.atan2(delta.x) - pose.theta),
+        free_sensors,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::frames::h_robot_to_base;
+    use nalgebra::Vector3;
+    use std::f64::consts::{FRAC_PI_2, PI};
+
+    const R: f64 = 0.1;
+    const FAR: f64 = 0.4;
+
+    #[test]
+    fn hysteresis_keeps_the_mode_between_d_min_and_d_free() {
+        let cfg = AvoidanceConfig::default();
+        assert!((cfg.d_free_m - 0.10).abs() < 1e-15);
+        let trace = [0.2, 0.09, 0.08, 0.09, 0.0999, 0.10, 0.09];
+        let mut risk = Risk::Clear;
+        let modes: Vec<_> = trace
+            .iter()
+            .map(|&d| {
+                risk = risk.update(d, &cfg);
+                risk
+            })
+            .collect();
+        use Risk::*;
+        assert_eq!(modes, [Clear, Clear, AtRisk, AtRisk, AtRisk, Clear, Clear]);
+    }
+
+    #[test]
+    fn d_free_must_exceed_d_min() {
+        let cfg = AvoidanceConfig { d_min_m: 0.1, d_free_m: 0.1 };
+        assert_eq!(cfg.validate().unwrap_err().key, "avoidance.d_free_m");
+    }
+
+    #[test]
+    fn only_collision_free_sensors_contribute() {
+        // Obstacle at S_4 (30°) 5 cm away, S_3 and S_5 in the hysteresis band: only S_0, S_1,
+        // S_2 count. By hand: S_0 → 0.5·(−0.5, −0.866) = (−0.25, −0.4330);
+        // S_1 → 0.5·(−0.866, 0.5) = (−0.4330, 0.25); S_2 → (0, 0.5).
+        let d = [FAR, FAR, FAR, 0.09, 0.05, 0.09];
+        let g =
+            temporary_goal(&d, &SensorFrames::new(R), &Pose::default(), &AvoidanceConfig::default()).unwrap();
+        assert_eq!(g.free_sensors, 3);
+        let s3 = 3f64.sqrt() / 2.0;
+        let expected = Vector2::new(-0.25 - 0.5 * s3, -0.5 * s3 + 0.25 + 0.5);
+        assert!((g.robot_frame - expected).norm() < 1e-12, "{}", g.robot_frame);
+    }
+
+    #[test]
+    fn homogeneous_sum_has_third_component_n_and_is_renormalised() {
+        let frames = SensorFrames::new(R);
+        let d = [FAR, FAR, FAR, 0.05, 0.05, 0.05];
+        let literal_sum: Vector3<f64> =
+            (0..3).map(|i| frames.to_robot(i) * Vector3::new(FAR, 0.0, 1.0)).sum();
+        assert_eq!(literal_sum.z, 3.0, "the sum of n homogeneous points has w = n");
+        let pose = Pose::new(0.3, -0.2, 0.5);
+        let g = temporary_goal(&d, &frames, &pose, &AvoidanceConfig::default()).unwrap();
+        // The corrected form: H_R^0 · [g_x, g_y, 1].
+        let corrected = h_robot_to_base(&pose) * Vector3::new(literal_sum.x, literal_sum.y, 1.0);
+        assert!((g.base_frame.coords - corrected.xy()).norm() < 1e-12);
+        // Taking Eq. (4.7) literally with w = 3 would add the robot's position three times.
+        let literal = h_robot_to_base(&pose) * literal_sum;
+        assert!((literal.xy() - corrected.xy() - 2.0 * Vector2::new(pose.x, pose.y)).norm() < 1e-12);
+        // Eq. (4.10): ρ̄ is the length of the robot-frame sum.
+        assert!((g.rho - literal_sum.xy().norm()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn heading_error_points_at_the_temporary_goal_not_at_the_literal_eq_4_11() {
+        // Only S_2 (looking along +y_R) is free; the robot faces θ = 90°. The free direction is
+        // +y_R, i.e. the −x_0 direction of the base frame: 90° to the robot's left.
+        let d = [0.05, 0.05, FAR, 0.05, 0.05, 0.05];
+        let pose = Pose::new(1.0, 1.0, FRAC_PI_2);
+        let g = temporary_goal(&d, &SensorFrames::new(R), &pose, &AvoidanceConfig::default()).unwrap();
+        assert!((g.base_frame - Point2::new(1.0 - (R + FAR), 1.0)).norm() < 1e-12);
+        assert!((g.alpha - FRAC_PI_2).abs() < 1e-12, "turn left by 90° toward the free side");
+        let literal = wrap_angle(g.robot_frame.y.atan2(g.robot_frame.x) - pose.theta);
+        assert!(literal.abs() < 1e-12, "literal Eq. (4.11) would say straight ahead, into the obstacle");
+    }
+
+    #[test]
+    fn no_free_sensor_or_a_cancelling_sum_gives_no_goal() {
+        let frames = SensorFrames::new(R);
+        let cfg = AvoidanceConfig::default();
+        assert_eq!(temporary_goal(&[0.05; 6], &frames, &Pose::default(), &cfg), None);
+        // S_0 (−120°) and S_3 (60°) look in opposite directions.
+        let opposite = [FAR, 0.05, 0.05, FAR, 0.05, 0.05];
+        assert_eq!(temporary_goal(&opposite, &frames, &Pose::new(0.0, 0.0, PI), &cfg), None);
+    }
+}

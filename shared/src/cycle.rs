@@ -1,0 +1,296 @@
+//! The whole control cycle as one pure function: raw IR readings, pose and goal in; wheel
+//! angular velocities, the next state and diagnostics out. The daemon calls it once a period,
+//! the in-process simulation calls the very same function.
+//!
+//! ```
+//! use detour_core::config::CoreConfig;
+//! use detour_core::cycle::{Controller, ControllerState, Mode, step};
+//! use detour_core::frames::Pose;
+//! use nalgebra::Point2;
+//! let controller = Controller::new(CoreConfig::default()).unwrap();
+//! let out = step(&controller, &ControllerState::default(), &[0; 6], &Pose::default(), Some(&Point2::new(0.7, 1.0)));
+//! assert_eq!(out.diagnostics.mode, Mode::GoToGoal);
+//! assert!(out.wheels.iter().any(|w| *w != 0.0));
+//! ```
+
+use std::f64::consts::FRAC_PI_3;
+
+use nalgebra::Point2;
+
+use crate::avoidance::{Distances, Risk, temporary_goal};
+use crate::config::{ConfigError, CoreConfig};
+use crate::controller::{Direction, PolarError};
+use crate::frames::{Pose, SENSOR_ANGLES_RAD, SENSOR_COUNT, SensorFrames, wrap_angle};
+use crate::kinematics::{Kinematics, WheelSpeeds, unicycle_rate};
+
+/// What the controller is doing this cycle. The discriminants are part of the IPC contract
+/// (`docs/interface.md`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash)]
+#[repr(u32)]
+pub enum Mode {
+    /// No goal yet, or no samples yet: the wheels are held at zero.
+    #[default]
+    Waiting = 0,
+    /// Driving toward the final goal (Eq. 4.1–4.3, 4.12–4.13).
+    GoToGoal = 1,
+    /// At risk of collision (Eq. 4.4): driving toward the temporary goal (Eq. 4.7–4.11).
+    Avoid = 2,
+    /// At risk and no sensor reads collision-free: rotating in place toward the widest gap.
+    Escape = 3,
+    /// Within the goal tolerance: stopped.
+    GoalReached = 4,
+    /// (Daemon) an input sample is older than its timeout: stopped until fresh data returns.
+    Stale = 5,
+    /// A sample that failed validation reached the cycle: stopped.
+    InvalidInput = 6,
+    /// (Daemon) the controller is shutting down: the final zero command.
+    Shutdown = 7,
+}
+
+impl Mode {
+    pub const ALL: [Mode; 8] = [
+        Mode::Waiting,
+        Mode::GoToGoal,
+        Mode::Avoid,
+        Mode::Escape,
+        Mode::GoalReached,
+        Mode::Stale,
+        Mode::InvalidInput,
+        Mode::Shutdown,
+    ];
+
+    /// The mode of a wire value, or `None` for a value this version does not know.
+    pub fn from_wire(value: u32) -> Option<Mode> {
+        Mode::ALL.into_iter().find(|m| *m as u32 == value)
+    }
+
+    /// Lower-case name used in logs, status output and recordings.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Waiting => "waiting",
+            Mode::GoToGoal => "go-to-goal",
+            Mode::Avoid => "avoid",
+            Mode::Escape => "escape",
+            Mode::GoalReached => "goal-reached",
+            Mode::Stale => "stale",
+            Mode::InvalidInput => "invalid-input",
+            Mode::Shutdown => "shutdown",
+        }
+    }
+
+    /// Whether the wheels may turn in this mode.
+    pub fn moves(self) -> bool {
+        matches!(self, Mode::GoToGoal | Mode::Avoid | Mode::Escape)
+    }
+}
+
+/// What the cycle remembers from one period to the next.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ControllerState {
+    /// Collision risk with the hysteresis of Eq. (4.4)–(4.5).
+    pub risk: Risk,
+    /// Driving direction toward the current target.
+    pub direction: Direction,
+    /// Whether the goal was reached (held until ρ exceeds the release distance).
+    pub goal_reached: bool,
+}
+
+/// What the cycle computed, for status messages, logs and recordings. Always finite.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Diagnostics {
+    pub mode: Mode,
+    /// d_0 … d_5 from Eq. (4.15), metres (zero when the readings were invalid).
+    pub distances: Distances,
+    /// min_i d_i, metres.
+    pub min_distance_m: f64,
+    /// ρ, α, β toward the active target (final goal, or temporary goal while avoiding).
+    pub error: PolarError,
+    /// ρ toward the final goal, metres (zero without a goal).
+    pub goal_distance_m: f64,
+    /// The active target in the base frame: the goal, or (x̄, ȳ) while avoiding.
+    pub target: Point2<f64>,
+    /// v and ω of Eq. (4.12)–(4.13) after the obstacle veto, m/s and rad/s.
+    pub v: f64,
+    pub omega: f64,
+    /// How many sensors read collision-free.
+    pub free_sensors: u8,
+}
+
+/// One cycle's result.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Step {
+    /// Wheel angular velocities to execute, rad/s, already saturated.
+    pub wheels: WheelSpeeds,
+    pub state: ControllerState,
+    pub diagnostics: Diagnostics,
+}
+
+impl Step {
+    /// A zero command in `mode`, with the state carried over unchanged.
+    pub fn hold(mode: Mode, state: ControllerState, pose: &Pose) -> Step {
+        Step {
+            wheels: [0.0; 3],
+            state,
+            diagnostics: Diagnostics {
+                mode,
+                distances: [0.0; SENSOR_COUNT],
+                min_distance_m: 0.0,
+                error: PolarError { rho: 0.0, alpha: 0.0, beta: 0.0 },
+                goal_distance_m: 0.0,
+                target: if pose.is_finite() { pose.position() } else { Point2::origin() },
+                v: 0.0,
+                omega: 0.0,
+                free_sensors: 0,
+            },
+        }
+    }
+}
+
+/// A validated [`CoreConfig`] with everything derived from it computed once: the sensor frames
+/// H_{S_i}^R and the wheel matrices.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Controller {
+    config: CoreConfig,
+    frames: SensorFrames,
+    kinematics: Kinematics,
+}
+
+/// Translation is vetoed while a sensor that reads d_i ≤ d_min looks within this angle of the
+/// direction of travel: the temporary goal is a sum, and a sum of free directions can still
+/// point between two of them at a blocked one.
+pub const TRAVEL_VETO_HALF_ANGLE_RAD: f64 = FRAC_PI_3;
+
+impl Controller {
+    pub fn new(config: CoreConfig) -> Result<Self, ConfigError> {
+        config.controller.validate()?;
+        config.avoidance.validate()?;
+        let ir = &config.ir;
+        crate::config::require_positive("ir.c1", ir.c1)?;
+        crate::config::require_positive("ir.c2", ir.c2)?;
+        crate::config::require_positive("ir.min_distance_m", ir.min_distance_m)?;
+        if !(ir.max_distance_m > ir.min_distance_m && ir.max_distance_m.is_finite()) {
+            return Err(ConfigError::new("ir.max_distance_m", "must be larger than ir.min_distance_m"));
+        }
+        if ir.max_distance_m < config.avoidance.d_free_m {
+            return Err(ConfigError::new(
+                "ir.max_distance_m",
+                "must be at least avoidance.d_free_m, or no sensor could ever read collision-free",
+            ));
+        }
+        Ok(Self {
+            frames: SensorFrames::new(config.robot.sensor_ring_radius_m),
+            kinematics: Kinematics::new(config.robot)?,
+            config,
+        })
+    }
+
+    pub fn config(&self) -> &CoreConfig {
+        &self.config
+    }
+
+    pub fn frames(&self) -> &SensorFrames {
+        &self.frames
+    }
+
+    pub fn kinematics(&self) -> &Kinematics {
+        &self.kinematics
+    }
+}
+
+/// One control cycle: the algorithm of Section 4.1.
+///
+/// 1. d_i from the raw readings (Eq. 4.15);
+/// 2. collision risk (Eq. 4.4–4.5);
+/// 3. the target: the goal, or the temporary goal (Eq. 4.7–4.11) while at risk;
+/// 4. (v, ω) from Eq. (4.12)–(4.13);
+/// 5. wheel speeds by inverse kinematics of ṗ = [v cos θ, v sin θ, ω]^T, saturated.
+///
+/// Invalid input, a missing goal or a reached goal give a zero command.
+pub fn step(
+    controller: &Controller,
+    state: &ControllerState,
+    raw_ir: &[u16; SENSOR_COUNT],
+    pose: &Pose,
+    goal: Option<&Point2<f64>>,
+) -> Step {
+    let cfg = &controller.config;
+    let mut distances = [0.0; SENSOR_COUNT];
+    for (d, &raw) in distances.iter_mut().zip(raw_ir) {
+        match cfg.ir.distance(raw) {
+            Ok(value) => *d = value,
+            Err(_) => return Step::hold(Mode::InvalidInput, *state, pose),
+        }
+    }
+    let goal = match goal {
+        Some(g) if g.coords.iter().all(|c| c.is_finite()) && pose.is_finite() => g,
+        Some(_) => return Step::hold(Mode::InvalidInput, *state, pose),
+        None => return Step::hold(Mode::Waiting, *state, pose),
+    };
+    let min_distance_m = distances.iter().copied().fold(f64::INFINITY, f64::min);
+    let risk = state.risk.update(min_distance_m, &cfg.avoidance);
+    let goal_error = PolarError::toward(pose, goal);
+
+    let release =
+        if state.goal_reached { cfg.controller.goal_release_m } else { cfg.controller.goal_tolerance_m };
+    let goal_reached = goal_error.rho <= release;
+    let mut next = ControllerState { risk, direction: state.direction, goal_reached };
+    let mut diagnostics = Diagnostics {
+        mode: Mode::GoToGoal,
+        distances,
+        min_distance_m,
+        error: goal_error,
+        goal_distance_m: goal_error.rho,
+        target: *goal,
+        v: 0.0,
+        omega: 0.0,
+        free_sensors: distances.iter().filter(|&&d| d >= cfg.avoidance.d_free_m).count() as u8,
+    };
+    if goal_reached {
+        diagnostics.mode = Mode::GoalReached;
+        next.direction = Direction::Forward;
+        return Step { wheels: [0.0; 3], state: next, diagnostics };
+    }
+
+    let (v, omega) = match risk {
+        Risk::Clear => {
+            next.direction = state.direction.update(&goal_error);
+            cfg.controller.gains().control(&goal_error, next.direction)
+        }
+        Risk::AtRisk => match temporary_goal(&distances, &controller.frames, pose, &cfg.avoidance) {
+            Some(temporary) => {
+                let error = PolarError::from_rho_alpha(temporary.rho, temporary.alpha, pose.theta);
+                next.direction = state.direction.update(&error);
+                diagnostics.mode = Mode::Avoid;
+                diagnostics.error = error;
+                diagnostics.target = temporary.base_frame;
+                cfg.controller.gains().control(&error, next.direction)
+            }
+            None => {
+                diagnostics.mode = Mode::Escape;
+                (0.0, cfg.controller.k_alpha * widest_gap_angle(&distances))
+            }
+        },
+    };
+    let v = if travel_is_blocked(&distances, v, cfg.avoidance.d_min_m) { 0.0 } else { v };
+    diagnostics.v = v;
+    diagnostics.omega = omega;
+    let rate = unicycle_rate(v, omega, pose.theta);
+    let wheels = controller.kinematics.saturate(controller.kinematics.inverse(&rate, pose.theta));
+    Step { wheels, state: next, diagnostics }
+}
+
+/// θ_{S_i} of the sensor with the largest reading: the way out when nothing reads free.
+fn widest_gap_angle(distances: &Distances) -> f64 {
+    let widest = (0..SENSOR_COUNT).fold(0, |best, i| if distances[i] > distances[best] { i } else { best });
+    SENSOR_ANGLES_RAD[widest]
+}
+
+/// Whether driving at `v` along x_R would head into a sensor direction that reads ≤ d_min.
+fn travel_is_blocked(distances: &Distances, v: f64, d_min_m: f64) -> bool {
+    let travel = if v >= 0.0 { 0.0 } else { std::f64::consts::PI };
+    v != 0.0
+        && distances
+            .iter()
+            .zip(SENSOR_ANGLES_RAD)
+            .any(|(&d, angle)| d <= d_min_m && wrap_angle(angle - travel).abs() <= TRAVEL_VETO_HALF_ANGLE_RAD)
+}

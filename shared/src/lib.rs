@@ -1,0 +1,29 @@
+//! Detour's control core: the obstacle-avoidance controller of the lab handout as pure
+//! functions over plain data. No I/O, no clock, no allocation in the cycle; the daemon and the
+//! simulator both call [`cycle::step`].
+//!
+//! # Layout
+//! - [`frames`]: the H-matrix (Eq. 4.14), H_R^0 (Eq. 4.9), the sensor frames (Table 4.1).
+//! - [`ir_calibration`]: Eq. (4.15) fitted to Table 4.2 by least squares; `Vraw_to_distance`.
+//! - [`avoidance`]: collision risk with hysteresis (Eq. 4.4–4.5), temporary goal (Eq. 4.6–4.11).
+//! - [`controller`]: the exponentially stabilising controller (Eq. 4.1–4.3, 4.12–4.13).
+//! - [`kinematics`]: 3WD inverse and forward kinematics, wheel-speed saturation.
+//! - [`cycle`]: the whole control cycle, `step`, and its modes and diagnostics.
+//! - [`config`]: the configuration sections and their validation.
+//! - [`messages`]: the `#[repr(C)]` IPC payloads.
+//! - [`validation`]: checks that decide whether a sample from a driver may be used.
+//!
+//! # Errors
+//! Set-up errors are typed ([`config::ConfigError`] names the key); the cycle itself never
+//! fails: bad input yields a zero command in a mode that says why.
+#![deny(unsafe_code)]
+
+pub mod avoidance;
+pub mod config;
+pub mod controller;
+pub mod cycle;
+pub mod frames;
+pub mod ir_calibration;
+pub mod kinematics;
+pub mod messages;
+pub mod validation;

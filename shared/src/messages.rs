@@ -1,0 +1,218 @@
+//! IPC payloads: the contract between `detourd` and any driver, in any language.
+//!
+//! Every payload is `#[repr(C)]`, fixed-size, without implicit padding (spare bytes are named
+//! `reserved` and must be zero), and carries an explicit iceoryx2 type name with a version
+//! suffix: changing a layout means a new name, so mismatched peers fail to connect instead of
+//! misreading bytes. `docs/interface.md` documents each field; a test pins sizes and offsets.
+//!
+//! Sequence numbers start at 1 and increase by one per sample of a stream; timestamps are
+//! CLOCK_MONOTONIC nanoseconds of the host, taken when the sample was produced.
+//!
+//! ```
+//! use detour_core::messages::IrSample;
+//! assert_eq!(std::mem::size_of::<IrSample>(), 32);
+//! ```
+#![allow(unsafe_code)] // `derive(ZeroCopySend)` expands to an `unsafe impl`.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Six raw IR readings, published by the driver.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("detour::IrSample::v1")]
+pub struct IrSample {
+    pub seq: u64,
+    pub timestamp_ns: u64,
+    /// V_raw of S_0 … S_5, 12-bit ADC counts (0..=4095).
+    pub raw: [u16; 6],
+    pub reserved: u32,
+}
+
+/// The robot's posture in the base frame, published by the driver (odometry or ground truth).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("detour::PoseSample::v1")]
+pub struct PoseSample {
+    pub seq: u64,
+    pub timestamp_ns: u64,
+    /// Metres, base frame F^0.
+    pub x: f64,
+    pub y: f64,
+    /// Radians, from x_0 to x_R.
+    pub theta: f64,
+}
+
+/// A goal position in the base frame; the newest one wins.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("detour::Goal::v1")]
+pub struct Goal {
+    pub seq: u64,
+    pub timestamp_ns: u64,
+    /// Metres, base frame F^0.
+    pub x: f64,
+    pub y: f64,
+}
+
+/// Wheel angular velocities computed by `detourd`, with the provenance of its inputs so that
+/// sensor-to-actuator latency can be measured.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("detour::WheelCommand::v1")]
+pub struct WheelCommand {
+    pub seq: u64,
+    pub timestamp_ns: u64,
+    /// φ̇ of wheels 0, 1, 2, rad/s, within ±max_wheel_speed_rad_s.
+    pub wheel_rad_s: [f64; 3],
+    /// Sequence number and timestamp of the IR sample this command was computed from (0: none).
+    pub ir_seq: u64,
+    pub ir_timestamp_ns: u64,
+    /// Sequence number and timestamp of the pose sample this command was computed from (0: none).
+    pub pose_seq: u64,
+    pub pose_timestamp_ns: u64,
+    /// [`Mode`](crate::cycle::Mode) as its wire value.
+    pub mode: u32,
+    pub reserved: u32,
+}
+
+/// Summary statistics of a duration, nanoseconds.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("detour::DurationStats::v1")]
+pub struct DurationStats {
+    pub min_ns: u64,
+    pub mean_ns: u64,
+    pub p50_ns: u64,
+    pub p99_ns: u64,
+    pub p999_ns: u64,
+    pub max_ns: u64,
+}
+
+/// The daemon's state and loop health, published at the status rate.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+#[type_name("detour::DaemonStatus::v1")]
+pub struct DaemonStatus {
+    pub seq: u64,
+    pub timestamp_ns: u64,
+    /// [`Mode`](crate::cycle::Mode) of the last cycle, as its wire value.
+    pub mode: u32,
+    /// 1 when a goal is set, 0 otherwise (then `goal_x`, `goal_y` are 0).
+    pub has_goal: u32,
+    pub goal_x: f64,
+    pub goal_y: f64,
+    /// Active target (goal, or temporary goal while avoiding), base frame, metres.
+    pub target_x: f64,
+    pub target_y: f64,
+    /// ρ and α toward the active target, metres and radians.
+    pub rho: f64,
+    pub alpha: f64,
+    /// ρ toward the final goal, metres.
+    pub goal_distance_m: f64,
+    /// Commanded v (m/s) and ω (rad/s).
+    pub v: f64,
+    pub omega: f64,
+    /// Smallest IR distance of the last cycle, metres.
+    pub min_distance_m: f64,
+    /// Nominal loop period, ns.
+    pub period_ns: u64,
+    /// Cycles run since start.
+    pub cycles: u64,
+    /// Nanoseconds since the loop's first release.
+    pub uptime_ns: u64,
+    /// Releases skipped because a cycle overran past them.
+    pub missed_releases: u64,
+    /// Cycles that completed after their deadline.
+    pub deadline_misses: u64,
+    /// Wake-up time minus scheduled release.
+    pub lateness: DurationStats,
+    /// Time from wake-up to the command being published.
+    pub execution: DurationStats,
+    /// Age of the newest accepted IR / pose sample at the last cycle, ns (u64::MAX: none yet).
+    pub ir_age_ns: u64,
+    pub pose_age_ns: u64,
+    /// Samples rejected by validation, per channel.
+    pub rejected_ir: u64,
+    pub rejected_pose: u64,
+    pub rejected_goal: u64,
+    /// Times the inputs went stale.
+    pub stale_events: u64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::mem::{offset_of, size_of};
+
+    #[test]
+    fn payload_layouts_match_docs_interface_md() {
+        assert_eq!(size_of::<IrSample>(), 32);
+        assert_eq!((offset_of!(IrSample, raw), offset_of!(IrSample, reserved)), (16, 28));
+        assert_eq!(size_of::<PoseSample>(), 40);
+        assert_eq!(
+            [offset_of!(PoseSample, x), offset_of!(PoseSample, y), offset_of!(PoseSample, theta)],
+            [16, 24, 32]
+        );
+        assert_eq!(size_of::<Goal>(), 32);
+        assert_eq!([offset_of!(Goal, x), offset_of!(Goal, y)], [16, 24]);
+        assert_eq!(size_of::<WheelCommand>(), 80);
+        assert_eq!(
+            [
+                offset_of!(WheelCommand, wheel_rad_s),
+                offset_of!(WheelCommand, ir_seq),
+                offset_of!(WheelCommand, ir_timestamp_ns),
+                offset_of!(WheelCommand, pose_seq),
+                offset_of!(WheelCommand, pose_timestamp_ns),
+                offset_of!(WheelCommand, mode),
+                offset_of!(WheelCommand, reserved),
+            ],
+            [16, 40, 48, 56, 64, 72, 76]
+        );
+        assert_eq!(size_of::<DurationStats>(), 48);
+        assert_eq!(size_of::<DaemonStatus>(), 288);
+        assert_eq!(
+            [
+                offset_of!(DaemonStatus, mode),
+                offset_of!(DaemonStatus, has_goal),
+                offset_of!(DaemonStatus, goal_x),
+                offset_of!(DaemonStatus, target_x),
+                offset_of!(DaemonStatus, rho),
+                offset_of!(DaemonStatus, goal_distance_m),
+                offset_of!(DaemonStatus, v),
+                offset_of!(DaemonStatus, min_distance_m),
+                offset_of!(DaemonStatus, period_ns),
+                offset_of!(DaemonStatus, cycles),
+                offset_of!(DaemonStatus, uptime_ns),
+                offset_of!(DaemonStatus, missed_releases),
+                offset_of!(DaemonStatus, deadline_misses),
+                offset_of!(DaemonStatus, lateness),
+                offset_of!(DaemonStatus, execution),
+                offset_of!(DaemonStatus, ir_age_ns),
+                offset_of!(DaemonStatus, pose_age_ns),
+                offset_of!(DaemonStatus, rejected_ir),
+                offset_of!(DaemonStatus, rejected_pose),
+                offset_of!(DaemonStatus, rejected_goal),
+                offset_of!(DaemonStatus, stale_events),
+            ],
+            [16, 20, 24, 40, 56, 72, 80, 96, 104, 112, 120, 128, 136, 144, 192, 240, 248, 256, 264, 272, 280]
+        );
+    }
+
+    #[test]
+    fn type_names_carry_a_version() {
+        use iceoryx2::prelude::ZeroCopySend;
+        // SAFETY: `type_name` is unsafe only because implementors could lie; ours are derived.
+        let names = unsafe {
+            [
+                IrSample::type_name(),
+                PoseSample::type_name(),
+                Goal::type_name(),
+                WheelCommand::type_name(),
+                DaemonStatus::type_name(),
+            ]
+        };
+        for name in names {
+            assert!(name.starts_with("detour::") && name.ends_with("::v1"), "{name}");
+        }
+    }
+}
