@@ -27,17 +27,21 @@ pub struct AvoidanceConfig {
     /// d_free: at or above this distance a sensor direction is collision-free, metres
     /// (default 1.25 · d_min = 0.10).
     pub d_free_m: f64,
+    /// A temporary goal counts as reached, and the final goal is restored, within this
+    /// distance, metres (default 0.10).
+    pub temporary_goal_reached_m: f64,
 }
 
 impl Default for AvoidanceConfig {
     fn default() -> Self {
-        Self { d_min_m: 0.08, d_free_m: 1.25 * 0.08 }
+        Self { d_min_m: 0.08, d_free_m: 1.25 * 0.08, temporary_goal_reached_m: 0.10 }
     }
 }
 
 impl AvoidanceConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         require_positive("avoidance.d_min_m", self.d_min_m)?;
+        require_positive("avoidance.temporary_goal_reached_m", self.temporary_goal_reached_m)?;
         if !(self.d_free_m > self.d_min_m && self.d_free_m.is_finite()) {
             return Err(ConfigError::new(
                 "avoidance.d_free_m",
@@ -156,7 +160,7 @@ mod tests {
 
     #[test]
     fn d_free_must_exceed_d_min() {
-        let cfg = AvoidanceConfig { d_min_m: 0.1, d_free_m: 0.1 };
+        let cfg = AvoidanceConfig { d_min_m: 0.1, d_free_m: 0.1, ..Default::default() };
         assert_eq!(cfg.validate().unwrap_err().key, "avoidance.d_free_m");
     }
 

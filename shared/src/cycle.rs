@@ -85,10 +85,12 @@ impl Mode {
 }
 
 /// What the cycle remembers from one period to the next.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct ControllerState {
     /// Collision risk with the hysteresis of Eq. (4.4)–(4.5).
     pub risk: Risk,
+    /// The temporary goal (x̄, ȳ) in the base frame while avoiding.
+    pub temporary_goal: Option<Point2<f64>>,
     /// Driving direction toward the current target.
     pub direction: Direction,
     /// Whether the goal was reached (held until ρ exceeds the release distance).
@@ -233,7 +235,7 @@ pub fn step(
     let release =
         if state.goal_reached { cfg.controller.goal_release_m } else { cfg.controller.goal_tolerance_m };
     let goal_reached = goal_error.rho <= release;
-    let mut next = ControllerState { risk, direction: state.direction, goal_reached };
+    let mut next = ControllerState { risk, goal_reached, ..*state };
     let mut diagnostics = Diagnostics {
         mode: Mode::GoToGoal,
         distances,
@@ -251,25 +253,24 @@ pub fn step(
         return Step { wheels: [0.0; 3], state: next, diagnostics };
     }
 
-    let (v, omega) = match risk {
-        Risk::Clear => {
+    next.temporary_goal = avoidance_target(controller, state, risk, &distances, min_distance_m, pose);
+    let (v, omega) = match (next.temporary_goal, risk) {
+        (Some(target), _) => {
+            let error = PolarError::toward(pose, &target);
+            next.direction = state.direction.update(&error);
+            diagnostics.mode = Mode::Avoid;
+            diagnostics.error = error;
+            diagnostics.target = target;
+            cfg.controller.gains().control(&error, next.direction)
+        }
+        (None, Risk::AtRisk) => {
+            diagnostics.mode = Mode::Escape;
+            (0.0, cfg.controller.k_alpha * widest_gap_angle(&distances))
+        }
+        (None, Risk::Clear) => {
             next.direction = state.direction.update(&goal_error);
             cfg.controller.gains().control(&goal_error, next.direction)
         }
-        Risk::AtRisk => match temporary_goal(&distances, &controller.frames, pose, &cfg.avoidance) {
-            Some(temporary) => {
-                let error = PolarError::from_rho_alpha(temporary.rho, temporary.alpha, pose.theta);
-                next.direction = state.direction.update(&error);
-                diagnostics.mode = Mode::Avoid;
-                diagnostics.error = error;
-                diagnostics.target = temporary.base_frame;
-                cfg.controller.gains().control(&error, next.direction)
-            }
-            None => {
-                diagnostics.mode = Mode::Escape;
-                (0.0, cfg.controller.k_alpha * widest_gap_angle(&distances))
-            }
-        },
     };
     let v = if travel_is_blocked(&distances, v, cfg.avoidance.d_min_m) { 0.0 } else { v };
     diagnostics.v = v;
@@ -277,6 +278,33 @@ pub fn step(
     let rate = unicycle_rate(v, omega, pose.theta);
     let wheels = controller.kinematics.saturate(controller.kinematics.inverse(&rate, pose.theta));
     Step { wheels, state: next, diagnostics }
+}
+
+/// The temporary goal (x̄, ȳ) to pursue this cycle, if any.
+///
+/// The handout changes the goal "temporarily until the obstacle is cleared". Recomputed every
+/// cycle in the robot frame, the temporary goal turns with the robot and is never reached; and
+/// released as soon as Eq. (4.5) holds, it leaves the robot 2 cm from the obstacle facing it, so
+/// go-to-goal and avoidance alternate at the hysteresis band. Here the temporary goal is a point
+/// of the base frame, computed by Eq. (4.7) whenever Eq. (4.4) holds (or the robot is at risk
+/// without one), and pursued until reached: only then is the obstacle taken as cleared.
+fn avoidance_target(
+    controller: &Controller,
+    state: &ControllerState,
+    risk: Risk,
+    distances: &Distances,
+    min_distance_m: f64,
+    pose: &Pose,
+) -> Option<Point2<f64>> {
+    let cfg = &controller.config.avoidance;
+    let reached = |t: &Point2<f64>| (t - pose.position()).norm() <= cfg.temporary_goal_reached_m;
+    let latched = state.temporary_goal.filter(|t| !reached(t));
+    let fresh_needed = min_distance_m <= cfg.d_min_m || (risk == Risk::AtRisk && latched.is_none());
+    if fresh_needed {
+        temporary_goal(distances, &controller.frames, pose, cfg).map(|t| t.base_frame).or(latched)
+    } else {
+        latched
+    }
 }
 
 /// θ_{S_i} of the sensor with the largest reading: the way out when nothing reads free.

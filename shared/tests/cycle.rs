@@ -116,18 +116,27 @@ fn surrounded_on_all_sides_the_robot_rotates_in_place_toward_the_widest_gap() {
 }
 
 #[test]
-fn avoidance_is_left_only_beyond_d_free() {
+fn avoidance_holds_its_temporary_goal_until_reached_and_clear() {
     let c = controller();
     let goal = Point2::new(1.0, 0.0);
     let at_risk =
         step(&c, &ControllerState::default(), &[0, 0, 0, 0, BLOCKED, 0], &Pose::default(), Some(&goal));
     assert_eq!(at_risk.diagnostics.mode, Mode::Avoid);
-    // 9 cm (between d_min and d_free): still avoiding.
+    let target = at_risk.state.temporary_goal.expect("a temporary goal while avoiding");
+    // 9 cm (between d_min and d_free), robot turned: the temporary goal stays put in F^0.
     let raw_9cm = (f64::ln(0.09 / c.config().ir.c1) / -c.config().ir.c2).powi(2).round() as u16;
-    let between = step(&c, &at_risk.state, &[0, 0, 0, 0, raw_9cm, 0], &Pose::default(), Some(&goal));
+    let turned = Pose::new(0.0, 0.0, 0.4);
+    let between = step(&c, &at_risk.state, &[0, 0, 0, 0, raw_9cm, 0], &turned, Some(&goal));
     assert_eq!(between.diagnostics.mode, Mode::Avoid, "d = {}", between.diagnostics.min_distance_m);
-    let clear = step(&c, &between.state, &NOTHING_IN_RANGE, &Pose::default(), Some(&goal));
-    assert_eq!(clear.diagnostics.mode, Mode::GoToGoal);
+    assert_eq!(between.state.temporary_goal, Some(target));
+    // Clear of the obstacle (Eq. 4.5) but not yet at the temporary goal: still avoiding.
+    let clear = step(&c, &between.state, &NOTHING_IN_RANGE, &turned, Some(&goal));
+    assert_eq!(clear.diagnostics.mode, Mode::Avoid);
+    // At the temporary goal and clear: the final goal is restored.
+    let there = Pose::new(target.x, target.y, 0.0);
+    let restored = step(&c, &clear.state, &NOTHING_IN_RANGE, &there, Some(&goal));
+    assert_eq!(restored.diagnostics.mode, Mode::GoToGoal);
+    assert_eq!(restored.state.temporary_goal, None);
 }
 
 fn finite_step(out: &Step) -> bool {
@@ -152,6 +161,7 @@ proptest! {
             risk: if at_risk { detour_core::avoidance::Risk::AtRisk } else { Default::default() },
             direction: if reverse { detour_core::controller::Direction::Reverse } else { Default::default() },
             goal_reached: reached,
+            temporary_goal: at_risk.then(|| Point2::new(gx * 0.5, gy * 0.5)),
         };
         let out = step(&c, &state, &raw, &Pose::new(x, y, theta), Some(&Point2::new(gx, gy)));
         prop_assert!(finite_step(&out), "{out:?}");

@@ -1,0 +1,17 @@
+//! Detour's simulator: the robot, its IR hardware and its world, for `detourd` to control.
+//!
+//! # Layout
+//! - [`world`]: obstacles, ray casting and body clearance.
+//! - [`scenario`]: scenario files (TOML): world, start, goal, sensor and physics settings.
+//! - [`sensors`]: the IR sensors: Table 4.2 response, noise, 12-bit quantisation.
+//! - [`physics`]: the robot body: motor lag, wheel limit, forward kinematics.
+//! - [`simulation`]: one run and its referee (reached / collision / timeout); in-process runs.
+//! - [`record`] and [`plot`]: the recorded path as CSV and as SVG.
+
+pub mod physics;
+pub mod plot;
+pub mod record;
+pub mod scenario;
+pub mod sensors;
+pub mod simulation;
+pub mod world;

@@ -1,0 +1,136 @@
+//! The recorded path as an SVG: obstacles, start, goal with its ±1 cm box, and the path
+//! coloured by the controller's mode.
+
+use std::path::Path;
+
+use detour_core::cycle::Mode;
+use plotters::prelude::*;
+
+use crate::record::Row;
+use crate::scenario::Scenario;
+use crate::simulation::{GOAL_BOX_M, Report};
+use crate::world::Obstacle;
+
+/// Colour of the path in each mode.
+fn mode_colour(mode: Mode) -> RGBColor {
+    match mode {
+        Mode::GoToGoal => RGBColor(31, 119, 180),
+        Mode::Avoid => RGBColor(214, 39, 40),
+        Mode::Escape => RGBColor(148, 103, 189),
+        Mode::GoalReached => RGBColor(44, 160, 44),
+        _ => RGBColor(127, 127, 127),
+    }
+}
+
+/// Draws the run into an SVG file at `path`.
+pub fn plot_run(path: &Path, scenario: &Scenario, rows: &[Row], report: &Report) -> Result<(), String> {
+    draw(path, scenario, rows, report).map_err(|e| format!("cannot draw {}: {e}", path.display()))
+}
+
+fn draw(
+    path: &Path,
+    scenario: &Scenario,
+    rows: &[Row],
+    report: &Report,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let (x_range, y_range) = bounds(scenario, rows);
+    let root = SVGBackend::new(path, (800, 800)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let caption = format!(
+        "{}: {:?}, final error {:.1} mm, {:.1} s",
+        scenario.name,
+        report.outcome,
+        report.final_error_m * 1000.0,
+        report.time_s
+    );
+    let mut chart = ChartBuilder::on(&root)
+        .caption(caption, ("sans-serif", 20))
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(50)
+        .build_cartesian_2d(x_range, y_range)?;
+    chart.configure_mesh().x_desc("x (m)").y_desc("y (m)").light_line_style(WHITE.mix(0.0)).draw()?;
+
+    let obstacle_style = ShapeStyle::from(&RGBColor(90, 90, 90).mix(0.6)).filled();
+    for o in &scenario.obstacles {
+        match *o {
+            Obstacle::Circle { x, y, radius } => {
+                let outline: Vec<_> = (0..=64)
+                    .map(|i| {
+                        let a = i as f64 / 64.0 * std::f64::consts::TAU;
+                        (x + radius * a.cos(), y + radius * a.sin())
+                    })
+                    .collect();
+                chart.draw_series(std::iter::once(Polygon::new(outline, obstacle_style)))?;
+            }
+            Obstacle::Box { .. } => {
+                let corners = o.corners().iter().map(|p| (p.x, p.y)).collect::<Vec<_>>();
+                chart.draw_series(std::iter::once(Polygon::new(corners, obstacle_style)))?;
+            }
+            Obstacle::Wall { x0, y0, x1, y1 } => {
+                chart.draw_series(LineSeries::new([(x0, y0), (x1, y1)], BLACK.stroke_width(3)))?;
+            }
+        }
+    }
+
+    // The path, one segment per pair of rows, coloured by the mode of the earlier row.
+    for mode in Mode::ALL {
+        let segments: Vec<_> = rows
+            .windows(2)
+            .filter(|w| w[0].mode == mode)
+            .map(|w| {
+                PathElement::new(
+                    vec![(w[0].pose.x, w[0].pose.y), (w[1].pose.x, w[1].pose.y)],
+                    mode_colour(mode).stroke_width(2),
+                )
+            })
+            .collect();
+        if segments.is_empty() {
+            continue;
+        }
+        chart.draw_series(segments)?.label(mode.name()).legend(move |(x, y)| {
+            PathElement::new(vec![(x, y), (x + 20, y)], mode_colour(mode).stroke_width(3))
+        });
+    }
+
+    let (sx, sy) = (scenario.start.x, scenario.start.y);
+    chart
+        .draw_series(std::iter::once(Circle::new((sx, sy), 5, BLACK.filled())))?
+        .label("start")
+        .legend(|(x, y)| Circle::new((x + 10, y), 4, BLACK.filled()));
+    let (gx, gy) = (scenario.goal.x, scenario.goal.y);
+    chart
+        .draw_series(std::iter::once(Cross::new((gx, gy), 6, RGBColor(44, 160, 44).stroke_width(2))))?
+        .label("goal, ±1 cm box")
+        .legend(|(x, y)| Cross::new((x + 10, y), 5, RGBColor(44, 160, 44).stroke_width(2)));
+    let b = GOAL_BOX_M;
+    chart.draw_series(std::iter::once(Rectangle::new(
+        [(gx - b, gy - b), (gx + b, gy + b)],
+        RGBColor(44, 160, 44).stroke_width(1),
+    )))?;
+    chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+    root.present()?;
+    Ok(())
+}
+
+/// A square view around everything drawn, so metres look the same in x and y.
+fn bounds(scenario: &Scenario, rows: &[Row]) -> (std::ops::Range<f64>, std::ops::Range<f64>) {
+    let mut points = vec![(scenario.start.x, scenario.start.y), (scenario.goal.x, scenario.goal.y)];
+    points.extend(rows.iter().map(|r| (r.pose.x, r.pose.y)));
+    for o in &scenario.obstacles {
+        match *o {
+            Obstacle::Circle { x, y, radius } => {
+                points.extend([(x - radius, y - radius), (x + radius, y + radius)])
+            }
+            Obstacle::Box { .. } => points.extend(o.corners().iter().map(|p| (p.x, p.y))),
+            Obstacle::Wall { x0, y0, x1, y1 } => points.extend([(x0, y0), (x1, y1)]),
+        }
+    }
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+    for (x, y) in points {
+        (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
+    }
+    let half = 0.5 * (x1 - x0).max(y1 - y0) + 0.15;
+    let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+    (cx - half..cx + half, cy - half..cy + half)
+}

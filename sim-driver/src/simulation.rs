@@ -1,0 +1,243 @@
+//! One simulated run: world, robot body, sensors and the referee that decides the outcome.
+//! The real-time IPC driver and the in-process runner both advance the same [`Simulation`].
+
+use detour_core::cycle::Mode;
+use detour_core::frames::{Pose, SENSOR_COUNT};
+use detour_core::kinematics::{Kinematics, RobotGeometry, WheelSpeeds};
+use nalgebra::Point2;
+use rand::SeedableRng;
+use rand::rngs::StdRng;
+use rand_distr::{Distribution, Normal};
+use serde::Serialize;
+
+use crate::physics::Robot;
+use crate::record::{Recorder, Row};
+use crate::scenario::Scenario;
+use crate::sensors::IrSensors;
+use crate::world::World;
+
+/// Demo 4.1's acceptance box: ±1 cm in x and in y.
+pub const GOAL_BOX_M: f64 = 0.01;
+/// The robot counts as settled after this long below the speed thresholds, seconds.
+pub const SETTLE_S: f64 = 0.5;
+const SETTLED_SPEED_M_S: f64 = 0.002;
+const SETTLED_TURN_RAD_S: f64 = 0.02;
+
+/// How a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Outcome {
+    /// Settled inside the ±1 cm goal box.
+    Reached,
+    /// The body touched an obstacle.
+    Collision,
+    /// Neither within the scenario's timeout.
+    Timeout,
+}
+
+impl Outcome {
+    /// The process exit code of `detour-sim run` for this outcome.
+    pub fn exit_code(self) -> i32 {
+        match self {
+            Outcome::Reached => 0,
+            Outcome::Collision => 3,
+            Outcome::Timeout => 4,
+        }
+    }
+}
+
+/// The result of a run, printed as JSON by `--json`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Report {
+    pub scenario: String,
+    pub outcome: Outcome,
+    pub final_x: f64,
+    pub final_y: f64,
+    pub final_theta: f64,
+    /// Euclidean distance from the final position to the goal, metres.
+    pub final_error_m: f64,
+    /// Simulated seconds until the outcome.
+    pub time_s: f64,
+    pub collisions: u32,
+    /// Closest approach of the robot body to any obstacle, metres (null without obstacles).
+    pub min_clearance_m: Option<f64>,
+}
+
+/// The world of one run and everything measured in it.
+pub struct Simulation {
+    scenario: Scenario,
+    world: World,
+    robot: Robot,
+    sensors: IrSensors,
+    body_radius_m: f64,
+    pose_noise: Option<(Normal<f64>, Normal<f64>)>,
+    rng: StdRng,
+    time_s: f64,
+    settled_for_s: f64,
+    min_clearance_m: f64,
+    collisions: u32,
+    last_ir: [u16; SENSOR_COUNT],
+}
+
+impl Simulation {
+    pub fn new(
+        scenario: &Scenario,
+        geometry: RobotGeometry,
+    ) -> Result<Self, detour_core::config::ConfigError> {
+        let kinematics = Kinematics::new(geometry)?;
+        let start = Pose::new(scenario.start.x, scenario.start.y, scenario.start.theta);
+        let s = &scenario.sensors;
+        let noise = |sd: f64| Normal::new(0.0, sd).expect("validated noise");
+        let world = scenario.world();
+        let mut simulation = Self {
+            scenario: scenario.clone(),
+            robot: Robot::new(kinematics, scenario.physics.motor_time_constant_s, start),
+            sensors: IrSensors::new(
+                geometry.sensor_ring_radius_m,
+                s.beam_half_angle_deg.to_radians(),
+                s.noise_raw,
+                s.seed,
+            ),
+            body_radius_m: geometry.body_radius_m,
+            pose_noise: (s.pose_noise_m > 0.0 || s.pose_noise_rad > 0.0)
+                .then(|| (noise(s.pose_noise_m), noise(s.pose_noise_rad))),
+            rng: StdRng::seed_from_u64(s.seed.wrapping_add(0x5eed)),
+            time_s: 0.0,
+            settled_for_s: 0.0,
+            min_clearance_m: world.clearance(&start.position(), geometry.body_radius_m),
+            collisions: 0,
+            last_ir: [0; SENSOR_COUNT],
+            world,
+        };
+        simulation.last_ir = simulation.sensors.read(&simulation.world, &start);
+        Ok(simulation)
+    }
+
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    pub fn time_s(&self) -> f64 {
+        self.time_s
+    }
+
+    pub fn pose(&self) -> Pose {
+        self.robot.pose
+    }
+
+    pub fn goal(&self) -> Point2<f64> {
+        Point2::new(self.scenario.goal.x, self.scenario.goal.y)
+    }
+
+    /// Integrates one physics step under `commanded` and returns the outcome once decided.
+    pub fn advance(&mut self, commanded: &WheelSpeeds, dt: f64) -> Option<Outcome> {
+        self.robot.advance(commanded, dt);
+        self.time_s += dt;
+        let clearance = self.world.clearance(&self.robot.pose.position(), self.body_radius_m);
+        self.min_clearance_m = self.min_clearance_m.min(clearance);
+        if clearance < 0.0 {
+            self.collisions += 1;
+            return Some(Outcome::Collision);
+        }
+        let (speed, turn) = self.robot.speed();
+        let offset = self.robot.pose.position() - self.goal();
+        let in_box = offset.x.abs() <= GOAL_BOX_M && offset.y.abs() <= GOAL_BOX_M;
+        let still = speed < SETTLED_SPEED_M_S && turn < SETTLED_TURN_RAD_S;
+        self.settled_for_s = if in_box && still { self.settled_for_s + dt } else { 0.0 };
+        if self.settled_for_s >= SETTLE_S {
+            return Some(Outcome::Reached);
+        }
+        (self.time_s >= self.scenario.timeout_s).then_some(Outcome::Timeout)
+    }
+
+    /// Samples the six IR sensors (and keeps the reading for [`Self::row`]).
+    pub fn read_ir(&mut self) -> [u16; SENSOR_COUNT] {
+        self.last_ir = self.sensors.read(&self.world, &self.robot.pose);
+        self.last_ir
+    }
+
+    /// The pose as the driver reports it: ground truth plus the scenario's pose noise.
+    pub fn measured_pose(&mut self) -> Pose {
+        let p = self.robot.pose;
+        match &self.pose_noise {
+            Some((xy, th)) => Pose::new(
+                p.x + xy.sample(&mut self.rng),
+                p.y + xy.sample(&mut self.rng),
+                p.theta + th.sample(&mut self.rng),
+            ),
+            None => p,
+        }
+    }
+
+    /// A recording row for the current instant.
+    pub fn row(
+        &self,
+        commanded: &WheelSpeeds,
+        mode: Mode,
+        ir: &detour_core::ir_calibration::IrCalibration,
+    ) -> Row {
+        Row {
+            time_s: self.time_s,
+            pose: self.robot.pose,
+            wheels: *commanded,
+            mode,
+            distances: self.last_ir.map(|raw| ir.distance(raw).unwrap_or(f64::NAN)),
+        }
+    }
+
+    pub fn report(&self, outcome: Outcome) -> Report {
+        let p = self.robot.pose;
+        Report {
+            scenario: self.scenario.name.clone(),
+            outcome,
+            final_x: p.x,
+            final_y: p.y,
+            final_theta: p.theta,
+            final_error_m: (p.position() - self.goal()).norm(),
+            time_s: self.time_s,
+            collisions: self.collisions,
+            min_clearance_m: self.min_clearance_m.is_finite().then_some(self.min_clearance_m),
+        }
+    }
+}
+
+/// Runs a scenario against the control core in this process, faster than real time: physics
+/// at the scenario's rate, the very `step` the daemon runs at `loop_rate_hz`, IR and pose
+/// sampled at their publish rates and held in between.
+pub fn run_in_process(
+    scenario: &Scenario,
+    controller: &detour_core::cycle::Controller,
+    loop_rate_hz: f64,
+    mut recorder: Option<&mut Recorder>,
+) -> Result<Report, detour_core::config::ConfigError> {
+    use detour_core::cycle::{ControllerState, step};
+    let mut sim = Simulation::new(scenario, controller.config().robot)?;
+    let physics_hz = scenario.physics.rate_hz;
+    let every = |rate_hz: f64| ((physics_hz / rate_hz).round() as u64).max(1);
+    let (loop_every, ir_every, pose_every) =
+        (every(loop_rate_hz), every(scenario.sensors.ir_rate_hz), every(scenario.sensors.pose_rate_hz));
+    let record_every = every(100.0);
+    let dt = 1.0 / physics_hz;
+    let goal = sim.goal();
+    let (mut state, mut ir, mut pose) = (ControllerState::default(), sim.read_ir(), sim.measured_pose());
+    let (mut wheels, mut mode) = ([0.0; 3], Mode::Waiting);
+    for tick in 0u64.. {
+        if tick % ir_every == 0 {
+            ir = sim.read_ir();
+        }
+        if tick % pose_every == 0 {
+            pose = sim.measured_pose();
+        }
+        if tick % loop_every == 0 {
+            let out = step(controller, &state, &ir, &pose, Some(&goal));
+            (state, wheels, mode) = (out.state, out.wheels, out.diagnostics.mode);
+        }
+        if let Some(r) = recorder.as_deref_mut().filter(|_| tick % record_every == 0) {
+            r.push(sim.row(&wheels, mode, &controller.config().ir));
+        }
+        if let Some(outcome) = sim.advance(&wheels, dt) {
+            return Ok(sim.report(outcome));
+        }
+    }
+    unreachable!("the timeout ends every run")
+}

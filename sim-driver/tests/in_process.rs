@@ -1,0 +1,29 @@
+//! The shipped scenarios, run in-process against the control core (no IPC).
+
+use std::path::Path;
+
+use detour_core::config::CoreConfig;
+use detour_core::cycle::Controller;
+use detour_sim::scenario::Scenario;
+use detour_sim::simulation::{GOAL_BOX_M, Outcome, run_in_process};
+
+fn run(name: &str, noise_raw: f64) -> detour_sim::simulation::Report {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(format!("{name}.toml"));
+    let mut scenario = Scenario::load(&path).unwrap();
+    scenario.sensors.noise_raw = noise_raw;
+    let controller = Controller::new(CoreConfig::default()).unwrap();
+    run_in_process(&scenario, &controller, 100.0, None).unwrap()
+}
+
+#[test]
+fn demo_scenarios_reach_the_goal_box_without_touching_anything() {
+    for name in ["lab-demo-free", "lab-demo-obstacle"] {
+        for noise in [0.0, 5.0] {
+            let r = run(name, noise);
+            println!("{r:?}");
+            assert_eq!(r.outcome, Outcome::Reached, "{name} noise {noise}: {r:?}");
+            assert!((r.final_x - 0.7).abs() <= GOAL_BOX_M && (r.final_y - 1.0).abs() <= GOAL_BOX_M);
+            assert_eq!(r.collisions, 0);
+        }
+    }
+}
