@@ -222,17 +222,17 @@ pub fn run_in_process(
     let (mut state, mut ir, mut pose) = (ControllerState::default(), sim.read_ir(), sim.measured_pose());
     let (mut wheels, mut mode) = ([0.0; 3], Mode::Waiting);
     for tick in 0u64.. {
-        if tick % ir_every == 0 {
+        if tick.is_multiple_of(ir_every) {
             ir = sim.read_ir();
         }
-        if tick % pose_every == 0 {
+        if tick.is_multiple_of(pose_every) {
             pose = sim.measured_pose();
         }
-        if tick % loop_every == 0 {
+        if tick.is_multiple_of(loop_every) {
             let out = step(controller, &state, &ir, &pose, Some(&goal));
             (state, wheels, mode) = (out.state, out.wheels, out.diagnostics.mode);
         }
-        if let Some(r) = recorder.as_deref_mut().filter(|_| tick % record_every == 0) {
+        if let Some(r) = recorder.as_deref_mut().filter(|_| tick.is_multiple_of(record_every)) {
             r.push(sim.row(&wheels, mode, &controller.config().ir));
         }
         if let Some(outcome) = sim.advance(&wheels, dt) {

@@ -1,0 +1,386 @@
+//! The control loop: each cycle takes the newest valid IR and pose samples, runs the core's
+//! `step`, publishes the wheel command, and reports to the deadline monitor.
+//!
+//! Time and I/O come in through the [`Clock`] and [`Ports`] traits, so tests drive the loop
+//! with a fake clock, scripted samples and forced overruns. Only [`ControlLoop::cycle`] and
+//! the status publication are on the critical path; neither allocates.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use detour_core::cycle::{Controller, ControllerState, Mode, Step, step};
+use detour_core::frames::Pose;
+use detour_core::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
+use detour_core::validation::{Limits, Rejection, StreamGate, check_goal, check_ir, check_pose};
+use nalgebra::Point2;
+
+use crate::config::DaemonConfig;
+use crate::ipc::IpcError;
+use crate::monitor::{DeadlineMonitor, Verdict};
+use crate::schedule::ReleaseSchedule;
+
+/// The loop's source of time.
+pub trait Clock {
+    /// CLOCK_MONOTONIC nanoseconds.
+    fn now_ns(&self) -> u64;
+    /// Blocks until the absolute time `deadline_ns`.
+    fn sleep_until_ns(&self, deadline_ns: u64);
+}
+
+/// The real clock: CLOCK_MONOTONIC and `clock_nanosleep(TIMER_ABSTIME)`.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct MonotonicClock;
+
+impl Clock for MonotonicClock {
+    fn now_ns(&self) -> u64 {
+        crate::rt::monotonic_now_ns()
+    }
+
+    fn sleep_until_ns(&self, deadline_ns: u64) {
+        if let Err(e) = crate::rt::sleep_until_ns(deadline_ns) {
+            tracing::error!(error = %e, "clock_nanosleep failed");
+        }
+    }
+}
+
+/// The loop's channels. Receivers hand over every sample since the last call, oldest first.
+pub trait Ports {
+    fn receive_ir(&mut self, accept: &mut dyn FnMut(IrSample)) -> Result<(), IpcError>;
+    fn receive_pose(&mut self, accept: &mut dyn FnMut(PoseSample)) -> Result<(), IpcError>;
+    fn receive_goal(&mut self, accept: &mut dyn FnMut(Goal)) -> Result<(), IpcError>;
+    fn publish_command(&mut self, command: &WheelCommand) -> Result<(), IpcError>;
+    fn publish_status(&mut self, status: &DaemonStatus) -> Result<(), IpcError>;
+}
+
+/// Logs a repeated condition at most once a second, with the count of what was suppressed.
+#[derive(Debug, Clone, Copy, Default)]
+struct Throttle {
+    last_ns: Option<u64>,
+    suppressed: u64,
+}
+
+impl Throttle {
+    /// Whether to log now; if so, also how many occurrences were suppressed before.
+    fn admit(&mut self, now_ns: u64) -> Option<u64> {
+        if self.last_ns.is_some_and(|last| now_ns.saturating_sub(last) < 1_000_000_000) {
+            self.suppressed += 1;
+            return None;
+        }
+        self.last_ns = Some(now_ns);
+        Some(std::mem::take(&mut self.suppressed))
+    }
+}
+
+/// One input stream: its gate, its newest accepted sample, and its rejection count.
+#[derive(Debug, Clone, Copy, Default)]
+struct Input<T> {
+    gate: StreamGate,
+    latest: Option<T>,
+    rejected: u64,
+    throttle: Throttle,
+}
+
+impl<T: Copy> Input<T> {
+    fn offer(&mut self, channel: &'static str, sample: T, verdict: Result<(), Rejection>, now_ns: u64) {
+        match verdict {
+            Ok(()) => self.latest = Some(sample),
+            Err(reason) => {
+                self.rejected += 1;
+                if let Some(suppressed) = self.throttle.admit(now_ns) {
+                    tracing::warn!(channel, %reason, total = self.rejected, suppressed, "sample rejected");
+                }
+            }
+        }
+    }
+}
+
+/// Static settings of the loop, derived from the configuration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LoopSettings {
+    pub period_ns: u64,
+    pub deadline_ns: u64,
+    pub status_every: u64,
+    pub ir_limits: Limits,
+    pub pose_limits: Limits,
+    pub goal_limits: Limits,
+}
+
+impl LoopSettings {
+    pub fn from_config(config: &DaemonConfig) -> Self {
+        let ms = |v: f64| (v * 1e6).round() as u64;
+        let future = ms(config.inputs.future_tolerance_ms);
+        Self {
+            period_ns: config.period_ns(),
+            deadline_ns: config.deadline_ns(),
+            status_every: config.status_every(),
+            ir_limits: Limits {
+                stale_after_ns: ms(config.inputs.ir_timeout_ms),
+                future_tolerance_ns: future,
+            },
+            pose_limits: Limits {
+                stale_after_ns: ms(config.inputs.pose_timeout_ms),
+                future_tolerance_ns: future,
+            },
+            // A goal is not a stream: it is held indefinitely, so any newer one may follow.
+            goal_limits: Limits { stale_after_ns: 0, future_tolerance_ns: future },
+        }
+    }
+}
+
+/// The daemon's control loop and everything it remembers.
+pub struct ControlLoop {
+    controller: Controller,
+    settings: LoopSettings,
+    state: ControllerState,
+    goal: Option<Point2<f64>>,
+    ir: Input<IrSample>,
+    pose: Input<PoseSample>,
+    goals: Input<Goal>,
+    monitor: DeadlineMonitor,
+    mode: Mode,
+    last_step: Option<Step>,
+    stale_events: u64,
+    io_errors: u64,
+    io_throttle: Throttle,
+    command_seq: u64,
+    status_seq: u64,
+    first_release_ns: u64,
+    ages_ns: (u64, u64),
+}
+
+impl ControlLoop {
+    pub fn new(controller: Controller, settings: LoopSettings, initial_goal: Option<Point2<f64>>) -> Self {
+        Self {
+            controller,
+            settings,
+            state: ControllerState::default(),
+            goal: initial_goal,
+            ir: Input::default(),
+            pose: Input::default(),
+            goals: Input::default(),
+            monitor: DeadlineMonitor::new(settings.deadline_ns),
+            mode: Mode::Waiting,
+            last_step: None,
+            stale_events: 0,
+            io_errors: 0,
+            io_throttle: Throttle::default(),
+            command_seq: 0,
+            status_seq: 0,
+            first_release_ns: 0,
+            ages_ns: (u64::MAX, u64::MAX),
+        }
+    }
+
+    pub fn monitor(&self) -> &DeadlineMonitor {
+        &self.monitor
+    }
+
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
+    /// Runs at the configured rate until `shutdown` is set, then publishes a final zero
+    /// command. `after_cycle` is called after each cycle (the daemon uses it for systemd
+    /// notifications).
+    pub fn run(
+        &mut self,
+        clock: &impl Clock,
+        ports: &mut impl Ports,
+        shutdown: &AtomicBool,
+        mut after_cycle: impl FnMut(&ControlLoop),
+    ) {
+        let mut schedule =
+            ReleaseSchedule::new(clock.now_ns() + self.settings.period_ns, self.settings.period_ns);
+        self.first_release_ns = schedule.release_ns();
+        while !shutdown.load(Ordering::Relaxed) {
+            let release = schedule.release_ns();
+            clock.sleep_until_ns(release);
+            let wake = clock.now_ns();
+            self.cycle(wake, ports);
+            let done = clock.now_ns();
+            let skipped = schedule.advance(done);
+            if let Verdict::Missed { warn: Some(misses) } = self.monitor.record(release, wake, done, skipped)
+            {
+                tracing::warn!(
+                    misses_since_last_warning = misses,
+                    total = self.monitor.deadline_misses,
+                    execution_us = (done - wake) / 1000,
+                    lateness_us = (wake - release) / 1000,
+                    deadline_us = self.settings.deadline_ns / 1000,
+                    "deadline missed"
+                );
+            }
+            if self.monitor.cycles.is_multiple_of(self.settings.status_every) {
+                let status = self.status(done);
+                let sent = ports.publish_status(&status);
+                self.count_io(sent, done);
+            }
+            after_cycle(self);
+        }
+        self.shutdown(clock.now_ns(), ports);
+    }
+
+    /// One cycle at time `now_ns`: read, validate, decide, publish. Returns the command sent.
+    pub fn cycle(&mut self, now_ns: u64, ports: &mut impl Ports) -> WheelCommand {
+        self.receive(now_ns, ports);
+        let (mode, step) = self.decide(now_ns);
+        if mode != self.mode {
+            tracing::info!(from = self.mode.name(), to = mode.name(), "mode changed");
+            self.mode = mode;
+        }
+        if let Some(s) = step {
+            self.state = s.state;
+        }
+        self.last_step = step;
+        let command = self.command(now_ns, step.map_or([0.0; 3], |s| s.wheels), mode);
+        let sent = ports.publish_command(&command);
+        self.count_io(sent, now_ns);
+        command
+    }
+
+    fn receive(&mut self, now: u64, ports: &mut impl Ports) {
+        let s = self.settings;
+        let (ir, pose, goals) = (&mut self.ir, &mut self.pose, &mut self.goals);
+        let results = [
+            ports.receive_ir(&mut |sample| {
+                let verdict = check_ir(&sample)
+                    .and_then(|_| ir.gate.admit(sample.seq, sample.timestamp_ns, now, &s.ir_limits));
+                ir.offer("ir", sample, verdict, now);
+            }),
+            ports.receive_pose(&mut |sample| {
+                let verdict = check_pose(&sample)
+                    .and_then(|_| pose.gate.admit(sample.seq, sample.timestamp_ns, now, &s.pose_limits));
+                pose.offer("pose", sample, verdict, now);
+            }),
+            ports.receive_goal(&mut |sample| {
+                let verdict = check_goal(&sample)
+                    .and_then(|_| goals.gate.admit(sample.seq, sample.timestamp_ns, now, &s.goal_limits));
+                goals.offer("goal", sample, verdict, now);
+            }),
+        ];
+        for result in results {
+            self.count_io(result, now);
+        }
+        if let Some(g) = self.goals.latest.take() {
+            let goal = Point2::new(g.x, g.y);
+            if self.goal != Some(goal) {
+                tracing::info!(x = g.x, y = g.y, "new goal");
+                self.goal = Some(goal);
+            }
+        }
+    }
+
+    /// The mode of this cycle and, when the inputs allow it, the core's step.
+    fn decide(&mut self, now: u64) -> (Mode, Option<Step>) {
+        let (Some(ir), Some(pose)) = (self.ir.latest, self.pose.latest) else {
+            return (Mode::Waiting, None);
+        };
+        self.ages_ns = (now.saturating_sub(ir.timestamp_ns), now.saturating_sub(pose.timestamp_ns));
+        let stale = self.ages_ns.0 > self.settings.ir_limits.stale_after_ns
+            || self.ages_ns.1 > self.settings.pose_limits.stale_after_ns;
+        if stale {
+            if self.mode != Mode::Stale {
+                self.stale_events += 1;
+                tracing::warn!(
+                    ir_age_ms = self.ages_ns.0 / 1_000_000,
+                    pose_age_ms = self.ages_ns.1 / 1_000_000,
+                    "inputs are stale: holding the robot until fresh samples arrive"
+                );
+            }
+            return (Mode::Stale, None);
+        }
+        if self.mode == Mode::Stale {
+            tracing::info!("inputs are fresh again: resuming");
+        }
+        let pose_now = Pose::new(pose.x, pose.y, pose.theta);
+        let step = step(&self.controller, &self.state, &ir.raw, &pose_now, self.goal.as_ref());
+        (step.diagnostics.mode, Some(step))
+    }
+
+    fn command(&mut self, now: u64, wheels: [f64; 3], mode: Mode) -> WheelCommand {
+        self.command_seq += 1;
+        let (ir, pose) = (self.ir.latest.unwrap_or_default(), self.pose.latest.unwrap_or_default());
+        WheelCommand {
+            seq: self.command_seq,
+            timestamp_ns: now,
+            wheel_rad_s: wheels,
+            ir_seq: ir.seq,
+            ir_timestamp_ns: ir.timestamp_ns,
+            pose_seq: pose.seq,
+            pose_timestamp_ns: pose.timestamp_ns,
+            mode: mode as u32,
+            reserved: 0,
+        }
+    }
+
+    fn count_io(&mut self, result: Result<(), IpcError>, now: u64) {
+        if let Err(error) = result {
+            self.io_errors += 1;
+            if let Some(suppressed) = self.io_throttle.admit(now) {
+                tracing::error!(%error, total = self.io_errors, suppressed, "IPC error");
+            }
+        }
+    }
+
+    /// The status message for the current state.
+    pub fn status(&mut self, now: u64) -> DaemonStatus {
+        self.status_seq += 1;
+        let d = self.last_step.map(|s| s.diagnostics);
+        let goal = self.goal.unwrap_or_else(Point2::origin);
+        DaemonStatus {
+            seq: self.status_seq,
+            timestamp_ns: now,
+            mode: self.mode as u32,
+            has_goal: u32::from(self.goal.is_some()),
+            goal_x: goal.x,
+            goal_y: goal.y,
+            target_x: d.map_or(0.0, |d| d.target.x),
+            target_y: d.map_or(0.0, |d| d.target.y),
+            rho: d.map_or(0.0, |d| d.error.rho),
+            alpha: d.map_or(0.0, |d| d.error.alpha),
+            goal_distance_m: d.map_or(0.0, |d| d.goal_distance_m),
+            v: d.map_or(0.0, |d| d.v),
+            omega: d.map_or(0.0, |d| d.omega),
+            min_distance_m: d.map_or(0.0, |d| d.min_distance_m),
+            period_ns: self.settings.period_ns,
+            cycles: self.monitor.cycles,
+            uptime_ns: now.saturating_sub(self.first_release_ns),
+            missed_releases: self.monitor.missed_releases,
+            deadline_misses: self.monitor.deadline_misses,
+            lateness: self.monitor.lateness.stats(),
+            execution: self.monitor.execution.stats(),
+            ir_age_ns: self.ages_ns.0,
+            pose_age_ns: self.ages_ns.1,
+            rejected_ir: self.ir.rejected,
+            rejected_pose: self.pose.rejected,
+            rejected_goal: self.goals.rejected,
+            stale_events: self.stale_events,
+        }
+    }
+
+    fn shutdown(&mut self, now: u64, ports: &mut impl Ports) {
+        self.mode = Mode::Shutdown;
+        let command = self.command(now, [0.0; 3], Mode::Shutdown);
+        let sent = ports.publish_command(&command);
+        self.count_io(sent, now);
+        let status = self.status(now);
+        let sent = ports.publish_status(&status);
+        self.count_io(sent, now);
+        let (l, e) = (self.monitor.lateness.stats(), self.monitor.execution.stats());
+        tracing::info!(
+            cycles = self.monitor.cycles,
+            deadline_misses = self.monitor.deadline_misses,
+            missed_releases = self.monitor.missed_releases,
+            lateness_p50_us = l.p50_ns as f64 / 1e3,
+            lateness_p99_us = l.p99_ns as f64 / 1e3,
+            lateness_max_us = l.max_ns as f64 / 1e3,
+            execution_p50_us = e.p50_ns as f64 / 1e3,
+            execution_p99_us = e.p99_ns as f64 / 1e3,
+            execution_max_us = e.max_ns as f64 / 1e3,
+            rejected_ir = self.ir.rejected,
+            rejected_pose = self.pose.rejected,
+            rejected_goal = self.goals.rejected,
+            stale_events = self.stale_events,
+            "loop stopped; final zero command sent"
+        );
+    }
+}

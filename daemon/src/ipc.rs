@@ -1,0 +1,330 @@
+//! The iceoryx2 channels of one robot namespace, with the QoS every peer must use.
+//!
+//! Service names are `detour/<namespace>/<channel>`. Every process that attaches (daemon,
+//! simulator, `detourctl`, a Python driver) opens the services with the same settings, listed
+//! in [`Channel::qos`] and in `docs/interface.md`.
+
+use std::fmt::Debug;
+
+use detour_core::config::ConfigError;
+use detour_core::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
+use iceoryx2::config::Config as IceoryxConfig;
+use iceoryx2::node::NodeView;
+use iceoryx2::port::publisher::PublisherCreateError;
+use iceoryx2::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Environment variable that overrides `ipc.root_path` for every Detour process.
+pub const ROOT_ENV: &str = "DETOUR_IPC_ROOT";
+/// Environment variable that overrides `ipc.prefix` for every Detour process.
+pub const PREFIX_ENV: &str = "DETOUR_IPC_PREFIX";
+
+/// The channels of one robot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Channel {
+    Ir,
+    Pose,
+    Goal,
+    WheelCmd,
+    Status,
+}
+
+/// The publish-subscribe settings of a channel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Qos {
+    pub max_publishers: usize,
+    pub max_subscribers: usize,
+    pub history_size: usize,
+    pub subscriber_buffer_size: usize,
+}
+
+impl Channel {
+    pub fn name(self) -> &'static str {
+        match self {
+            Channel::Ir => "ir",
+            Channel::Pose => "pose",
+            Channel::Goal => "goal",
+            Channel::WheelCmd => "wheel_cmd",
+            Channel::Status => "status",
+        }
+    }
+
+    /// Driver channels admit a few publishers (a driver hand-over, a test injector); the
+    /// daemon's channels admit exactly one, which makes the daemon the owner of the robot.
+    pub fn qos(self) -> Qos {
+        let driver =
+            Qos { max_publishers: 4, max_subscribers: 8, history_size: 1, subscriber_buffer_size: 4 };
+        match self {
+            Channel::Ir | Channel::Pose | Channel::Goal => driver,
+            Channel::WheelCmd | Channel::Status => Qos { max_publishers: 1, ..driver },
+        }
+    }
+
+    pub fn service_name(self, namespace: &str) -> String {
+        format!("detour/{namespace}/{}", self.name())
+    }
+}
+
+/// A payload type and the channel it travels on.
+pub trait Payload: ZeroCopySend + Copy + Debug + 'static {
+    const CHANNEL: Channel;
+}
+
+impl Payload for IrSample {
+    const CHANNEL: Channel = Channel::Ir;
+}
+impl Payload for PoseSample {
+    const CHANNEL: Channel = Channel::Pose;
+}
+impl Payload for Goal {
+    const CHANNEL: Channel = Channel::Goal;
+}
+impl Payload for WheelCommand {
+    const CHANNEL: Channel = Channel::WheelCmd;
+}
+impl Payload for DaemonStatus {
+    const CHANNEL: Channel = Channel::Status;
+}
+
+/// `[ipc]`: where iceoryx2 keeps its files and how its shared memory is named.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct IpcConfig {
+    /// The robot namespace of the service names (default `"default"`; `--namespace` overrides).
+    pub namespace: Option<String>,
+    /// iceoryx2 root directory for sockets and service files (default `/tmp/detour-<uid>/`,
+    /// per user so one user's runtime directory cannot lock out another's; env `DETOUR_IPC_ROOT`
+    /// overrides).
+    pub root_path: Option<String>,
+    /// Prefix of every shared-memory object in /dev/shm (default `detour<uid>_`; env
+    /// `DETOUR_IPC_PREFIX` overrides).
+    pub prefix: Option<String>,
+}
+
+impl IpcConfig {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if let Some(ns) = &self.namespace {
+            validate_namespace(ns).map_err(|reason| ConfigError::new("ipc.namespace", reason))?;
+        }
+        if let Some(root) = &self.root_path
+            && !root.starts_with('/')
+        {
+            return Err(ConfigError::new("ipc.root_path", "must be an absolute path"));
+        }
+        if let Some(prefix) = &self.prefix
+            && (prefix.is_empty()
+                || !prefix.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-'))
+        {
+            return Err(ConfigError::new(
+                "ipc.prefix",
+                "must be non-empty ASCII letters, digits, '_' or '-'",
+            ));
+        }
+        Ok(())
+    }
+
+    /// Root path and prefix in force: environment, then this config, then the per-user default.
+    pub fn resolved(&self) -> (String, String) {
+        let uid = current_uid();
+        let root = std::env::var(ROOT_ENV)
+            .ok()
+            .or_else(|| self.root_path.clone())
+            .unwrap_or_else(|| format!("/tmp/detour-{uid}/"));
+        let prefix = std::env::var(PREFIX_ENV)
+            .ok()
+            .or_else(|| self.prefix.clone())
+            .unwrap_or_else(|| format!("detour{uid}_"));
+        (root, prefix)
+    }
+}
+
+/// Checks a namespace: a path segment of letters, digits, '-', '_' or '.'.
+pub fn validate_namespace(ns: &str) -> Result<(), String> {
+    let ok = !ns.is_empty()
+        && ns.len() <= 64
+        && ns.chars().all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'));
+    if ok { Ok(()) } else { Err(format!("{ns:?} must be 1–64 ASCII letters, digits, '-', '_' or '.'")) }
+}
+
+fn current_uid() -> u32 {
+    use std::os::unix::fs::MetadataExt;
+    std::fs::metadata("/proc/self").map(|m| m.uid()).unwrap_or(0)
+}
+
+/// Why attaching to the channels failed.
+#[derive(Debug, thiserror::Error)]
+pub enum IpcError {
+    #[error("invalid iceoryx2 setting {what}: {detail}")]
+    Setting { what: &'static str, detail: String },
+    #[error("cannot create the iceoryx2 node {name:?} under {root}: {detail} (is the directory writable?)")]
+    Node { name: String, root: String, detail: String },
+    #[error(
+        "cannot open channel {service}: {detail} (a peer with another Detour version or other settings may hold it; stop it, or use another --namespace)"
+    )]
+    Open { service: String, detail: String },
+    #[error(
+        "another controller owns the robot: {service} already has its one publisher; stop the other detourd or use another --namespace"
+    )]
+    Owned { service: String },
+    #[error("cannot create a port on {service}: {detail}")]
+    Port { service: String, detail: String },
+    #[error("sending on {service} failed: {detail}")]
+    Send { service: String, detail: String },
+    #[error("receiving on {service} failed: {detail}")]
+    Receive { service: String, detail: String },
+}
+
+/// A process's attachment to one robot namespace.
+pub struct Link {
+    node: Node<ipc::Service>,
+    namespace: String,
+    config: IceoryxConfig,
+}
+
+impl Link {
+    /// Creates a node named `node_name` with the given root path and prefix, and removes the
+    /// resources of dead nodes (e.g. a daemon killed with SIGKILL) before anything is opened.
+    pub fn attach(ipc: &IpcConfig, namespace: &str, node_name: &str) -> Result<Link, IpcError> {
+        let (root, prefix) = ipc.resolved();
+        let mut config = IceoryxConfig::default();
+        let root_path = iceoryx2::prelude::Path::new(root.as_bytes())
+            .map_err(|e| IpcError::Setting { what: "root_path", detail: format!("{root:?}: {e:?}") })?;
+        config.global.set_root_path(&root_path);
+        config.global.prefix = FileName::new(prefix.as_bytes())
+            .map_err(|e| IpcError::Setting { what: "prefix", detail: format!("{prefix:?}: {e:?}") })?;
+        let name = NodeName::new(node_name)
+            .map_err(|e| IpcError::Setting { what: "node name", detail: format!("{node_name:?}: {e:?}") })?;
+        let node = NodeBuilder::new().name(&name).config(&config).create::<ipc::Service>().map_err(|e| {
+            IpcError::Node { name: node_name.to_owned(), root: root.clone(), detail: format!("{e:?}") }
+        })?;
+        let link = Link { node, namespace: namespace.to_owned(), config };
+        link.remove_dead_nodes();
+        Ok(link)
+    }
+
+    pub fn namespace(&self) -> &str {
+        &self.namespace
+    }
+
+    /// Removes what crashed processes left behind; returns how many dead nodes were cleaned.
+    pub fn remove_dead_nodes(&self) -> usize {
+        let mut cleaned = 0;
+        let listed = Node::<ipc::Service>::list(&self.config, |state| {
+            if let NodeState::Dead(view) = state {
+                let id = *view.id();
+                match view.try_remove_stale_resources() {
+                    Ok(()) => {
+                        cleaned += 1;
+                        tracing::info!(node = ?id, "removed the resources of a dead iceoryx2 node");
+                    }
+                    Err(e) => {
+                        tracing::warn!(node = ?id, error = ?e, "cannot remove the resources of a dead node")
+                    }
+                }
+            }
+            CallbackProgression::Continue
+        });
+        if let Err(e) = listed {
+            tracing::warn!(error = ?e, "cannot list iceoryx2 nodes to clean up dead ones");
+        }
+        cleaned
+    }
+
+    fn service<T: Payload>(
+        &self,
+    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>, IpcError>
+    {
+        let service = T::CHANNEL.service_name(&self.namespace);
+        let name = ServiceName::new(&service)
+            .map_err(|e| IpcError::Setting { what: "service name", detail: format!("{service:?}: {e:?}") })?;
+        let qos = T::CHANNEL.qos();
+        self.node
+            .service_builder(&name)
+            .publish_subscribe::<T>()
+            .max_publishers(qos.max_publishers)
+            .max_subscribers(qos.max_subscribers)
+            .history_size(qos.history_size)
+            .subscriber_max_buffer_size(qos.subscriber_buffer_size)
+            .enable_safe_overflow(true)
+            .open_or_create()
+            .map_err(|e| IpcError::Open { service, detail: format!("{e:?}") })
+    }
+
+    pub fn publisher<T: Payload>(&self) -> Result<Publisher<T>, IpcError> {
+        let service = T::CHANNEL.service_name(&self.namespace);
+        let port = self.service::<T>()?.publisher_builder().create().map_err(|e| match e {
+            PublisherCreateError::ExceedsMaxSupportedPublishers => {
+                IpcError::Owned { service: service.clone() }
+            }
+            other => IpcError::Port { service: service.clone(), detail: format!("{other:?}") },
+        })?;
+        Ok(Publisher { port, service })
+    }
+
+    pub fn subscriber<T: Payload>(&self) -> Result<Subscriber<T>, IpcError> {
+        let service = T::CHANNEL.service_name(&self.namespace);
+        let port = self
+            .service::<T>()?
+            .subscriber_builder()
+            .create()
+            .map_err(|e| IpcError::Port { service: service.clone(), detail: format!("{e:?}") })?;
+        Ok(Subscriber { port, service })
+    }
+}
+
+/// The sending end of a channel.
+pub struct Publisher<T: Payload> {
+    port: iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>,
+    service: String,
+}
+
+impl<T: Payload> Publisher<T> {
+    /// Writes `value` into a loaned shared-memory sample and publishes it.
+    pub fn send(&self, value: T) -> Result<(), IpcError> {
+        let sample = self
+            .port
+            .loan_uninit()
+            .map_err(|e| IpcError::Send { service: self.service.clone(), detail: format!("{e:?}") })?;
+        sample
+            .write_payload(value)
+            .send()
+            .map(|_| ())
+            .map_err(|e| IpcError::Send { service: self.service.clone(), detail: format!("{e:?}") })
+    }
+
+    /// Connects subscribers that appeared since the last send, delivering them the history.
+    pub fn update_connections(&self) {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        if let Err(e) = self.port.update_connections() {
+            tracing::debug!(service = %self.service, error = ?e, "update_connections failed");
+        }
+    }
+}
+
+/// The receiving end of a channel.
+pub struct Subscriber<T: Payload> {
+    port: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
+    service: String,
+}
+
+impl<T: Payload> Subscriber<T> {
+    /// Hands every sample received since the last call to `accept`, oldest first.
+    pub fn drain(&self, mut accept: impl FnMut(T)) -> Result<(), IpcError> {
+        loop {
+            match self.port.receive() {
+                Ok(Some(sample)) => accept(*sample),
+                Ok(None) => return Ok(()),
+                Err(e) => {
+                    return Err(IpcError::Receive { service: self.service.clone(), detail: format!("{e:?}") });
+                }
+            }
+        }
+    }
+
+    /// The newest sample received since the last call, if any.
+    pub fn latest(&self) -> Result<Option<T>, IpcError> {
+        let mut newest = None;
+        self.drain(|s| newest = Some(s))?;
+        Ok(newest)
+    }
+}

@@ -1,0 +1,113 @@
+//! The platform layer: the only module that calls libc. Each call is wrapped once into a safe
+//! function with a typed error.
+
+use std::io;
+
+/// Nanoseconds on CLOCK_MONOTONIC: the clock of every timestamp in the IPC contract.
+pub fn monotonic_now_ns() -> u64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC always exists on Linux.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    debug_assert_eq!(rc, 0);
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// Sleeps until the absolute CLOCK_MONOTONIC time `deadline_ns` (TIMER_ABSTIME), so that a
+/// periodic loop keeps its phase however long each cycle took. Returns at once for a past
+/// deadline; retries after signals.
+pub fn sleep_until_ns(deadline_ns: u64) -> io::Result<()> {
+    let ts = libc::timespec {
+        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
+    };
+    loop {
+        // SAFETY: `ts` is a valid timespec; the remainder pointer may be null with TIMER_ABSTIME.
+        let rc = unsafe {
+            libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut())
+        };
+        match rc {
+            0 => return Ok(()),
+            libc::EINTR => continue,
+            errno => return Err(io::Error::from_raw_os_error(errno)),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sleeping_until_a_past_deadline_returns_at_once_and_the_clock_advances() {
+        let before = monotonic_now_ns();
+        sleep_until_ns(before.saturating_sub(1_000_000)).unwrap();
+        sleep_until_ns(monotonic_now_ns() + 1_000_000).unwrap();
+        assert!(monotonic_now_ns() >= before + 1_000_000);
+    }
+}
+
+/// The calling thread's scheduling policy.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SchedulingPolicy {
+    /// SCHED_OTHER.
+    Normal,
+    /// SCHED_FIFO at a priority of 1–99.
+    Fifo(u8),
+}
+
+/// Sets the scheduling policy of the calling thread (and so of the loop, which runs on it).
+pub fn set_scheduling(policy: SchedulingPolicy) -> io::Result<()> {
+    let (kind, priority) = match policy {
+        SchedulingPolicy::Normal => (libc::SCHED_OTHER, 0),
+        SchedulingPolicy::Fifo(p) => (libc::SCHED_FIFO, i32::from(p)),
+    };
+    let param = libc::sched_param { sched_priority: priority };
+    // SAFETY: `param` is a valid sched_param; pid 0 means the calling thread.
+    let rc = unsafe { libc::sched_setscheduler(0, kind, &param) };
+    if rc == 0 { Ok(()) } else { Err(io::Error::last_os_error()) }
+}
+
+/// Pins the calling thread to the given CPUs.
+pub fn set_cpu_affinity(cpus: &[usize]) -> io::Result<()> {
+    // SAFETY: an all-zero cpu_set_t is the empty set.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    for &cpu in cpus {
+        if cpu >= libc::CPU_SETSIZE as usize {
+            return Err(io::Error::new(io::ErrorKind::InvalidInput, format!("CPU {cpu} is out of range")));
+        }
+        // SAFETY: `cpu` is below CPU_SETSIZE, checked above.
+        unsafe { libc::CPU_SET(cpu, &mut set) };
+    }
+    // SAFETY: `set` is a valid cpu_set_t of the size passed; pid 0 means the calling thread.
+    let rc = unsafe { libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) };
+    if rc == 0 { Ok(()) } else { Err(io::Error::last_os_error()) }
+}
+
+/// Locks all current and future pages of the process into RAM (no page faults in the loop).
+pub fn lock_all_memory() -> io::Result<()> {
+    // SAFETY: mlockall takes only flags.
+    let rc = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
+    if rc == 0 { Ok(()) } else { Err(io::Error::last_os_error()) }
+}
+
+/// Touches `bytes` of the calling thread's stack so those pages are mapped before the loop
+/// starts (with `lock_all_memory`, they then stay resident).
+pub fn prefault_stack(bytes: usize) {
+    const CHUNK: usize = 64 * 1024;
+    /// One stack frame of CHUNK bytes per level, so the frames reach `levels · CHUNK` deep.
+    #[inline(never)]
+    fn touch(levels: usize) {
+        let mut chunk = [0u8; CHUNK];
+        for i in (0..CHUNK).step_by(4096) {
+            // SAFETY: `i` is within `chunk`; volatile so the write is not elided.
+            unsafe { std::ptr::write_volatile(chunk.as_mut_ptr().add(i), 1) };
+        }
+        if levels > 1 {
+            touch(levels - 1);
+        }
+        std::hint::black_box(&chunk);
+    }
+    if bytes > 0 {
+        touch(bytes.div_ceil(CHUNK));
+    }
+}

@@ -1,0 +1,177 @@
+//! The simulator as a driver process: plays the robot in real time against a running
+//! `detourd`, over the same iceoryx2 channels a real robot's driver uses.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use detour_core::cycle::Mode;
+use detour_core::ir_calibration::IrCalibration;
+use detour_core::kinematics::RobotGeometry;
+use detour_core::messages::{Goal, IrSample, PoseSample, WheelCommand};
+use detourd::ipc::{IpcError, Link, Publisher, Subscriber};
+use detourd::rt::{monotonic_now_ns, sleep_until_ns};
+use detourd::schedule::ReleaseSchedule;
+
+use crate::record::Recorder;
+use crate::scenario::Scenario;
+use crate::simulation::{Report, Simulation};
+
+/// How long `run` waits for a daemon to start commanding before giving up, seconds.
+pub const ATTACH_TIMEOUT_S: f64 = 10.0;
+
+/// Why a live run could not complete.
+#[derive(Debug, thiserror::Error)]
+pub enum LiveError {
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    #[error(
+        "no detourd answered on namespace {namespace:?} within {ATTACH_TIMEOUT_S} s; start one with `detourd --namespace {namespace}`"
+    )]
+    NoDaemon { namespace: String },
+    #[error("interrupted")]
+    Interrupted,
+    #[error("invalid robot configuration: {0}")]
+    Config(#[from] detour_core::config::ConfigError),
+}
+
+/// The driver's ports, kept across runs so sequence numbers keep increasing.
+pub struct DriverPorts {
+    namespace: String,
+    ir: Publisher<IrSample>,
+    pose: Publisher<PoseSample>,
+    goal: Publisher<Goal>,
+    commands: Subscriber<WheelCommand>,
+    seq: [u64; 3],
+}
+
+impl DriverPorts {
+    pub fn open(link: &Link) -> Result<Self, IpcError> {
+        Ok(Self {
+            namespace: link.namespace().to_owned(),
+            ir: link.publisher()?,
+            pose: link.publisher()?,
+            goal: link.publisher()?,
+            commands: link.subscriber()?,
+            seq: [0; 3],
+        })
+    }
+
+    fn next_seq(&mut self, stream: usize) -> u64 {
+        self.seq[stream] += 1;
+        self.seq[stream]
+    }
+
+    fn send_ir(&mut self, raw: [u16; 6]) -> Result<(), IpcError> {
+        let seq = self.next_seq(0);
+        self.ir.send(IrSample { seq, timestamp_ns: monotonic_now_ns(), raw, reserved: 0 })
+    }
+
+    fn send_pose(&mut self, pose: detour_core::frames::Pose) -> Result<(), IpcError> {
+        let seq = self.next_seq(1);
+        self.pose.send(PoseSample {
+            seq,
+            timestamp_ns: monotonic_now_ns(),
+            x: pose.x,
+            y: pose.y,
+            theta: pose.theta,
+        })
+    }
+
+    fn send_goal(&mut self, x: f64, y: f64) -> Result<(), IpcError> {
+        let seq = self.next_seq(2);
+        self.goal.send(Goal { seq, timestamp_ns: monotonic_now_ns(), x, y })
+    }
+}
+
+/// Plays `scenario` in real time until its outcome, with the robot described by `geometry`.
+///
+/// First the start pose, the readings and the goal are published with the robot held still,
+/// until the daemon's commands show it has them; then physics runs at the scenario's rate,
+/// IR and pose are published at theirs, and the wheels follow the newest command, or stop
+/// when none arrived for `physics.command_timeout_ms`.
+pub fn run_live(
+    ports: &mut DriverPorts,
+    scenario: &Scenario,
+    geometry: RobotGeometry,
+    ir: &IrCalibration,
+    mut recorder: Option<&mut Recorder>,
+    shutdown: &AtomicBool,
+) -> Result<Report, LiveError> {
+    let mut sim = Simulation::new(scenario, geometry)?;
+    let physics_hz = scenario.physics.rate_hz;
+    let every = |rate_hz: f64| ((physics_hz / rate_hz).round() as u64).max(1);
+    let (ir_every, pose_every, record_every) =
+        (every(scenario.sensors.ir_rate_hz), every(scenario.sensors.pose_rate_hz), every(100.0));
+    let dt = 1.0 / physics_hz;
+    let period_ns = (1e9 / physics_hz).round() as u64;
+    let command_timeout_ns = (scenario.physics.command_timeout_ms * 1e6) as u64;
+    let goal = sim.goal();
+    ports.send_goal(goal.x, goal.y)?;
+
+    let mut schedule = ReleaseSchedule::new(monotonic_now_ns(), period_ns);
+    let attach_deadline = monotonic_now_ns() + (ATTACH_TIMEOUT_S * 1e9) as u64;
+    let (mut attached, mut commanded, mut mode) = (false, [0.0; 3], Mode::Waiting);
+    let (mut last_command_ns, mut last_command_seq, mut watchdog_tripped) = (0, 0, false);
+    for tick in 0u64.. {
+        if shutdown.load(Ordering::Relaxed) {
+            return Err(LiveError::Interrupted);
+        }
+        sleep_until_ns(schedule.release_ns())
+            .map_err(|e| IpcError::Receive { service: "clock".into(), detail: e.to_string() })?;
+        let now = monotonic_now_ns();
+        if let Some(c) = ports.commands.latest()?
+            && c.seq != last_command_seq
+        {
+            last_command_seq = c.seq;
+            last_command_ns = now;
+            mode = Mode::from_wire(c.mode).unwrap_or(Mode::InvalidInput);
+            commanded = if c.wheel_rad_s.iter().all(|w| w.is_finite()) { c.wheel_rad_s } else { [0.0; 3] };
+            // Our own samples reached the daemon, and it has our goal: start the clock.
+            attached |= c.ir_seq > 0 && c.pose_seq > 0 && mode != Mode::Waiting;
+        }
+        if !attached {
+            if now > attach_deadline {
+                return Err(LiveError::NoDaemon { namespace: ports.namespace.clone() });
+            }
+            if tick.is_multiple_of(ir_every) {
+                let raw = sim.read_ir();
+                ports.send_ir(raw)?;
+                ports.send_pose(sim.measured_pose())?;
+                ports.goal.update_connections();
+            }
+            schedule.advance(monotonic_now_ns());
+            continue;
+        }
+        if now.saturating_sub(last_command_ns) > command_timeout_ns {
+            commanded = [0.0; 3];
+            if !watchdog_tripped {
+                tracing::warn!(
+                    timeout_ms = scenario.physics.command_timeout_ms,
+                    "no fresh wheel command: wheels stopped"
+                );
+                watchdog_tripped = true;
+            }
+        } else if watchdog_tripped {
+            tracing::info!("wheel commands are back");
+            watchdog_tripped = false;
+        }
+        let outcome = sim.advance(&commanded, dt);
+        if tick.is_multiple_of(ir_every) {
+            let raw = sim.read_ir();
+            ports.send_ir(raw)?;
+        }
+        if tick.is_multiple_of(pose_every) {
+            ports.send_pose(sim.measured_pose())?;
+        }
+        if tick.is_multiple_of(100) {
+            ports.goal.update_connections();
+        }
+        if let Some(r) = recorder.as_deref_mut().filter(|_| tick.is_multiple_of(record_every)) {
+            r.push(sim.row(&commanded, mode, ir));
+        }
+        if let Some(outcome) = outcome {
+            return Ok(sim.report(outcome));
+        }
+        schedule.advance(monotonic_now_ns());
+    }
+    unreachable!("the timeout ends every run")
+}
