@@ -27,3 +27,23 @@ fn demo_scenarios_reach_the_goal_box_without_touching_anything() {
         }
     }
 }
+
+#[test]
+fn every_shipped_scenario_is_reached_in_process() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
+    let mut names: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    names.sort();
+    assert!(names.len() >= 7, "{names:?}");
+    let controller = Controller::new(CoreConfig::default()).unwrap();
+    for path in names {
+        let scenario = Scenario::load(&path).unwrap();
+        let r = run_in_process(&scenario, &controller, 100.0, None).unwrap();
+        println!("{}: {:?} {:.1} s, clearance {:?}", scenario.name, r.outcome, r.time_s, r.min_clearance_m);
+        assert_eq!(r.outcome, Outcome::Reached, "{}: {r:?}", path.display());
+    }
+}

@@ -1,1 +1,236 @@
+//! Harness for the end-to-end tests: locate the release binaries, give each test its own
+//! iceoryx2 root path and shared-memory prefix, and reap every child process.
+//!
+//! Binaries are looked up next to the test executable (`target/<profile>/`); `cargo test
+//! --workspace` builds them because `detourd` and `detour-sim` have integration tests too.
 
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Output, Stdio};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
+use detour_core::messages::{DaemonStatus, WheelCommand};
+use detourd::ipc::{IpcConfig, Link, PREFIX_ENV, ROOT_ENV, Subscriber};
+use nix::sys::signal::{Signal, kill};
+use nix::unistd::Pid;
+
+/// The path of a workspace binary built in the same profile as the running test.
+pub fn binary(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("the test knows its own path");
+    let profile_dir = exe.parent().and_then(Path::parent).expect("tests run from target/<profile>/deps");
+    let path = profile_dir.join(name);
+    assert!(path.exists(), "{} is missing: run the tests with `cargo test --workspace`", path.display());
+    path
+}
+
+/// The repository's top directory.
+pub fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ is inside the repository").to_path_buf()
+}
+
+/// A private iceoryx2 world for one test: root directory, shm prefix, namespace.
+pub struct Sandbox {
+    pub root: PathBuf,
+    pub prefix: String,
+    pub namespace: String,
+}
+
+impl Sandbox {
+    pub fn new(test: &str) -> Self {
+        static COUNTER: AtomicUsize = AtomicUsize::new(0);
+        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+        let id = format!("{}x{n}", std::process::id());
+        let sandbox = Self {
+            root: PathBuf::from(format!("/tmp/dt-{id}/")),
+            prefix: format!("dt{id}_"),
+            namespace: test.replace(|c: char| !c.is_ascii_alphanumeric(), "-"),
+        };
+        let _ = std::fs::remove_dir_all(&sandbox.root);
+        sandbox
+    }
+
+    /// The IPC settings for attaching from the test process itself.
+    pub fn ipc(&self) -> IpcConfig {
+        IpcConfig {
+            namespace: None,
+            root_path: Some(self.root.display().to_string()),
+            prefix: Some(self.prefix.clone()),
+        }
+    }
+
+    /// A command for a workspace binary with this sandbox's environment.
+    pub fn command(&self, binary_name: &str) -> Command {
+        let mut c = Command::new(binary(binary_name));
+        c.env(ROOT_ENV, &self.root).env(PREFIX_ENV, &self.prefix).stdin(Stdio::null());
+        c
+    }
+
+    /// Starts `detourd` on this sandbox's namespace with extra arguments.
+    pub fn daemon(&self, args: &[&str]) -> Process {
+        let mut c = self.command("detourd");
+        c.arg("--namespace").arg(&self.namespace).args(args).stdout(Stdio::piped()).stderr(Stdio::piped());
+        Process::spawn(c)
+    }
+
+    /// Starts `detour-sim run SCENARIO --json` on this sandbox's namespace.
+    pub fn sim(&self, scenario: &Path) -> Process {
+        let mut c = self.command("detour-sim");
+        c.arg("run").arg(scenario).arg("--namespace").arg(&self.namespace).arg("--json");
+        c.stdout(Stdio::piped()).stderr(Stdio::piped());
+        Process::spawn(c)
+    }
+
+    /// Attaches the test process to the namespace.
+    pub fn link(&self, node: &str) -> Link {
+        Link::attach(&self.ipc(), &self.namespace, node).expect("the test attaches to its sandbox")
+    }
+
+    /// The shared-memory objects of this sandbox, apart from iceoryx2's persistent
+    /// node-counter segment (one per prefix, by design).
+    pub fn shm_objects(&self) -> Vec<String> {
+        std::fs::read_dir("/dev/shm")
+            .map(|dir| {
+                dir.filter_map(Result::ok)
+                    .map(|e| e.file_name().to_string_lossy().into_owned())
+                    .filter(|n| n.starts_with(&self.prefix) && !n.ends_with(".global_mgmt"))
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+
+    /// Files (not directories) under the iceoryx2 root path.
+    pub fn runtime_files(&self) -> Vec<PathBuf> {
+        fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
+            for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+                let path = entry.path();
+                if path.is_dir() { walk(&path, out) } else { out.push(path) }
+            }
+        }
+        let mut files = Vec::new();
+        walk(&self.root, &mut files);
+        files
+    }
+}
+
+impl Drop for Sandbox {
+    fn drop(&mut self) {
+        if let Ok(dir) = std::fs::read_dir("/dev/shm") {
+            for entry in dir.filter_map(Result::ok) {
+                if entry.file_name().to_string_lossy().starts_with(&self.prefix) {
+                    let _ = std::fs::remove_file(entry.path());
+                }
+            }
+        }
+        let _ = std::fs::remove_dir_all(&self.root);
+    }
+}
+
+/// A child process that is always reaped: killed and waited for when dropped.
+pub struct Process {
+    child: Option<Child>,
+}
+
+impl Process {
+    fn spawn(mut command: Command) -> Self {
+        Self { child: Some(command.spawn().expect("the binary starts")) }
+    }
+
+    pub fn pid(&self) -> Pid {
+        Pid::from_raw(self.child.as_ref().expect("running").id() as i32)
+    }
+
+    pub fn signal(&self, signal: Signal) {
+        kill(self.pid(), signal).expect("the child can be signalled");
+    }
+
+    /// Whether the process is still running.
+    pub fn is_running(&mut self) -> bool {
+        self.child.as_mut().expect("not yet reaped").try_wait().expect("try_wait works").is_none()
+    }
+
+    /// Waits up to `timeout` for the exit and returns status and output.
+    pub fn wait_with_timeout(mut self, timeout: Duration) -> Output {
+        let deadline = Instant::now() + timeout;
+        let mut child = self.child.take().expect("not yet reaped");
+        while child.try_wait().expect("try_wait works").is_none() {
+            if Instant::now() > deadline {
+                let _ = child.kill();
+                let output = child.wait_with_output().expect("output of the killed child");
+                panic!("child did not exit within {timeout:?}; stderr:\n{}", String::from_utf8_lossy(&output.stderr));
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        child.wait_with_output().expect("output of the exited child")
+    }
+
+    /// SIGTERM, then the exit status and output.
+    pub fn stop(self) -> Output {
+        self.signal(Signal::SIGTERM);
+        self.wait_with_timeout(Duration::from_secs(10))
+    }
+}
+
+impl Drop for Process {
+    fn drop(&mut self) {
+        if let Some(mut child) = self.child.take() {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
+/// The exit code of a finished process (panics on death by signal).
+pub fn exit_code(status: ExitStatus) -> i32 {
+    status.code().unwrap_or_else(|| panic!("killed by a signal: {status:?}"))
+}
+
+/// Polls `probe` every 10 ms until it yields a value or `timeout` passes.
+pub fn wait_for<T>(timeout: Duration, mut probe: impl FnMut() -> Option<T>) -> Option<T> {
+    let deadline = Instant::now() + timeout;
+    loop {
+        if let Some(v) = probe() {
+            return Some(v);
+        }
+        if Instant::now() > deadline {
+            return None;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// Watches a daemon's status and wheel commands from the test process.
+pub struct Observer {
+    pub status: Subscriber<DaemonStatus>,
+    pub commands: Subscriber<WheelCommand>,
+    _link: Link,
+}
+
+impl Observer {
+    pub fn new(sandbox: &Sandbox) -> Self {
+        let link = sandbox.link("observer");
+        Self {
+            status: link.subscriber().expect("status subscriber"),
+            commands: link.subscriber().expect("wheel_cmd subscriber"),
+            _link: link,
+        }
+    }
+
+    /// Waits for a status message that satisfies `accept`.
+    pub fn status_where(&self, timeout: Duration, accept: impl Fn(&DaemonStatus) -> bool) -> Option<DaemonStatus> {
+        wait_for(timeout, || self.status.latest().expect("status receives").filter(|s| accept(s)))
+    }
+
+    /// Waits for a wheel command that satisfies `accept`.
+    pub fn command_where(&self, timeout: Duration, accept: impl Fn(&WheelCommand) -> bool) -> Option<WheelCommand> {
+        wait_for(timeout, || self.commands.latest().expect("wheel_cmd receives").filter(|c| accept(c)))
+    }
+}
+
+/// The JSON object on the last line of a process's stdout.
+pub fn last_json_line(output: &Output) -> serde_json::Value {
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    let line = stdout.lines().last().unwrap_or_else(|| {
+        panic!("no output; stderr:\n{}", String::from_utf8_lossy(&output.stderr));
+    });
+    serde_json::from_str(line).unwrap_or_else(|e| panic!("last line is not JSON ({e}): {line}"))
+}
