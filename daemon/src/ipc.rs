@@ -315,7 +315,10 @@ impl<T: Payload> Subscriber<T> {
                 Ok(Some(sample)) => accept(*sample),
                 Ok(None) => return Ok(()),
                 Err(e) => {
-                    return Err(IpcError::Receive { service: self.service.clone(), detail: format!("{e:?}") });
+                    return Err(IpcError::Receive {
+                        service: self.service.clone(),
+                        detail: format!("{e:?}"),
+                    });
                 }
             }
         }

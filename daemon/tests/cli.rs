@@ -39,7 +39,8 @@ fn an_unknown_key_exits_78_and_names_it() {
 
 #[test]
 fn a_missing_config_file_exits_78() {
-    let output = detourd().args(["--check-config", "--config", "/nonexistent/detourd.toml"]).output().unwrap();
+    let output =
+        detourd().args(["--check-config", "--config", "/nonexistent/detourd.toml"]).output().unwrap();
     assert_eq!(output.status.code(), Some(78));
     assert!(String::from_utf8_lossy(&output.stderr).contains("cannot read config file"));
 }

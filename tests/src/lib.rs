@@ -156,7 +156,10 @@ impl Process {
             if Instant::now() > deadline {
                 let _ = child.kill();
                 let output = child.wait_with_output().expect("output of the killed child");
-                panic!("child did not exit within {timeout:?}; stderr:\n{}", String::from_utf8_lossy(&output.stderr));
+                panic!(
+                    "child did not exit within {timeout:?}; stderr:\n{}",
+                    String::from_utf8_lossy(&output.stderr)
+                );
             }
             std::thread::sleep(Duration::from_millis(20));
         }
@@ -216,12 +219,20 @@ impl Observer {
     }
 
     /// Waits for a status message that satisfies `accept`.
-    pub fn status_where(&self, timeout: Duration, accept: impl Fn(&DaemonStatus) -> bool) -> Option<DaemonStatus> {
+    pub fn status_where(
+        &self,
+        timeout: Duration,
+        accept: impl Fn(&DaemonStatus) -> bool,
+    ) -> Option<DaemonStatus> {
         wait_for(timeout, || self.status.latest().expect("status receives").filter(|s| accept(s)))
     }
 
     /// Waits for a wheel command that satisfies `accept`.
-    pub fn command_where(&self, timeout: Duration, accept: impl Fn(&WheelCommand) -> bool) -> Option<WheelCommand> {
+    pub fn command_where(
+        &self,
+        timeout: Duration,
+        accept: impl Fn(&WheelCommand) -> bool,
+    ) -> Option<WheelCommand> {
         wait_for(timeout, || self.commands.latest().expect("wheel_cmd receives").filter(|c| accept(c)))
     }
 }

@@ -24,7 +24,8 @@ fn scenario(sandbox: &Sandbox, name: &str, noise_raw: f64) -> PathBuf {
 fn assert_reaches_the_demo_goal(name: &str, noise_raw: f64) {
     let sandbox = Sandbox::new(&format!("{name}-{noise_raw}"));
     let daemon = sandbox.daemon(&[]);
-    let output = sandbox.sim(&scenario(&sandbox, name, noise_raw)).wait_with_timeout(Duration::from_secs(120));
+    let output =
+        sandbox.sim(&scenario(&sandbox, name, noise_raw)).wait_with_timeout(Duration::from_secs(120));
     let report = last_json_line(&output);
     assert_eq!(report["outcome"], "reached", "{report}");
     assert_eq!(exit_code(output.status), 0);
@@ -60,14 +61,17 @@ fn a_second_daemon_on_the_same_namespace_is_refused() {
     let sandbox = Sandbox::new("second-daemon");
     let observer = Observer::new(&sandbox);
     let mut first = sandbox.daemon(&[]);
-    let before = observer.status_where(Duration::from_secs(10), |_| true).expect("the first daemon publishes status");
+    let before =
+        observer.status_where(Duration::from_secs(10), |_| true).expect("the first daemon publishes status");
     let second = sandbox.daemon(&[]).wait_with_timeout(Duration::from_secs(10));
     assert_eq!(exit_code(second.status), 69);
     let stderr = String::from_utf8_lossy(&second.stderr);
     assert!(stderr.contains("another controller owns the robot"), "{stderr}");
     // The first daemon goes on publishing.
     assert!(first.is_running());
-    observer.status_where(Duration::from_secs(5), |s| s.seq > before.seq + 2).expect("the first daemon is unaffected");
+    observer
+        .status_where(Duration::from_secs(5), |s| s.seq > before.seq + 2)
+        .expect("the first daemon is unaffected");
     assert_eq!(exit_code(first.stop().status), 0);
 }
 
@@ -77,7 +81,8 @@ fn a_bad_config_exits_78_naming_the_key() {
     std::fs::create_dir_all(&sandbox.root).unwrap();
     let path = sandbox.root.join("bad.toml");
     std::fs::write(&path, "[controller]\nk_alpha = 1.0\n").unwrap();
-    let output = sandbox.daemon(&["--config", path.to_str().unwrap()]).wait_with_timeout(Duration::from_secs(10));
+    let output =
+        sandbox.daemon(&["--config", path.to_str().unwrap()]).wait_with_timeout(Duration::from_secs(10));
     assert_eq!(exit_code(output.status), 78);
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(stderr.contains("controller.k_alpha"), "{stderr}");
@@ -94,7 +99,9 @@ fn killing_the_simulator_makes_the_daemon_report_stale_and_command_zero() {
         .expect("the robot drives toward the goal");
     sim.signal(Signal::SIGKILL);
     drop(sim);
-    let stale = observer.status_where(Duration::from_secs(5), |s| s.mode == Mode::Stale as u32).expect("stale status");
+    let stale = observer
+        .status_where(Duration::from_secs(5), |s| s.mode == Mode::Stale as u32)
+        .expect("stale status");
     assert_eq!(stale.stale_events, 1);
     let command = observer
         .command_where(Duration::from_secs(5), |c| c.mode == Mode::Stale as u32)
