@@ -10,6 +10,7 @@ use nalgebra::Point2;
 use crate::config::DaemonConfig;
 use crate::control_loop::{ControlLoop, LoopSettings, MonotonicClock, Ports};
 use crate::ipc::{IpcError, Link, Publisher, Subscriber};
+use crate::supervisor::{Heartbeat, Supervisor};
 
 /// Exit codes of `detourd`, after sysexits.h where one fits.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -137,6 +138,9 @@ pub fn run(config: &DaemonConfig, namespace: &str, shutdown: &AtomicBool) -> Res
         deadline_ms = settings.deadline_ns as f64 / 1e6,
         "detourd running"
     );
-    control.run(&MonotonicClock, &mut ports, shutdown, |_| {});
+    let heartbeat = Arc::new(Heartbeat::default());
+    let supervisor = Supervisor::start(Arc::clone(&heartbeat));
+    control.run(&MonotonicClock, &mut ports, shutdown, |c| heartbeat.beat(c));
+    supervisor.stop();
     Ok(())
 }

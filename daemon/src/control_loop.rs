@@ -144,6 +144,7 @@ pub struct ControlLoop {
     command_seq: u64,
     status_seq: u64,
     first_release_ns: u64,
+    last_release_ns: u64,
     ages_ns: (u64, u64),
 }
 
@@ -166,6 +167,7 @@ impl ControlLoop {
             command_seq: 0,
             status_seq: 0,
             first_release_ns: 0,
+            last_release_ns: 0,
             ages_ns: (u64::MAX, u64::MAX),
         }
     }
@@ -193,6 +195,7 @@ impl ControlLoop {
         self.first_release_ns = schedule.release_ns();
         while !shutdown.load(Ordering::Relaxed) {
             let release = schedule.release_ns();
+            self.last_release_ns = release;
             clock.sleep_until_ns(release);
             let wake = clock.now_ns();
             self.cycle(wake, ports);
@@ -343,7 +346,7 @@ impl ControlLoop {
             min_distance_m: d.map_or(0.0, |d| d.min_distance_m),
             period_ns: self.settings.period_ns,
             cycles: self.monitor.cycles,
-            uptime_ns: now.saturating_sub(self.first_release_ns),
+            uptime_ns: self.last_release_ns.saturating_sub(self.first_release_ns),
             missed_releases: self.monitor.missed_releases,
             deadline_misses: self.monitor.deadline_misses,
             lateness: self.monitor.lateness.stats(),

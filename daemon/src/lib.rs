@@ -7,6 +7,8 @@
 //! - [`schedule`]: absolute-time releases with overrun skipping.
 //! - [`monitor`]: deadline monitoring and latency histograms.
 //! - [`realtime`]: the `[realtime]` settings; [`rt`]: the platform calls behind them.
+//! - [`supervisor`]: systemd notifications (READY, WATCHDOG, STATUS, STOPPING).
+//! - [`ctl`]: what `detourctl` shows and sends.
 //! - [`app`]: wiring for the binary: signals, logging, IPC, exit codes.
 //!
 //! # Errors
@@ -17,8 +19,10 @@
 pub mod app;
 pub mod config;
 pub mod control_loop;
+pub mod ctl;
 pub mod ipc;
 pub mod monitor;
 pub mod realtime;
 pub mod rt;
 pub mod schedule;
+pub mod supervisor;

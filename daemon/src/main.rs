@@ -56,7 +56,6 @@ fn main() -> ProcessExit {
         Ok(()) => ExitCode::Ok.into(),
         Err(e) => {
             tracing::error!("{e}");
-            eprintln!("detourd: {e}");
             e.exit_code().into()
         }
     }

@@ -44,3 +44,36 @@ fn a_missing_config_file_exits_78() {
     assert_eq!(output.status.code(), Some(78));
     assert!(String::from_utf8_lossy(&output.stderr).contains("cannot read config file"));
 }
+
+#[test]
+fn every_kind_of_bad_configuration_exits_78_naming_the_key() {
+    let cases = [
+        ("malformed TOML", "[loop\nrate_hz = 100.0\n", "loop"),
+        ("unknown key", "[controller]\nk_gamma = 1.0\n", "controller.k_gamma"),
+        ("unknown section", "[controler]\nk_rho = 1.0\n", "controler"),
+        ("wrong type", "[loop]\nrate_hz = \"fast\"\n", "loop.rate_hz"),
+        ("k_rho not positive", "[controller]\nk_rho = 0.0\n", "controller.k_rho"),
+        ("k_beta not negative", "[controller]\nk_beta = 0.5\n", "controller.k_beta"),
+        ("k_alpha below the bound", "[controller]\nk_alpha = 2.0\n", "controller.k_alpha"),
+        ("zero period", "[loop]\nrate_hz = 0.0\n", "loop.rate_hz"),
+        ("negative period", "[loop]\nrate_hz = -100.0\n", "loop.rate_hz"),
+        (
+            "deadline longer than the period",
+            "[loop]\nrate_hz = 100.0\ndeadline_ms = 15.0\n",
+            "loop.deadline_ms",
+        ),
+        ("negative timeout", "[inputs]\nir_timeout_ms = -1.0\n", "inputs.ir_timeout_ms"),
+        ("bad fifo priority", "[realtime]\npolicy = \"fifo\"\npriority = 0\n", "realtime.priority"),
+    ];
+    let dir = std::env::temp_dir().join(format!("detourd-cases-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for (i, (case, text, key)) in cases.iter().enumerate() {
+        let path = dir.join(format!("case{i}.toml"));
+        std::fs::write(&path, text).unwrap();
+        let output = detourd().arg("--check-config").arg("--config").arg(&path).output().unwrap();
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.code(), Some(78), "{case}: {stderr}");
+        assert!(stderr.contains(&format!("`{key}`")), "{case}: expected `{key}` in: {stderr}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

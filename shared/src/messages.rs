@@ -118,7 +118,8 @@ pub struct DaemonStatus {
     pub period_ns: u64,
     /// Cycles run since start.
     pub cycles: u64,
-    /// Nanoseconds since the loop's first release.
+    /// From the loop's first release to the release of its latest cycle, ns: the mean rate is
+    /// (cycles − 1) / uptime.
     pub uptime_ns: u64,
     /// Releases skipped because a cycle overran past them.
     pub missed_releases: u64,

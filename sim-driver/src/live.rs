@@ -103,14 +103,15 @@ pub fn run_live(
         (every(scenario.sensors.ir_rate_hz), every(scenario.sensors.pose_rate_hz), every(100.0));
     let dt = 1.0 / physics_hz;
     let period_ns = (1e9 / physics_hz).round() as u64;
-    let command_timeout_ns = (scenario.physics.command_timeout_ms * 1e6) as u64;
+    let command_timeout_s = scenario.physics.command_timeout_ms / 1e3;
     let goal = sim.goal();
     ports.send_goal(goal.x, goal.y)?;
 
     let mut schedule = ReleaseSchedule::new(monotonic_now_ns(), period_ns);
     let attach_deadline = monotonic_now_ns() + (ATTACH_TIMEOUT_S * 1e9) as u64;
     let (mut attached, mut commanded, mut mode) = (false, [0.0; 3], Mode::Waiting);
-    let (mut last_command_ns, mut last_command_seq, mut watchdog_tripped) = (0, 0, false);
+    let (mut last_command_s, mut last_command_seq, mut watchdog_tripped) = (0.0, 0, false);
+    let mut watchdog_stops_ms = Vec::new();
     for tick in 0u64.. {
         if shutdown.load(Ordering::Relaxed) {
             return Err(LiveError::Interrupted);
@@ -122,7 +123,7 @@ pub fn run_live(
             && c.seq != last_command_seq
         {
             last_command_seq = c.seq;
-            last_command_ns = now;
+            last_command_s = sim.time_s();
             mode = Mode::from_wire(c.mode).unwrap_or(Mode::InvalidInput);
             commanded = if c.wheel_rad_s.iter().all(|w| w.is_finite()) { c.wheel_rad_s } else { [0.0; 3] };
             // Our own samples reached the daemon, and it has our goal: start the clock.
@@ -141,13 +142,16 @@ pub fn run_live(
             schedule.advance(monotonic_now_ns());
             continue;
         }
-        if now.saturating_sub(last_command_ns) > command_timeout_ns {
+        // The watchdog runs on the simulator's clock, the time the simulated robot lives in.
+        let silence_s = sim.time_s() - last_command_s;
+        if silence_s >= command_timeout_s - dt / 2.0 {
             commanded = [0.0; 3];
             if !watchdog_tripped {
                 tracing::warn!(
                     timeout_ms = scenario.physics.command_timeout_ms,
                     "no fresh wheel command: wheels stopped"
                 );
+                watchdog_stops_ms.push(silence_s * 1e3);
                 watchdog_tripped = true;
             }
         } else if watchdog_tripped {
@@ -169,7 +173,7 @@ pub fn run_live(
             r.push(sim.row(&commanded, mode, ir));
         }
         if let Some(outcome) = outcome {
-            return Ok(sim.report(outcome));
+            return Ok(Report { watchdog_stops_ms, ..sim.report(outcome) });
         }
         schedule.advance(monotonic_now_ns());
     }

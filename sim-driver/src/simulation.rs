@@ -61,6 +61,9 @@ pub struct Report {
     pub collisions: u32,
     /// Closest approach of the robot body to any obstacle, metres (null without obstacles).
     pub min_clearance_m: Option<f64>,
+    /// For each time the command watchdog stopped the wheels: simulated milliseconds from the
+    /// last command received to the stop (live runs only).
+    pub watchdog_stops_ms: Vec<f64>,
 }
 
 /// The world of one run and everything measured in it.
@@ -197,6 +200,7 @@ impl Simulation {
             time_s: self.time_s,
             collisions: self.collisions,
             min_clearance_m: self.min_clearance_m.is_finite().then_some(self.min_clearance_m),
+            watchdog_stops_ms: Vec::new(),
         }
     }
 }

@@ -1,0 +1,157 @@
+//! `detourctl`: the operator's view of a running daemon (status) and a way to set its goal.
+
+use std::time::Duration;
+
+use detour_core::cycle::Mode;
+use detour_core::messages::{DaemonStatus, DurationStats, Goal};
+use serde_json::json;
+
+use crate::ipc::{IpcError, Link};
+use crate::rt::monotonic_now_ns;
+
+/// Why a `detourctl` command failed.
+#[derive(Debug, thiserror::Error)]
+pub enum CtlError {
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    #[error(
+        "no status from detourd on namespace {0:?} within 2 s: is it running (`detourd --namespace {0}`)?"
+    )]
+    NoDaemon(String),
+    #[error("detourd on namespace {0:?} did not take the goal within 2 s (see its log for a rejection)")]
+    GoalNotTaken(String),
+}
+
+const WAIT: Duration = Duration::from_secs(2);
+
+/// The newest status of the daemon on the link's namespace.
+pub fn read_status(link: &Link) -> Result<DaemonStatus, CtlError> {
+    let subscriber = link.subscriber::<DaemonStatus>()?;
+    let deadline = monotonic_now_ns() + WAIT.as_nanos() as u64;
+    while monotonic_now_ns() < deadline {
+        if let Some(status) = subscriber.latest()? {
+            return Ok(status);
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    Err(CtlError::NoDaemon(link.namespace().to_owned()))
+}
+
+/// Publishes a goal and waits until the daemon's status shows it.
+pub fn set_goal(link: &Link, x: f64, y: f64) -> Result<DaemonStatus, CtlError> {
+    let publisher = link.publisher::<Goal>()?;
+    let subscriber = link.subscriber::<DaemonStatus>()?;
+    let now = monotonic_now_ns();
+    // Goals are commands, not a stream: the timestamp serves as an ever-increasing seq.
+    publisher.send(Goal { seq: now, timestamp_ns: now, x, y })?;
+    let deadline = now + WAIT.as_nanos() as u64;
+    while monotonic_now_ns() < deadline {
+        if let Some(s) = subscriber.latest()?
+            && s.has_goal == 1
+            && s.goal_x == x
+            && s.goal_y == y
+        {
+            return Ok(s);
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    Err(CtlError::GoalNotTaken(link.namespace().to_owned()))
+}
+
+fn mode_name(status: &DaemonStatus) -> &'static str {
+    Mode::from_wire(status.mode).map_or("unknown", Mode::name)
+}
+
+/// The measured mean loop rate, Hz: cycles run between the first and the latest release.
+pub fn measured_rate_hz(status: &DaemonStatus) -> f64 {
+    if status.uptime_ns == 0 {
+        0.0
+    } else {
+        status.cycles.saturating_sub(1) as f64 * 1e9 / status.uptime_ns as f64
+    }
+}
+
+fn micros(ns: u64) -> String {
+    match ns {
+        0..1_000_000 => format!("{:.1} us", ns as f64 / 1e3),
+        _ => format!("{:.2} ms", ns as f64 / 1e6),
+    }
+}
+
+fn age(ns: u64) -> String {
+    if ns == u64::MAX { "none yet".into() } else { micros(ns) }
+}
+
+fn percentiles(d: &DurationStats) -> String {
+    format!(
+        "p50 {}, p99 {}, p99.9 {}, max {}",
+        micros(d.p50_ns),
+        micros(d.p99_ns),
+        micros(d.p999_ns),
+        micros(d.max_ns)
+    )
+}
+
+/// The status as `chronyc tracking`-style lines.
+pub fn render(namespace: &str, s: &DaemonStatus) -> String {
+    let nominal = 1e9 / s.period_ns.max(1) as f64;
+    let goal = if s.has_goal == 1 { format!("({:.3}, {:.3}) m", s.goal_x, s.goal_y) } else { "none".into() };
+    let rows = [
+        ("Namespace", namespace.to_owned()),
+        ("Mode", mode_name(s).to_owned()),
+        ("Goal", goal),
+        ("Target", format!("({:.3}, {:.3}) m", s.target_x, s.target_y)),
+        ("Distance to goal", format!("{:.4} m", s.goal_distance_m)),
+        ("Rho / alpha", format!("{:.4} m / {:.4} rad", s.rho, s.alpha)),
+        ("Command v / omega", format!("{:.3} m/s / {:.3} rad/s", s.v, s.omega)),
+        ("Nearest obstacle", format!("{:.3} m", s.min_distance_m)),
+        ("Loop rate", format!("{:.3} Hz (nominal {nominal:.3} Hz)", measured_rate_hz(s))),
+        ("Release lateness", percentiles(&s.lateness)),
+        ("Execution time", percentiles(&s.execution)),
+        (
+            "Deadline misses",
+            format!("{} of {} cycles ({} releases skipped)", s.deadline_misses, s.cycles, s.missed_releases),
+        ),
+        ("Sample age", format!("IR {}, pose {}", age(s.ir_age_ns), age(s.pose_age_ns))),
+        (
+            "Rejected samples",
+            format!("IR {}, pose {}, goal {}", s.rejected_ir, s.rejected_pose, s.rejected_goal),
+        ),
+        ("Stale events", s.stale_events.to_string()),
+    ];
+    rows.iter().map(|(k, v)| format!("{k:<18}: {v}\n")).collect()
+}
+
+fn stats_json(d: &DurationStats) -> serde_json::Value {
+    json!({"min_ns": d.min_ns, "mean_ns": d.mean_ns, "p50_ns": d.p50_ns, "p99_ns": d.p99_ns, "p999_ns": d.p999_ns, "max_ns": d.max_ns})
+}
+
+/// The status as one JSON object.
+pub fn to_json(namespace: &str, s: &DaemonStatus) -> serde_json::Value {
+    let optional_age = |ns: u64| if ns == u64::MAX { serde_json::Value::Null } else { json!(ns) };
+    json!({
+        "namespace": namespace,
+        "mode": mode_name(s),
+        "goal": if s.has_goal == 1 { json!([s.goal_x, s.goal_y]) } else { serde_json::Value::Null },
+        "target": [s.target_x, s.target_y],
+        "goal_distance_m": s.goal_distance_m,
+        "rho": s.rho,
+        "alpha": s.alpha,
+        "v": s.v,
+        "omega": s.omega,
+        "min_distance_m": s.min_distance_m,
+        "rate_hz": measured_rate_hz(s),
+        "nominal_rate_hz": 1e9 / s.period_ns.max(1) as f64,
+        "cycles": s.cycles,
+        "deadline_misses": s.deadline_misses,
+        "missed_releases": s.missed_releases,
+        "lateness": stats_json(&s.lateness),
+        "execution": stats_json(&s.execution),
+        "ir_age_ns": optional_age(s.ir_age_ns),
+        "pose_age_ns": optional_age(s.pose_age_ns),
+        "rejected_ir": s.rejected_ir,
+        "rejected_pose": s.rejected_pose,
+        "rejected_goal": s.rejected_goal,
+        "stale_events": s.stale_events,
+    })
+}

@@ -1,0 +1,61 @@
+//! Sample validation never panics and never lets a bad value through, on any input.
+
+use detour_core::config::CoreConfig;
+use detour_core::cycle::{Controller, ControllerState, Mode, step};
+use detour_core::frames::Pose;
+use detour_core::messages::{Goal, IrSample, PoseSample};
+use detour_core::validation::{Limits, StreamGate, check_goal, check_ir, check_pose};
+use nalgebra::Point2;
+use proptest::prelude::*;
+
+fn any_f64() -> impl Strategy<Value = f64> {
+    prop_oneof![any::<f64>(), Just(f64::NAN), Just(f64::INFINITY), Just(f64::NEG_INFINITY), -1e3..1e3f64]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(20_000))]
+    #[test]
+    fn ir_validation_accepts_exactly_the_12_bit_samples(raw in prop::array::uniform6(any::<u16>()), seq in any::<u64>(), ts in any::<u64>()) {
+        let sample = IrSample { seq, timestamp_ns: ts, raw, reserved: 0 };
+        prop_assert_eq!(check_ir(&sample).is_ok(), raw.iter().all(|&r| r <= 4095));
+    }
+
+    #[test]
+    fn pose_and_goal_validation_accept_exactly_the_finite_ones(x in any_f64(), y in any_f64(), theta in any_f64()) {
+        let pose = PoseSample { seq: 1, timestamp_ns: 1, x, y, theta };
+        prop_assert_eq!(check_pose(&pose).is_ok(), x.is_finite() && y.is_finite() && theta.is_finite());
+        prop_assert_eq!(check_goal(&Goal { seq: 1, timestamp_ns: 1, x, y }).is_ok(), x.is_finite() && y.is_finite());
+    }
+
+    #[test]
+    fn the_gate_never_admits_a_decreasing_sequence_on_a_live_stream(
+        samples in prop::collection::vec((any::<u64>(), 0u64..1_000_000_000), 1..50),
+        stale in 1u64..100_000_000,
+    ) {
+        let limits = Limits { stale_after_ns: stale, future_tolerance_ns: 1_000_000 };
+        let mut gate = StreamGate::default();
+        let mut last: Option<(u64, u64)> = None;
+        let mut now = 0u64;
+        for (seq, dt) in samples {
+            now = now.saturating_add(dt);
+            let admitted = gate.admit(seq, now, now, &limits).is_ok();
+            if let Some((prev_seq, prev_ts)) = last
+                && seq <= prev_seq
+                && now - prev_ts <= stale
+            {
+                prop_assert!(!admitted);
+            }
+            if admitted {
+                last = Some((seq, now));
+            }
+        }
+    }
+
+    #[test]
+    fn the_cycle_never_moves_on_invalid_input(raw in prop::array::uniform6(4096u16..), x in any_f64(), gx in any_f64()) {
+        let controller = Controller::new(CoreConfig::default()).unwrap();
+        let out = step(&controller, &ControllerState::default(), &raw, &Pose::new(x, 0.0, 0.0), Some(&Point2::new(gx, 0.0)));
+        prop_assert_eq!(out.wheels, [0.0; 3]);
+        prop_assert_eq!(out.diagnostics.mode, Mode::InvalidInput);
+    }
+}
