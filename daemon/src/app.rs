@@ -54,13 +54,13 @@ impl RunError {
     }
 }
 
-/// Installs the tracing subscriber: level from `RUST_LOG` (default `info`), written to stderr
+/// Installs the tracing subscriber: level from `RUST_LOG` (default `default_level`), written to stderr
 /// through a non-blocking writer so the loop never waits on the terminal or the journal. Keep
 /// the returned guard alive until exit: dropping it flushes the log.
-pub fn init_logging() -> tracing_appender::non_blocking::WorkerGuard {
+pub fn init_logging(default_level: &str) -> tracing_appender::non_blocking::WorkerGuard {
     let (writer, guard) = tracing_appender::non_blocking(std::io::stderr());
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default_level));
     let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
     tracing_subscriber::fmt()
         .with_env_filter(filter)

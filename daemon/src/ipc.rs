@@ -250,6 +250,35 @@ impl Link {
             .map_err(|e| IpcError::Open { service, detail: format!("{e:?}") })
     }
 
+    fn event_service(
+        &self,
+        name: &str,
+    ) -> Result<(iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, String), IpcError> {
+        let service = format!("detour/{}/{name}", self.namespace);
+        let service_name = ServiceName::new(&service)
+            .map_err(|e| IpcError::Setting { what: "service name", detail: format!("{service:?}: {e:?}") })?;
+        let event = self
+            .node
+            .service_builder(&service_name)
+            .event()
+            .open_or_create()
+            .map_err(|e| IpcError::Open { service: service.clone(), detail: format!("{e:?}") })?;
+        Ok((event, service))
+    }
+
+    /// The sending end of the wake-up event `detour/<namespace>/<name>`, for readers that
+    /// block instead of polling (used by the latency benchmark).
+    pub fn notifier(&self, name: &str) -> Result<iceoryx2::port::notifier::Notifier<ipc::Service>, IpcError> {
+        let (event, service) = self.event_service(name)?;
+        event.notifier_builder().create().map_err(|e| IpcError::Port { service, detail: format!("{e:?}") })
+    }
+
+    /// The receiving end of the wake-up event `detour/<namespace>/<name>`.
+    pub fn listener(&self, name: &str) -> Result<iceoryx2::port::listener::Listener<ipc::Service>, IpcError> {
+        let (event, service) = self.event_service(name)?;
+        event.listener_builder().create().map_err(|e| IpcError::Port { service, detail: format!("{e:?}") })
+    }
+
     pub fn publisher<T: Payload>(&self) -> Result<Publisher<T>, IpcError> {
         let service = T::CHANNEL.service_name(&self.namespace);
         let port = self.service::<T>()?.publisher_builder().create().map_err(|e| match e {

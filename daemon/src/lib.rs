@@ -8,7 +8,9 @@
 //! - [`monitor`]: deadline monitoring and latency histograms.
 //! - [`realtime`]: the `[realtime]` settings; [`rt`]: the platform calls behind them.
 //! - [`supervisor`]: systemd notifications (READY, WATCHDOG, STATUS, STOPPING).
+//! - [`calibrate`]: `detourd calibrate`, fitting Eq. (4.15) to a sensor's table.
 //! - [`ctl`]: what `detourctl` shows and sends.
+//! - [`sandbox`]: a private iceoryx2 root and prefix, for tests and benchmarks.
 //! - [`app`]: wiring for the binary: signals, logging, IPC, exit codes.
 //!
 //! # Errors
@@ -17,6 +19,7 @@
 //! counted, and the robot is held safe.
 
 pub mod app;
+pub mod calibrate;
 pub mod config;
 pub mod control_loop;
 pub mod ctl;
@@ -24,5 +27,6 @@ pub mod ipc;
 pub mod monitor;
 pub mod realtime;
 pub mod rt;
+pub mod sandbox;
 pub mod schedule;
 pub mod supervisor;

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode as ProcessExit;
 
-use clap::Parser;
+use clap::{Parser, Subcommand};
 use detourd::app::{self, ExitCode};
 use detourd::config::DaemonConfig;
 
@@ -23,11 +23,48 @@ struct Cli {
     /// Print the effective configuration as TOML and exit.
     #[arg(long)]
     print_config: bool,
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Fit Eq. (4.15) to a measured IR table (CSV: V_raw,d in metres) and print the [ir] section.
+    Calibrate {
+        /// The table, e.g. shared/data/table_4_2.csv.
+        table: PathBuf,
+        /// Draw the data and both fitted curves as SVG.
+        #[arg(long)]
+        plot: Option<PathBuf>,
+    },
+}
+
+/// EX_DATAERR: the calibration table is unusable.
+const EXIT_DATA: u8 = 65;
+
+fn calibrate(table: &std::path::Path, plot: Option<&std::path::Path>) -> ProcessExit {
+    use detourd::calibrate::{fit_file, plot as draw, render};
+    let result = fit_file(table).and_then(|(points, report)| {
+        print!("{}", render(&points, &report));
+        plot.map_or(Ok(()), |path| {
+            draw(path, &points, &report).map(|()| eprintln!("plot written to {}", path.display()))
+        })
+    });
+    match result {
+        Ok(()) => ProcessExit::SUCCESS,
+        Err(e) => {
+            eprintln!("detourd calibrate: {e}");
+            ProcessExit::from(EXIT_DATA)
+        }
+    }
 }
 
 fn main() -> ProcessExit {
     let cli = Cli::parse();
-    let _log = app::init_logging();
+    if let Some(Command::Calibrate { table, plot }) = &cli.command {
+        return calibrate(table, plot.as_deref());
+    }
+    let _log = app::init_logging("info");
     let config = match cli.config.as_deref().map_or_else(|| Ok(DaemonConfig::default()), DaemonConfig::load) {
         Ok(config) => config,
         Err(e) => {

@@ -7,8 +7,10 @@
 //! - [`physics`]: the robot body: motor lag, wheel limit, forward kinematics.
 //! - [`simulation`]: one run and its referee (reached / collision / timeout); in-process runs.
 //! - [`record`] and [`plot`]: the recorded path as CSV and as SVG.
+//! - [`bench`]: `detour-sim bench`, latency benchmarks with their baselines.
 //! - [`live`]: the real-time driver over iceoryx2; [`demo`]: Demo 4.1 in one command.
 
+pub mod bench;
 pub mod demo;
 pub mod live;
 pub mod physics;

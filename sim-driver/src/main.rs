@@ -49,6 +49,32 @@ enum Command {
         #[arg(long)]
         plot: Option<PathBuf>,
     },
+    /// Latency benchmarks: compute, IPC, loop timing, end to end, cost; each with its baseline.
+    Bench {
+        /// A quick run (under a minute) that proves the harness; figures are not stable.
+        #[arg(long)]
+        short: bool,
+        /// Print the raw results as JSON on stdout instead of the table.
+        #[arg(long)]
+        json: bool,
+        /// Directory for bench.json and the SVG distributions.
+        #[arg(long, default_value = "bench-output")]
+        out: PathBuf,
+    },
+    /// (Internal) the receiving process of the IPC latency benchmark.
+    #[command(hide = true)]
+    BenchPeer {
+        #[arg(long, value_enum)]
+        transport: detour_sim::bench::ipc_latency::Transport,
+        #[arg(long, value_enum)]
+        wait: detour_sim::bench::ipc_latency::Wait,
+        #[arg(long)]
+        count: usize,
+        #[arg(long)]
+        namespace: String,
+        #[arg(long)]
+        socket: PathBuf,
+    },
     /// Demo 4.1: start detourd, run both demo scenarios, draw both paths.
     Demo {
         /// Directory for the SVG plots, CSV recordings and the daemon's log.
@@ -64,14 +90,38 @@ enum Command {
 }
 
 fn main() -> ExitCode {
-    let _log = detourd::app::init_logging();
+    let cli = Cli::parse();
+    // The benchmark runs the daemon's loop in-process: its per-run logs would drown the table.
+    let quiet = matches!(cli.command, Command::Bench { .. } | Command::BenchPeer { .. });
+    let _log = detourd::app::init_logging(if quiet { "warn" } else { "info" });
     let shutdown = match detourd::app::shutdown_on_signals() {
         Ok(flag) => flag,
         Err(e) => return fail(EXIT_SOFTWARE, &e.to_string()),
     };
-    match Cli::parse().command {
+    match cli.command {
         Command::Run { scenario, namespace, config, json, record, plot } => {
             run(&scenario, &namespace, config.as_deref(), json, record.as_deref(), plot.as_deref(), &shutdown)
+        }
+        Command::Bench { short, json, out } => {
+            let results = detour_sim::bench::run(detour_sim::bench::Plan::new(short));
+            let written = match detour_sim::bench::write_outputs(&results, &out) {
+                Ok(w) => w,
+                Err(e) => return fail(EXIT_SOFTWARE, &e),
+            };
+            if json {
+                println!("{}", serde_json::to_string(&results).expect("results serialise"));
+            } else {
+                print!("{}", detour_sim::bench::table(&results));
+                for path in written {
+                    println!("wrote {}", path.display());
+                }
+            }
+            ExitCode::SUCCESS
+        }
+        Command::BenchPeer { transport, wait, count, namespace, socket } => {
+            let ipc = detourd::ipc::IpcConfig::default();
+            detour_sim::bench::ipc_latency::peer(transport, wait, count, &ipc, &namespace, &socket);
+            ExitCode::SUCCESS
         }
         Command::Demo { out, daemon, config } => {
             let daemon = daemon.unwrap_or_else(|| {

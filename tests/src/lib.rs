@@ -6,11 +6,10 @@
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output, Stdio};
-use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, Instant};
 
 use detour_core::messages::{DaemonStatus, WheelCommand};
-use detourd::ipc::{IpcConfig, Link, PREFIX_ENV, ROOT_ENV, Subscriber};
+use detourd::ipc::{Link, Subscriber};
 use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 
@@ -30,38 +29,30 @@ pub fn repo_root() -> PathBuf {
 
 /// A private iceoryx2 world for one test: root directory, shm prefix, namespace.
 pub struct Sandbox {
-    pub root: PathBuf,
-    pub prefix: String,
     pub namespace: String,
+    inner: detourd::sandbox::Sandbox,
+}
+
+impl std::ops::Deref for Sandbox {
+    type Target = detourd::sandbox::Sandbox;
+    fn deref(&self) -> &Self::Target {
+        &self.inner
+    }
 }
 
 impl Sandbox {
     pub fn new(test: &str) -> Self {
-        static COUNTER: AtomicUsize = AtomicUsize::new(0);
-        let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-        let id = format!("{}x{n}", std::process::id());
-        let sandbox = Self {
-            root: PathBuf::from(format!("/tmp/dt-{id}/")),
-            prefix: format!("dt{id}_"),
+        Self {
             namespace: test.replace(|c: char| !c.is_ascii_alphanumeric(), "-"),
-        };
-        let _ = std::fs::remove_dir_all(&sandbox.root);
-        sandbox
-    }
-
-    /// The IPC settings for attaching from the test process itself.
-    pub fn ipc(&self) -> IpcConfig {
-        IpcConfig {
-            namespace: None,
-            root_path: Some(self.root.display().to_string()),
-            prefix: Some(self.prefix.clone()),
+            inner: detourd::sandbox::Sandbox::new("dt"),
         }
     }
 
     /// A command for a workspace binary with this sandbox's environment.
     pub fn command(&self, binary_name: &str) -> Command {
         let mut c = Command::new(binary(binary_name));
-        c.env(ROOT_ENV, &self.root).env(PREFIX_ENV, &self.prefix).stdin(Stdio::null());
+        self.inner.apply(&mut c);
+        c.stdin(Stdio::null());
         c
     }
 
@@ -84,45 +75,6 @@ impl Sandbox {
     pub fn link(&self, node: &str) -> Link {
         Link::attach(&self.ipc(), &self.namespace, node).expect("the test attaches to its sandbox")
     }
-
-    /// The shared-memory objects of this sandbox, apart from iceoryx2's persistent
-    /// node-counter segment (one per prefix, by design).
-    pub fn shm_objects(&self) -> Vec<String> {
-        std::fs::read_dir("/dev/shm")
-            .map(|dir| {
-                dir.filter_map(Result::ok)
-                    .map(|e| e.file_name().to_string_lossy().into_owned())
-                    .filter(|n| n.starts_with(&self.prefix) && !n.ends_with(".global_mgmt"))
-                    .collect()
-            })
-            .unwrap_or_default()
-    }
-
-    /// Files (not directories) under the iceoryx2 root path.
-    pub fn runtime_files(&self) -> Vec<PathBuf> {
-        fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
-            for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
-                let path = entry.path();
-                if path.is_dir() { walk(&path, out) } else { out.push(path) }
-            }
-        }
-        let mut files = Vec::new();
-        walk(&self.root, &mut files);
-        files
-    }
-}
-
-impl Drop for Sandbox {
-    fn drop(&mut self) {
-        if let Ok(dir) = std::fs::read_dir("/dev/shm") {
-            for entry in dir.filter_map(Result::ok) {
-                if entry.file_name().to_string_lossy().starts_with(&self.prefix) {
-                    let _ = std::fs::remove_file(entry.path());
-                }
-            }
-        }
-        let _ = std::fs::remove_dir_all(&self.root);
-    }
 }
 
 /// A child process that is always reaped: killed and waited for when dropped.
@@ -132,7 +84,12 @@ pub struct Process {
 
 impl Process {
     fn spawn(mut command: Command) -> Self {
-        Self { child: Some(command.spawn().expect("the binary starts")) }
+        Self::from_child(command.spawn().expect("the binary starts"))
+    }
+
+    /// Takes charge of a child started elsewhere.
+    pub fn from_child(child: Child) -> Self {
+        Self { child: Some(child) }
     }
 
     pub fn pid(&self) -> Pid {

@@ -55,7 +55,6 @@ fn expect_notification(socket: &UnixDatagram, needle: &str, timeout: Duration) -
 #[test]
 fn detourd_reports_ready_watchdog_and_stopping_to_systemd() {
     let sandbox = Sandbox::new("sd-notify");
-    std::fs::create_dir_all(&sandbox.root).unwrap();
     let socket_path = sandbox.root.join("notify.sock");
     let socket = UnixDatagram::bind(&socket_path).unwrap();
     socket.set_read_timeout(Some(Duration::from_millis(50))).unwrap();
@@ -80,7 +79,6 @@ fn detourd_reports_ready_watchdog_and_stopping_to_systemd() {
 
 /// Runs detourd with a `[realtime]` section, without CAP_SYS_NICE (and so without SCHED_FIFO).
 fn detourd_without_sys_nice(sandbox: &Sandbox, realtime: &str) -> Command {
-    std::fs::create_dir_all(&sandbox.root).unwrap();
     let config = sandbox.root.join("rt.toml");
     std::fs::write(&config, format!("[realtime]\n{realtime}")).unwrap();
     let mut command = Command::new("setpriv");
@@ -90,9 +88,8 @@ fn detourd_without_sys_nice(sandbox: &Sandbox, realtime: &str) -> Command {
         .arg("--namespace")
         .arg(&sandbox.namespace)
         .arg("--config")
-        .arg(&config)
-        .env(detourd::ipc::ROOT_ENV, &sandbox.root)
-        .env(detourd::ipc::PREFIX_ENV, &sandbox.prefix);
+        .arg(&config);
+    sandbox.apply(&mut command);
     command
 }
 

@@ -15,7 +15,6 @@ fn scenario(sandbox: &Sandbox, name: &str, noise_raw: f64) -> PathBuf {
     } else {
         format!("{text}\n[sensors]\nnoise_raw = {noise_raw}\nseed = 7\n")
     };
-    std::fs::create_dir_all(&sandbox.root).unwrap();
     let path = sandbox.root.join(format!("{name}.toml"));
     std::fs::write(&path, text).unwrap();
     path
@@ -78,7 +77,6 @@ fn a_second_daemon_on_the_same_namespace_is_refused() {
 #[test]
 fn a_bad_config_exits_78_naming_the_key() {
     let sandbox = Sandbox::new("bad-config");
-    std::fs::create_dir_all(&sandbox.root).unwrap();
     let path = sandbox.root.join("bad.toml");
     std::fs::write(&path, "[controller]\nk_alpha = 1.0\n").unwrap();
     let output =

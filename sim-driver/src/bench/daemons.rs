@@ -1,0 +1,234 @@
+//! Figures 4 and 5: the real `detourd` as a child process, driven by a light driver in this
+//! process: end-to-end sensor-to-actuator latency, and CPU and memory as the work grows.
+
+use std::process::{Child, Stdio};
+use std::time::Duration;
+
+use detour_core::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
+use detourd::ipc::{Link, Publisher, Subscriber};
+use detourd::rt::{monotonic_now_ns, sleep_until_ns};
+use nix::sys::signal::{Signal, kill};
+use nix::unistd::Pid;
+use serde_json::json;
+
+use super::stats::Distribution;
+use super::{Figure, Sandbox};
+
+/// A `detourd` child at a given rate, on its own namespace; stopped and reaped when dropped.
+struct Daemon {
+    child: Child,
+    namespace: String,
+}
+
+impl Daemon {
+    fn start(sandbox: &Sandbox, namespace: &str, rate_hz: f64) -> Daemon {
+        let config = sandbox.root.join(format!("{namespace}.toml"));
+        std::fs::write(&config, format!("[loop]\nrate_hz = {rate_hz}\nstatus_rate_hz = 10.0\n"))
+            .expect("config written");
+        let child = sandbox
+            .command("detourd")
+            .arg("--namespace")
+            .arg(namespace)
+            .arg("--config")
+            .arg(&config)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("detourd starts (build it with cargo build --release)");
+        Daemon { child, namespace: namespace.to_owned() }
+    }
+
+    /// CPU time of all its threads so far, ns (the scheduler's own accounting, from
+    /// `/proc/<pid>/task/*/schedstat`, which resolves nanoseconds where `stat` has 10 ms ticks).
+    fn cpu_ns(&self) -> u64 {
+        let tasks = std::fs::read_dir(format!("/proc/{}/task", self.child.id()));
+        tasks
+            .into_iter()
+            .flatten()
+            .flatten()
+            .filter_map(|task| std::fs::read_to_string(task.path().join("schedstat")).ok())
+            .filter_map(|line| line.split_whitespace().next().and_then(|ns| ns.parse::<u64>().ok()))
+            .sum()
+    }
+
+    /// Resident set size, bytes.
+    fn rss_bytes(&self) -> u64 {
+        let status = std::fs::read_to_string(format!("/proc/{}/status", self.child.id())).unwrap_or_default();
+        status
+            .lines()
+            .find(|l| l.starts_with("VmRSS:"))
+            .and_then(|l| l.split_whitespace().nth(1))
+            .and_then(|kb| kb.parse::<u64>().ok())
+            .map_or(0, |kb| kb * 1024)
+    }
+}
+
+impl Drop for Daemon {
+    fn drop(&mut self) {
+        let _ = kill(Pid::from_raw(self.child.id() as i32), Signal::SIGTERM);
+        let _ = self.child.wait();
+    }
+}
+
+/// The driver side of one namespace.
+struct Driver {
+    ir: Publisher<IrSample>,
+    pose: Publisher<PoseSample>,
+    goal: Publisher<Goal>,
+    commands: Subscriber<WheelCommand>,
+    status: Subscriber<DaemonStatus>,
+    seq: u64,
+    _link: Link,
+}
+
+impl Driver {
+    fn attach(sandbox: &Sandbox, namespace: &str) -> Driver {
+        let link = Link::attach(&sandbox.ipc(), namespace, "bench-driver").expect("driver attaches");
+        Driver {
+            ir: link.publisher().expect("ir"),
+            pose: link.publisher().expect("pose"),
+            goal: link.publisher().expect("goal"),
+            commands: link.subscriber().expect("wheel_cmd"),
+            status: link.subscriber().expect("status"),
+            seq: 0,
+            _link: link,
+        }
+    }
+
+    fn publish(&mut self) -> (u64, u64) {
+        self.seq += 1;
+        let t = monotonic_now_ns();
+        let _ = self.ir.send(IrSample {
+            seq: self.seq,
+            timestamp_ns: t,
+            raw: [76, 76, 900, 76, 76, 76],
+            reserved: 0,
+        });
+        let _ = self.pose.send(PoseSample { seq: self.seq, timestamp_ns: t, x: 0.0, y: 0.0, theta: 0.0 });
+        if self.seq == 1 || self.seq.is_multiple_of(100) {
+            let _ = self.goal.send(Goal { seq: self.seq, timestamp_ns: t, x: 50.0, y: 50.0 });
+        }
+        (self.seq, t)
+    }
+
+    /// Publishes until the daemon answers with commands computed from our samples.
+    fn wait_for_daemon(&mut self, namespace: &str) {
+        let deadline = monotonic_now_ns() + 10_000_000_000;
+        while monotonic_now_ns() < deadline {
+            self.publish();
+            std::thread::sleep(Duration::from_millis(5));
+            if self.commands.latest().ok().flatten().is_some_and(|c| c.ir_seq > 0) {
+                return;
+            }
+        }
+        panic!("detourd on {namespace} did not start commanding within 10 s");
+    }
+
+    fn latest_status(&self) -> Option<DaemonStatus> {
+        self.status.latest().ok().flatten()
+    }
+}
+
+/// Figure 4: from an IR sample's timestamp to the moment the driver holds the first command
+/// computed from it. The driver spins on `wheel_cmd` and publishes slightly slower than the
+/// loop, so that over the run its samples arrive at every phase of the loop's period once, as
+/// an unsynchronised sensor's would.
+pub fn end_to_end(sandbox: &Sandbox, rate_hz: f64, seconds: f64) -> Figure {
+    let namespace = format!("e2e-{}", rate_hz as u64);
+    let _daemon = Daemon::start(sandbox, &namespace, rate_hz);
+    let mut driver = Driver::attach(sandbox, &namespace);
+    driver.wait_for_daemon(&namespace);
+    let period = (1e9 / rate_hz) as u64;
+    let cycles = (rate_hz * seconds).max(1.0);
+    let publish_period = (period as f64 * (1.0 + 1.0 / cycles)) as u64;
+    let mut sent: std::collections::VecDeque<(u64, u64)> = std::collections::VecDeque::new();
+    let mut latencies = Vec::new();
+    let (start, mut next) = (monotonic_now_ns(), monotonic_now_ns());
+    let mut last_seen = 0;
+    while monotonic_now_ns() - start < (seconds * 1e9) as u64 {
+        if monotonic_now_ns() >= next {
+            sent.push_back(driver.publish());
+            next += publish_period;
+        }
+        if let Ok(Some(c)) = driver.commands.latest()
+            && c.ir_seq > last_seen
+        {
+            let received = monotonic_now_ns();
+            last_seen = c.ir_seq;
+            while sent.front().is_some_and(|(seq, _)| *seq < c.ir_seq) {
+                sent.pop_front();
+            }
+            if sent.front().is_some_and(|(seq, _)| *seq == c.ir_seq) {
+                latencies.push(received - c.ir_timestamp_ns);
+            }
+        }
+        std::hint::spin_loop();
+    }
+    let period_ms = 1e3 / rate_hz;
+    let value = Distribution::from_u64(latencies);
+    let half_period =
+        json!({ "period_ms": period_ms, "p50_over_half_period": value.p50_ns / (period as f64 / 2.0) });
+    Figure::new(
+        "e2e",
+        format!("sensor to actuator, {rate_hz} Hz"),
+        format!("loop at {rate_hz} Hz; IR drifting once through the loop's phase; driver spins on wheel_cmd"),
+        value,
+    )
+    .with_extra(half_period)
+}
+
+/// One point of figure 5.
+pub struct Cost {
+    pub label: String,
+    pub rate_hz: f64,
+    pub daemons: usize,
+    pub cpu_ns_per_cycle: f64,
+    pub cpu_percent: f64,
+    pub rss_bytes: u64,
+    pub deadline_misses: u64,
+    pub cycles: u64,
+}
+
+/// CPU time per cycle and resident memory of `daemons` daemons at `rate_hz`, each driven at
+/// min(rate, 100 Hz) like a robot's sensors.
+pub fn cost(sandbox: &Sandbox, rate_hz: f64, daemons: usize, seconds: f64) -> Cost {
+    let names: Vec<String> = (0..daemons).map(|i| format!("cost-{}-{daemons}-{i}", rate_hz as u64)).collect();
+    let running: Vec<Daemon> = names.iter().map(|n| Daemon::start(sandbox, n, rate_hz)).collect();
+    let mut drivers: Vec<Driver> = names.iter().map(|n| Driver::attach(sandbox, n)).collect();
+    for (driver, name) in drivers.iter_mut().zip(&names) {
+        driver.wait_for_daemon(name);
+    }
+    let cpu_before: Vec<u64> = running.iter().map(Daemon::cpu_ns).collect();
+    let status_before: Vec<Option<DaemonStatus>> = drivers.iter().map(Driver::latest_status).collect();
+    let (start, period) = (monotonic_now_ns(), (1e9 / rate_hz.min(100.0)) as u64);
+    let mut next = start;
+    while monotonic_now_ns() - start < (seconds * 1e9) as u64 {
+        next += period;
+        let _ = sleep_until_ns(next);
+        for d in &mut drivers {
+            d.publish();
+            let _ = d.commands.latest();
+        }
+    }
+    std::thread::sleep(Duration::from_millis(150)); // one more status message
+    let elapsed = (monotonic_now_ns() - start) as f64;
+    let mut total = (0u64, 0u64, 0u64, 0u64); // cpu, cycles, rss, misses
+    for (i, daemon) in running.iter().enumerate() {
+        let after = drivers[i].latest_status().unwrap_or_default();
+        let before = status_before[i].unwrap_or_default();
+        total.0 += daemon.cpu_ns() - cpu_before[i];
+        total.1 += after.cycles.saturating_sub(before.cycles);
+        total.2 += daemon.rss_bytes();
+        total.3 += after.deadline_misses;
+    }
+    Cost {
+        label: running.first().map_or_else(String::new, |d| d.namespace.clone()),
+        rate_hz,
+        daemons,
+        cpu_ns_per_cycle: total.0 as f64 / total.1.max(1) as f64,
+        cpu_percent: total.0 as f64 / elapsed * 100.0,
+        rss_bytes: total.2 / daemons as u64,
+        deadline_misses: total.3,
+        cycles: total.1,
+    }
+}

@@ -1,0 +1,211 @@
+//! Figure 3: timing of the real daemon loop (`ControlLoop::run` with the monotonic clock and
+//! absolute-time sleeps), against cyclictest at the same interval and priority.
+
+use std::cell::RefCell;
+use std::process::Command;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use detour_core::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
+use detourd::config::DaemonConfig;
+use detourd::control_loop::{Clock, ControlLoop, LoopSettings, Ports};
+use detourd::ipc::IpcError;
+use detourd::rt::{SchedulingPolicy, monotonic_now_ns, set_scheduling, sleep_until_ns};
+use nalgebra::Point2;
+use serde_json::json;
+
+use super::stats::Distribution;
+use super::{Figure, Ratio};
+
+/// The monotonic clock, recording each release and the wake-up that followed it.
+struct RecordingClock {
+    wakes: RefCell<Vec<(u64, u64)>>,
+}
+
+impl Clock for RecordingClock {
+    fn now_ns(&self) -> u64 {
+        monotonic_now_ns()
+    }
+    fn sleep_until_ns(&self, deadline_ns: u64) {
+        let _ = sleep_until_ns(deadline_ns);
+        let wake = monotonic_now_ns();
+        self.wakes.borrow_mut().push((deadline_ns, wake));
+    }
+}
+
+/// Fresh, valid samples every cycle: the loop does its full work.
+struct FreshPorts(u64);
+
+impl Ports for FreshPorts {
+    fn receive_ir(&mut self, accept: &mut dyn FnMut(IrSample)) -> Result<(), IpcError> {
+        self.0 += 1;
+        accept(IrSample {
+            seq: self.0,
+            timestamp_ns: monotonic_now_ns(),
+            raw: [76, 76, 900, 2727, 76, 76],
+            reserved: 0,
+        });
+        Ok(())
+    }
+    fn receive_pose(&mut self, accept: &mut dyn FnMut(PoseSample)) -> Result<(), IpcError> {
+        accept(PoseSample { seq: self.0, timestamp_ns: monotonic_now_ns(), x: 0.1, y: 0.2, theta: 0.3 });
+        Ok(())
+    }
+    fn receive_goal(&mut self, _: &mut dyn FnMut(Goal)) -> Result<(), IpcError> {
+        Ok(())
+    }
+    fn publish_command(&mut self, c: &WheelCommand) -> Result<(), IpcError> {
+        std::hint::black_box(c);
+        Ok(())
+    }
+    fn publish_status(&mut self, s: &DaemonStatus) -> Result<(), IpcError> {
+        std::hint::black_box(s);
+        Ok(())
+    }
+}
+
+/// Scheduling of one measurement.
+#[derive(Debug, Clone, Copy)]
+pub enum Policy {
+    Normal,
+    Fifo(u8),
+}
+
+impl Policy {
+    fn name(self) -> String {
+        match self {
+            Policy::Normal => "SCHED_OTHER".into(),
+            Policy::Fifo(p) => format!("SCHED_FIFO {p}"),
+        }
+    }
+}
+
+struct LoopRun {
+    lateness: Distribution,
+    period_error: Distribution,
+    mean_rate_hz: f64,
+    misses_per_million: f64,
+}
+
+fn run_loop(rate_hz: f64, cycles: u64, policy: Policy) -> LoopRun {
+    std::thread::spawn(move || {
+        let sched = match policy {
+            Policy::Normal => SchedulingPolicy::Normal,
+            Policy::Fifo(p) => SchedulingPolicy::Fifo(p),
+        };
+        let _ = set_scheduling(sched);
+        let config =
+            DaemonConfig::parse(&format!("[loop]\nrate_hz = {rate_hz}\n"), "bench").expect("valid rate");
+        let settings = LoopSettings::from_config(&config);
+        let mut control =
+            ControlLoop::new(config.controller().expect("valid"), settings, Some(Point2::new(5.0, 5.0)));
+        let clock = RecordingClock { wakes: RefCell::new(Vec::with_capacity(cycles as usize + 2)) };
+        let shutdown = AtomicBool::new(false);
+        control.run(&clock, &mut FreshPorts(0), &shutdown, |c| {
+            if c.monitor().cycles >= cycles {
+                shutdown.store(true, Ordering::Relaxed);
+            }
+        });
+        let wakes = clock.wakes.into_inner();
+        let period = settings.period_ns as f64;
+        let lateness = Distribution::from_u64(wakes.iter().map(|(release, wake)| wake - release));
+        let period_error = Distribution::from_samples(
+            wakes.windows(2).map(|w| ((w[1].1 - w[0].1) as f64 - period).abs()).collect(),
+        );
+        let span = (wakes[wakes.len() - 1].1 - wakes[0].1) as f64;
+        let monitor = control.monitor();
+        LoopRun {
+            lateness,
+            period_error,
+            mean_rate_hz: (wakes.len() - 1) as f64 * 1e9 / span,
+            misses_per_million: monitor.deadline_misses as f64 * 1e6 / monitor.cycles as f64,
+        }
+    })
+    .join()
+    .expect("the loop thread finishes")
+}
+
+/// cyclictest's latency histogram at the same interval and priority (1 µs buckets).
+fn cyclictest(rate_hz: f64, cycles: u64, policy: Policy) -> Result<Distribution, String> {
+    let interval_us = (1e6 / rate_hz).round() as u64;
+    let (policy, priority) = match policy {
+        Policy::Normal => ("other", 0),
+        Policy::Fifo(p) => ("fifo", p),
+    };
+    // --default-system: leave power management alone, as detourd does.
+    let output = Command::new("cyclictest")
+        .args(["--default-system", "-q", "-t", "1"])
+        .arg(format!("-i{interval_us}"))
+        .arg(format!("-l{cycles}"))
+        .arg(format!("--policy={policy}"))
+        .arg(format!("-p{priority}"))
+        .arg("-h20000")
+        .output()
+        .map_err(|e| format!("cannot run cyclictest: {e} (apt-get install rt-tests)"))?;
+    if !output.status.success() {
+        return Err(format!("cyclictest failed: {}", String::from_utf8_lossy(&output.stderr)));
+    }
+    let text = String::from_utf8_lossy(&output.stdout);
+    let mut samples = Vec::new();
+    let mut max_us = 0.0f64;
+    for line in text.lines() {
+        let mut fields = line.split_whitespace();
+        match (fields.next(), fields.next()) {
+            (Some(bucket), Some(count)) if !bucket.starts_with('#') => {
+                if let (Ok(us), Ok(n)) = (bucket.parse::<f64>(), count.parse::<usize>()) {
+                    samples.extend(std::iter::repeat_n(us * 1e3, n));
+                }
+            }
+            _ if line.starts_with("# Max Latencies:") => {
+                max_us = line.split(':').nth(1).and_then(|v| v.trim().parse().ok()).unwrap_or(0.0);
+            }
+            _ => {}
+        }
+    }
+    // Overflows beyond the histogram range count at the maximum.
+    let overflow = text
+        .lines()
+        .find(|l| l.starts_with("# Histogram Overflows:"))
+        .and_then(|l| l.split(':').nth(1))
+        .and_then(|v| v.trim().parse::<usize>().ok())
+        .unwrap_or(0);
+    samples.extend(std::iter::repeat_n(max_us * 1e3, overflow));
+    Ok(Distribution::from_samples(samples))
+}
+
+pub fn measure(rates_and_cycles: &[(f64, u64)], fifo_permitted: bool) -> Vec<Figure> {
+    let mut policies = vec![Policy::Normal];
+    if fifo_permitted {
+        policies.push(Policy::Fifo(80));
+    }
+    let mut figures = Vec::new();
+    for &(rate, cycles) in rates_and_cycles {
+        for &policy in &policies {
+            let run = run_loop(rate, cycles, policy);
+            let settings = format!("{rate} Hz, {}, {cycles} cycles", policy.name());
+            let extra = json!({
+                "nominal_rate_hz": rate,
+                "mean_rate_hz": run.mean_rate_hz,
+                "rate_error_percent": (run.mean_rate_hz - rate) / rate * 100.0,
+                "deadline_misses_per_million": run.misses_per_million,
+            });
+            let mut lateness =
+                Figure::new("loop", format!("release lateness, {rate} Hz"), &settings, run.lateness)
+                    .with_extra(extra);
+            match cyclictest(rate, cycles, policy) {
+                Ok(baseline) => {
+                    lateness =
+                        lateness.with_baseline("cyclictest latency", baseline, Ratio::ValueOverBaseline)
+                }
+                Err(e) => lateness = lateness.with_note(e),
+            }
+            figures.push(lateness);
+            figures.push(Figure::new(
+                "loop",
+                format!("period error, {rate} Hz"),
+                &settings,
+                run.period_error,
+            ));
+        }
+    }
+    figures
+}

@@ -1,0 +1,287 @@
+//! `detour-sim bench`: how fast each stage is, every figure beside its baseline, in one run.
+//!
+//! 1. compute time of the core's `step` ([`compute`]);
+//! 2. IPC one-way latency, iceoryx2 against a Unix datagram socket ([`ipc_latency`]);
+//! 3. timing of the real daemon loop against cyclictest ([`loop_timing`]);
+//! 4. end-to-end sensor-to-actuator latency and 5. cost as work grows ([`daemons`]).
+
+pub mod compute;
+pub mod daemons;
+pub mod ipc_latency;
+pub mod loop_timing;
+pub mod machine;
+pub mod plot;
+pub mod stats;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use serde::Serialize;
+use serde_json::json;
+
+use machine::Machine;
+use stats::{Distribution, PERCENTILES, human};
+
+/// How a figure compares with its baseline.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Ratio {
+    /// Baseline ÷ value: how many times faster than the baseline (IPC).
+    BaselineOverValue,
+    /// Value ÷ baseline: how far above what the baseline achieves (loop, compute).
+    ValueOverBaseline,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Baseline {
+    pub name: String,
+    pub value: Distribution,
+    pub ratio: Ratio,
+    /// The ratio at each of min, p50, p90, p99, p99.9, max.
+    pub ratios: Vec<f64>,
+}
+
+/// One measured distribution, its settings, and its baseline where one exists.
+#[derive(Debug, Clone, Serialize)]
+pub struct Figure {
+    pub section: &'static str,
+    pub name: String,
+    pub settings: String,
+    pub value: Distribution,
+    pub baseline: Option<Baseline>,
+    pub extra: serde_json::Value,
+    pub note: Option<String>,
+}
+
+impl Figure {
+    pub fn new(
+        section: &'static str,
+        name: impl Into<String>,
+        settings: impl Into<String>,
+        value: Distribution,
+    ) -> Self {
+        Self {
+            section,
+            name: name.into(),
+            settings: settings.into(),
+            value,
+            baseline: None,
+            extra: json!({}),
+            note: None,
+        }
+    }
+
+    pub fn with_baseline(mut self, name: &str, value: Distribution, ratio: Ratio) -> Self {
+        let ratios = PERCENTILES
+            .iter()
+            .map(|(_, pick)| {
+                let (v, b) = (pick(&self.value), pick(&value));
+                match ratio {
+                    Ratio::BaselineOverValue => b / v,
+                    Ratio::ValueOverBaseline => v / b,
+                }
+            })
+            .collect();
+        self.baseline = Some(Baseline { name: name.to_owned(), value, ratio, ratios });
+        self
+    }
+
+    pub fn with_extra(mut self, extra: serde_json::Value) -> Self {
+        self.extra = extra;
+        self
+    }
+
+    pub fn with_note(mut self, note: String) -> Self {
+        self.note = Some(note);
+        self
+    }
+}
+
+/// A private iceoryx2 world for the benchmark's processes, with sibling binaries.
+pub struct Sandbox {
+    inner: detourd::sandbox::Sandbox,
+    bin_dir: PathBuf,
+}
+
+impl std::ops::Deref for Sandbox {
+    type Target = detourd::sandbox::Sandbox;
+    fn deref(&self) -> &Self::Target {
+        &self.inner
+    }
+}
+
+impl Sandbox {
+    fn new() -> Self {
+        let exe = std::env::current_exe().expect("the benchmark knows its own path");
+        Self {
+            inner: detourd::sandbox::Sandbox::new("dbench"),
+            bin_dir: exe.parent().expect("a directory").to_owned(),
+        }
+    }
+
+    /// A command for `detourd` or `detour-sim` next to this binary, inside the sandbox.
+    pub fn command(&self, binary: &str) -> Command {
+        let mut c = Command::new(self.bin_dir.join(binary));
+        self.inner.apply(&mut c);
+        c
+    }
+}
+
+/// Sample counts and durations of a run.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Plan {
+    pub short: bool,
+    pub compute_samples: usize,
+    pub ipc_samples: usize,
+    pub loop_seconds: f64,
+    pub e2e_seconds: f64,
+    pub cost_seconds: f64,
+}
+
+impl Plan {
+    pub fn new(short: bool) -> Self {
+        if short {
+            Self {
+                short,
+                compute_samples: 20_000,
+                ipc_samples: 2_000,
+                loop_seconds: 0.5,
+                e2e_seconds: 1.0,
+                cost_seconds: 1.0,
+            }
+        } else {
+            Self {
+                short,
+                compute_samples: 1_000_000,
+                ipc_samples: 50_000,
+                loop_seconds: 30.0,
+                e2e_seconds: 20.0,
+                cost_seconds: 10.0,
+            }
+        }
+    }
+}
+
+/// Everything a run produced.
+#[derive(Debug, Clone, Serialize)]
+pub struct Results {
+    pub machine: Machine,
+    pub plan: Plan,
+    pub command: String,
+    pub figures: Vec<Figure>,
+    pub cost: Vec<serde_json::Value>,
+}
+
+/// Runs every benchmark, logging progress to stderr.
+pub fn run(plan: Plan) -> Results {
+    let machine = Machine::probe();
+    eprintln!("bench: {}", machine.describe());
+    let sandbox = Sandbox::new();
+    let mut figures = Vec::new();
+    eprintln!("bench: 1/5 compute time of step");
+    figures.extend(compute::measure(plan.compute_samples));
+    eprintln!("bench: 2/5 IPC one-way latency");
+    figures.extend(ipc_latency::measure(&sandbox, plan.ipc_samples));
+    eprintln!("bench: 3/5 loop timing against cyclictest");
+    let rates: Vec<(f64, u64)> =
+        [100.0, 1000.0, 2000.0].iter().map(|&r| (r, ((r * plan.loop_seconds) as u64).max(50))).collect();
+    figures.extend(loop_timing::measure(&rates, machine.sched_fifo_permitted));
+    eprintln!("bench: 4/5 end-to-end latency");
+    for rate in [100.0, 1000.0] {
+        figures.push(daemons::end_to_end(&sandbox, rate, plan.e2e_seconds));
+    }
+    eprintln!("bench: 5/5 cost as work grows");
+    let mut cost = Vec::new();
+    for (rate, n) in [(100.0, 1), (1000.0, 1), (2000.0, 1), (100.0, 2), (100.0, 4), (100.0, 8)] {
+        let c = daemons::cost(&sandbox, rate, n, plan.cost_seconds);
+        cost.push(json!({
+            "rate_hz": c.rate_hz,
+            "daemons": c.daemons,
+            "cpu_ns_per_cycle": c.cpu_ns_per_cycle,
+            "cpu_percent_total": c.cpu_percent,
+            "rss_bytes_per_daemon": c.rss_bytes,
+            "deadline_misses": c.deadline_misses,
+            "cycles": c.cycles,
+        }));
+    }
+    let command = std::env::args().collect::<Vec<_>>().join(" ");
+    Results { machine, plan, command, figures, cost }
+}
+
+/// The results as a text table.
+pub fn table(r: &Results) -> String {
+    let mut out =
+        format!("machine: {}\nmode: {}\n", r.machine.describe(), if r.plan.short { "short" } else { "full" });
+    let header: Vec<&str> = PERCENTILES.iter().map(|(n, _)| *n).collect();
+    let mut section = "";
+    for f in &r.figures {
+        if f.section != section {
+            section = f.section;
+            out += &format!(
+                "\n{:<44} {:>8} {}\n",
+                section,
+                "n",
+                header.iter().map(|h| format!("{h:>11}")).collect::<String>()
+            );
+        }
+        let row = |name: &str, d: &Distribution| {
+            format!(
+                "{name:<44} {:>8} {}\n",
+                d.count,
+                PERCENTILES.iter().map(|(_, p)| format!("{:>11}", human(p(d)))).collect::<String>()
+            )
+        };
+        out += &row(&f.name, &f.value);
+        if let Some(b) = &f.baseline {
+            out += &row(&format!("  baseline: {}", b.name), &b.value);
+            let label = match b.ratio {
+                Ratio::BaselineOverValue => "  ratio baseline/value",
+                Ratio::ValueOverBaseline => "  ratio value/baseline",
+            };
+            out += &format!(
+                "{label:<44} {:>8} {}\n",
+                "",
+                b.ratios.iter().map(|x| format!("{x:>11.2}")).collect::<String>()
+            );
+        }
+        out += &format!("  settings: {}\n", f.settings);
+        if f.extra.as_object().is_some_and(|o| !o.is_empty()) {
+            out += &format!("  {}\n", f.extra);
+        }
+        if let Some(note) = &f.note {
+            out += &format!("  note: {note}\n");
+        }
+    }
+    out += &format!(
+        "\ncost\n{:>10} {:>8} {:>16} {:>12} {:>14} {:>16}\n",
+        "rate Hz", "daemons", "CPU ns/cycle", "CPU % total", "RSS/daemon", "deadline misses"
+    );
+    for c in &r.cost {
+        out += &format!(
+            "{:>10} {:>8} {:>16.0} {:>12.2} {:>11.1} MiB {:>16}\n",
+            c["rate_hz"].as_f64().unwrap_or(0.0),
+            c["daemons"].as_u64().unwrap_or(0),
+            c["cpu_ns_per_cycle"].as_f64().unwrap_or(0.0),
+            c["cpu_percent_total"].as_f64().unwrap_or(0.0),
+            c["rss_bytes_per_daemon"].as_f64().unwrap_or(0.0) / (1024.0 * 1024.0),
+            c["deadline_misses"].as_u64().unwrap_or(0)
+        );
+    }
+    out
+}
+
+/// Writes `bench.json` and one SVG per section into `out_dir`.
+pub fn write_outputs(r: &Results, out_dir: &Path) -> Result<Vec<PathBuf>, String> {
+    std::fs::create_dir_all(out_dir).map_err(|e| format!("cannot create {}: {e}", out_dir.display()))?;
+    let json_path = out_dir.join("bench.json");
+    std::fs::write(&json_path, serde_json::to_string_pretty(r).expect("results serialise"))
+        .map_err(|e| format!("cannot write {}: {e}", json_path.display()))?;
+    let mut written = vec![json_path];
+    for section in ["compute", "ipc", "loop", "e2e"] {
+        let figures: Vec<&Figure> = r.figures.iter().filter(|f| f.section == section).collect();
+        let path = out_dir.join(format!("bench-{section}.svg"));
+        plot::cdf(&path, section, &figures)?;
+        written.push(path);
+    }
+    Ok(written)
+}

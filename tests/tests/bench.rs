@@ -1,0 +1,38 @@
+//! `detour-sim bench --short` produces every figure with its baseline. No thresholds: figures
+//! depend on the machine; this proves the harness.
+
+use std::time::Duration;
+
+use detour_tests::{Process, exit_code};
+
+#[test]
+fn the_short_benchmark_produces_every_figure_and_its_baseline() {
+    let out = std::env::temp_dir().join(format!("detour-bench-{}", std::process::id()));
+    let mut command = std::process::Command::new(detour_tests::binary("detour-sim"));
+    command.args(["bench", "--short", "--json", "--out"]).arg(&out).stdout(std::process::Stdio::piped());
+    let output = Process::from_child(command.spawn().unwrap()).wait_with_timeout(Duration::from_secs(300));
+    assert_eq!(exit_code(output.status), 0, "{}", String::from_utf8_lossy(&output.stderr));
+    let results = detour_tests::last_json_line(&output);
+    let figures = results["figures"].as_array().unwrap();
+    for section in ["compute", "ipc", "loop", "e2e"] {
+        assert!(figures.iter().any(|f| f["section"] == section), "no {section} figure");
+    }
+    for f in figures {
+        assert!(f["value"]["count"].as_u64().unwrap() > 0, "empty figure {}", f["name"]);
+        if let Some(b) = f["baseline"].as_object() {
+            assert!(b["value"]["count"].as_u64().unwrap() > 0, "empty baseline of {}", f["name"]);
+        }
+    }
+    let baselines = |section: &str| {
+        figures.iter().filter(|f| f["section"] == section && f["baseline"].is_object()).count()
+    };
+    assert_eq!(baselines("ipc"), 2, "iceoryx2 against the socket, polling and blocking");
+    assert!(baselines("loop") >= 3, "cyclictest beside the loop at every rate");
+    assert_eq!(results["cost"].as_array().unwrap().len(), 6);
+    assert!(!results["machine"]["cpu_model"].as_str().unwrap().is_empty());
+    for svg in ["bench-compute.svg", "bench-ipc.svg", "bench-loop.svg", "bench-e2e.svg"] {
+        let text = std::fs::read_to_string(out.join(svg)).unwrap();
+        assert!(text.starts_with("<svg") && text.contains("baseline"), "{svg}");
+    }
+    std::fs::remove_dir_all(&out).unwrap();
+}
