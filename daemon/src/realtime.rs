@@ -34,6 +34,9 @@ pub struct RealtimeConfig {
     pub lock_memory: bool,
     /// Stack to pre-fault before the loop starts, KiB (default 256; 0 disables).
     pub prefault_stack_kib: usize,
+    /// Timer slack of the loop thread, ns (default 1: wake-ups as close to the release as the
+    /// kernel allows; the kernel's own default is 50 000).
+    pub timer_slack_ns: u64,
     /// Make any setting that cannot be applied a start-up error, exit code 77 (default false).
     pub strict: bool,
 }
@@ -46,6 +49,7 @@ impl Default for RealtimeConfig {
             cpu_affinity: Vec::new(),
             lock_memory: false,
             prefault_stack_kib: 256,
+            timer_slack_ns: 1,
             strict: false,
         }
     }

@@ -83,6 +83,14 @@ pub fn set_cpu_affinity(cpus: &[usize]) -> io::Result<()> {
     if rc == 0 { Ok(()) } else { Err(io::Error::last_os_error()) }
 }
 
+/// Sets the calling thread's timer slack: how late the kernel may fire its timers to batch
+/// wake-ups (50 µs by default for SCHED_OTHER threads; SCHED_FIFO threads have none).
+pub fn set_timer_slack_ns(ns: u64) -> io::Result<()> {
+    // SAFETY: PR_SET_TIMERSLACK takes one integer argument; the others are ignored.
+    let rc = unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, ns as libc::c_ulong, 0, 0, 0) };
+    if rc == 0 { Ok(()) } else { Err(io::Error::last_os_error()) }
+}
+
 /// Locks all current and future pages of the process into RAM (no page faults in the loop).
 pub fn lock_all_memory() -> io::Result<()> {
     // SAFETY: mlockall takes only flags.

@@ -6,17 +6,20 @@
 //! - [`sensors`]: the IR sensors: Table 4.2 response, noise, 12-bit quantisation.
 //! - [`physics`]: the robot body: motor lag, wheel limit, forward kinematics.
 //! - [`simulation`]: one run and its referee (reached / collision / timeout); in-process runs.
-//! - [`record`] and [`plot`]: the recorded path as CSV and as SVG.
+//! - [`sweep`]: randomised scenarios in-process, in parallel, each reproducible from its seed.
+//! - [`record`] and [`plot`]: the recorded path as CSV and as SVG; [`mcap_export`]: as MCAP.
 //! - [`bench`]: `detour-sim bench`, latency benchmarks with their baselines.
 //! - [`live`]: the real-time driver over iceoryx2; [`demo`]: Demo 4.1 in one command.
 
 pub mod bench;
 pub mod demo;
 pub mod live;
+pub mod mcap_export;
 pub mod physics;
 pub mod plot;
 pub mod record;
 pub mod scenario;
 pub mod sensors;
 pub mod simulation;
+pub mod sweep;
 pub mod world;

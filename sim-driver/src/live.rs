@@ -6,12 +6,12 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use detour_core::cycle::Mode;
 use detour_core::ir_calibration::IrCalibration;
 use detour_core::kinematics::RobotGeometry;
-use detour_core::messages::{Goal, IrSample, PoseSample, WheelCommand};
+use detour_core::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
 use detourd::ipc::{IpcError, Link, Publisher, Subscriber};
 use detourd::rt::{monotonic_now_ns, sleep_until_ns};
 use detourd::schedule::ReleaseSchedule;
 
-use crate::record::Recorder;
+use crate::record::{LoopStats, Recorder};
 use crate::scenario::Scenario;
 use crate::simulation::{Report, Simulation};
 
@@ -40,6 +40,7 @@ pub struct DriverPorts {
     pose: Publisher<PoseSample>,
     goal: Publisher<Goal>,
     commands: Subscriber<WheelCommand>,
+    status: Subscriber<DaemonStatus>,
     seq: [u64; 3],
 }
 
@@ -51,6 +52,7 @@ impl DriverPorts {
             pose: link.publisher()?,
             goal: link.publisher()?,
             commands: link.subscriber()?,
+            status: link.subscriber()?,
             seq: [0; 3],
         })
     }
@@ -112,6 +114,7 @@ pub fn run_live(
     let (mut attached, mut commanded, mut mode) = (false, [0.0; 3], Mode::Waiting);
     let (mut last_command_s, mut last_command_seq, mut watchdog_tripped) = (0.0, 0, false);
     let mut watchdog_stops_ms = Vec::new();
+    let mut status: Option<DaemonStatus> = None;
     for tick in 0u64.. {
         if shutdown.load(Ordering::Relaxed) {
             return Err(LiveError::Interrupted);
@@ -169,8 +172,17 @@ pub fn run_live(
         if tick.is_multiple_of(100) {
             ports.goal.update_connections();
         }
+        if let Some(s) = ports.status.latest()? {
+            status = Some(s);
+        }
         if let Some(r) = recorder.as_deref_mut().filter(|_| tick.is_multiple_of(record_every)) {
-            r.push(sim.row(&commanded, mode, ir));
+            let target = status.map_or(goal, |s| nalgebra::Point2::new(s.target_x, s.target_y));
+            let stats = status.map(|s| LoopStats {
+                deadline_misses: s.deadline_misses,
+                lateness_p99_ns: s.lateness.p99_ns,
+                execution_p99_ns: s.execution.p99_ns,
+            });
+            r.push(sim.row(&commanded, mode, target, stats, ir));
         }
         if let Some(outcome) = outcome {
             return Ok(Report { watchdog_stops_ms, ..sim.report(outcome) });

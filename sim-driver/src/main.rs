@@ -9,7 +9,7 @@ use detour_sim::live::{DriverPorts, LiveError, run_live};
 use detour_sim::plot::plot_run;
 use detour_sim::record::Recorder;
 use detour_sim::scenario::Scenario;
-use detour_sim::simulation::Outcome;
+use detour_sim::simulation::{Outcome, run_in_process};
 use detourd::config::DaemonConfig;
 use detourd::ipc::Link;
 
@@ -48,6 +48,13 @@ enum Command {
         /// Draw the recorded path as SVG.
         #[arg(long)]
         plot: Option<PathBuf>,
+        /// Write the run as MCAP with Foxglove schemas (open it in Foxglove).
+        #[arg(long)]
+        mcap: Option<PathBuf>,
+        /// Run against the control core in this process, faster than real time, without IPC
+        /// (the same `step` and loop rate as the daemon; what `sweep` does for each run).
+        #[arg(long)]
+        in_process: bool,
     },
     /// Latency benchmarks: compute, IPC, loop timing, end to end, cost; each with its baseline.
     Bench {
@@ -75,6 +82,27 @@ enum Command {
         #[arg(long)]
         socket: PathBuf,
     },
+    /// Many randomised scenarios in-process, faster than real time, over all cores.
+    Sweep {
+        /// Number of runs (overrides the sweep file's `runs`).
+        #[arg(long)]
+        runs: Option<usize>,
+        /// Sweep file (TOML) with the ranges to draw from; see docs/robustness.md.
+        #[arg(long)]
+        sweep: Option<PathBuf>,
+        /// detourd's configuration file: the controller and loop rate under test.
+        #[arg(long, short)]
+        config: Option<PathBuf>,
+        /// Print the summary as one JSON object on the last line.
+        #[arg(long)]
+        json: bool,
+        /// Directory for sweep-runs.csv, the success-rate plots and the failed scenarios.
+        #[arg(long, default_value = "sweep-output")]
+        out: PathBuf,
+        /// Print the scenario file of one run seed and exit (replay it with `detour-sim run`).
+        #[arg(long)]
+        emit: Option<u64>,
+    },
     /// Demo 4.1: start detourd, run both demo scenarios, draw both paths.
     Demo {
         /// Directory for the SVG plots, CSV recordings and the daemon's log.
@@ -99,8 +127,16 @@ fn main() -> ExitCode {
         Err(e) => return fail(EXIT_SOFTWARE, &e.to_string()),
     };
     match cli.command {
-        Command::Run { scenario, namespace, config, json, record, plot } => {
-            run(&scenario, &namespace, config.as_deref(), json, record.as_deref(), plot.as_deref(), &shutdown)
+        Command::Run { scenario, namespace, config, json, record, plot, mcap, in_process } => {
+            let outputs =
+                Outputs { json, record: record.as_deref(), plot: plot.as_deref(), mcap: mcap.as_deref() };
+            run(
+                &scenario,
+                (!in_process).then_some(namespace.as_str()),
+                config.as_deref(),
+                &outputs,
+                &shutdown,
+            )
         }
         Command::Bench { short, json, out } => {
             let results = detour_sim::bench::run(detour_sim::bench::Plan::new(short));
@@ -123,6 +159,9 @@ fn main() -> ExitCode {
             detour_sim::bench::ipc_latency::peer(transport, wait, count, &ipc, &namespace, &socket);
             ExitCode::SUCCESS
         }
+        Command::Sweep { runs, sweep, config, json, out, emit } => {
+            run_sweep(runs, sweep.as_deref(), config.as_deref(), json, &out, emit)
+        }
         Command::Demo { out, daemon, config } => {
             let daemon = daemon.unwrap_or_else(|| {
                 std::env::current_exe()
@@ -144,13 +183,20 @@ fn main() -> ExitCode {
     }
 }
 
+/// What `run` writes besides its exit code.
+struct Outputs<'a> {
+    json: bool,
+    record: Option<&'a Path>,
+    plot: Option<&'a Path>,
+    mcap: Option<&'a Path>,
+}
+
+/// Plays a scenario against the daemon on `namespace`, or in-process when it is `None`.
 fn run(
     scenario_path: &Path,
-    namespace: &str,
+    namespace: Option<&str>,
     config_path: Option<&Path>,
-    json: bool,
-    record: Option<&Path>,
-    plot: Option<&Path>,
+    outputs: &Outputs,
     shutdown: &std::sync::atomic::AtomicBool,
 ) -> ExitCode {
     let scenario = match Scenario::load(scenario_path) {
@@ -161,16 +207,21 @@ fn run(
         Ok(c) => c,
         Err(e) => return fail(EXIT_CONFIG, &e.to_string()),
     };
-    let result = Link::attach(&config.ipc, namespace, "detour-sim")
-        .and_then(|link| DriverPorts::open(&link).map(|ports| (link, ports)))
-        .map_err(LiveError::from)
-        .and_then(|(_link, mut ports)| {
-            let mut recorder = Recorder::default();
-            let report =
-                run_live(&mut ports, &scenario, config.robot, &config.ir, Some(&mut recorder), shutdown)?;
-            Ok((report, recorder))
-        });
-    let (report, recorder) = match result {
+    let mut recorder = Recorder::default();
+    let result = match namespace {
+        Some(namespace) => Link::attach(&config.ipc, namespace, "detour-sim")
+            .and_then(|link| DriverPorts::open(&link).map(|ports| (link, ports)))
+            .map_err(LiveError::from)
+            .and_then(|(_link, mut ports)| {
+                run_live(&mut ports, &scenario, config.robot, &config.ir, Some(&mut recorder), shutdown)
+            }),
+        None => {
+            let controller = config.controller().expect("validated with the configuration");
+            run_in_process(&scenario, &controller, config.control_loop.rate_hz, Some(&mut recorder))
+                .map_err(LiveError::from)
+        }
+    };
+    let report = match result {
         Ok(r) => r,
         Err(LiveError::NoDaemon { namespace }) => {
             return fail(EXIT_NO_DAEMON, &LiveError::NoDaemon { namespace }.to_string());
@@ -178,19 +229,24 @@ fn run(
         Err(LiveError::Interrupted) => return fail(EXIT_INTERRUPTED, "interrupted"),
         Err(e) => return fail(EXIT_SOFTWARE, &e.to_string()),
     };
-    if let Some(path) = record {
+    if let Some(path) = outputs.record {
         let written =
             std::fs::File::create(path).and_then(|f| recorder.write_csv(std::io::BufWriter::new(f)));
         if let Err(e) = written {
             return fail(EXIT_SOFTWARE, &format!("cannot write {}: {e}", path.display()));
         }
     }
-    if let Some(path) = plot
+    if let Some(path) = outputs.plot
         && let Err(e) = plot_run(path, &scenario, &recorder.rows, &report)
     {
         return fail(EXIT_SOFTWARE, &e);
     }
-    if json {
+    if let Some(path) = outputs.mcap
+        && let Err(e) = detour_sim::mcap_export::write(path, &scenario, &recorder.rows, &config.robot)
+    {
+        return fail(EXIT_SOFTWARE, &e);
+    }
+    if outputs.json {
         println!("{}", serde_json::to_string(&report).expect("reports serialise"));
     } else {
         println!(
@@ -205,6 +261,93 @@ fn run(
         );
     }
     ExitCode::from(report.outcome.exit_code() as u8)
+}
+
+fn run_sweep(
+    runs: Option<usize>,
+    sweep_path: Option<&Path>,
+    config_path: Option<&Path>,
+    json: bool,
+    out: &Path,
+    emit: Option<u64>,
+) -> ExitCode {
+    use detour_sim::sweep::{
+        SweepConfig, obstacle_size_m, render, summary, sweep, write_csv, write_failures,
+    };
+    let mut config = match sweep_path.map_or_else(|| Ok(SweepConfig::default()), SweepConfig::load) {
+        Ok(c) => c,
+        Err(e) => return fail(EXIT_CONFIG, &e),
+    };
+    if let Some(seed) = emit {
+        print!("{}", config.scenario(seed).to_toml());
+        return ExitCode::SUCCESS;
+    }
+    config.runs = runs.unwrap_or(config.runs);
+    let daemon = match config_path.map_or_else(|| Ok(DaemonConfig::default()), DaemonConfig::load) {
+        Ok(c) => c,
+        Err(e) => return fail(EXIT_CONFIG, &e.to_string()),
+    };
+    let controller = daemon.controller().expect("validated with the configuration");
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let progress = indicatif::ProgressBar::new(config.runs as u64);
+    if json {
+        progress.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    }
+    let started = std::time::Instant::now();
+    let results = sweep(&config, &controller, daemon.control_loop.rate_hz, threads, &progress);
+    let seconds = started.elapsed().as_secs_f64();
+    progress.finish_and_clear();
+    let failures_dir = out.join("failures");
+    let written = std::fs::create_dir_all(out)
+        .and_then(|()| write_csv(&results, &out.join("sweep-runs.csv")))
+        .and_then(|()| write_failures(&results, &failures_dir));
+    if let Err(e) = written {
+        return fail(EXIT_SOFTWARE, &format!("cannot write into {}: {e}", out.display()));
+    }
+    let bins = |edges: &[f64], value: &dyn Fn(&detour_sim::sweep::Run) -> f64, unit: &str| {
+        edges
+            .windows(2)
+            .map(|w| {
+                let inside: Vec<_> = results.iter().filter(|r| (w[0]..w[1]).contains(&value(r))).collect();
+                let reached = inside.iter().filter(|r| r.report.outcome == Outcome::Reached).count();
+                (format!("{}–{}{unit}", w[0], w[1]), inside.len(), reached)
+            })
+            .collect::<Vec<_>>()
+    };
+    let largest =
+        |r: &detour_sim::sweep::Run| r.scenario.obstacles.iter().map(obstacle_size_m).fold(0.0, f64::max);
+    let by_size = bins(&[0.0, 0.1, 0.2, 0.3, 0.4, 10.0], &largest, " m");
+    let by_noise = bins(&[0.0, 2.0, 4.0, 6.0, 8.0, 10.001], &|r| r.scenario.sensors.noise_raw, "");
+    let plots = [
+        (
+            "success-vs-size.svg",
+            "Success rate against the largest obstacle",
+            "largest obstacle size",
+            &by_size,
+        ),
+        (
+            "success-vs-noise.svg",
+            "Success rate against IR noise",
+            "IR noise (raw counts, std dev)",
+            &by_noise,
+        ),
+    ];
+    for (file, title, label, data) in plots {
+        if let Err(e) = detour_sim::plot::success_rate(&out.join(file), title, label, data) {
+            return fail(EXIT_SOFTWARE, &e);
+        }
+    }
+    let summary = summary(&results, seconds, threads, Some(&failures_dir));
+    if json {
+        println!("{summary}");
+    } else {
+        print!("{}", render(&summary));
+        println!(
+            "wrote {}/sweep-runs.csv, success-vs-size.svg, success-vs-noise.svg, failures/",
+            out.display()
+        );
+    }
+    ExitCode::SUCCESS
 }
 
 fn fail(code: u8, message: &str) -> ExitCode {

@@ -134,3 +134,50 @@ fn bounds(scenario: &Scenario, rows: &[Row]) -> (std::ops::Range<f64>, std::ops:
     let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
     (cx - half..cx + half, cy - half..cy + half)
 }
+
+/// A bar chart of success rate per bin: `bins` are (label, runs, reached).
+pub fn success_rate(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    bins: &[(String, usize, usize)],
+) -> Result<(), String> {
+    draw_success(path, title, x_label, bins).map_err(|e| format!("cannot draw {}: {e}", path.display()))
+}
+
+fn draw_success(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    bins: &[(String, usize, usize)],
+) -> Result<(), Box<dyn std::error::Error>> {
+    let root = SVGBackend::new(path, (800, 480)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let labels: Vec<String> = bins.iter().map(|(l, n, _)| format!("{l} (n={n})")).collect();
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 20))
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(50)
+        .build_cartesian_2d((0..bins.len()).into_segmented(), 0.0..100.0)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc("reached (%)")
+        .x_label_formatter(&|v| match v {
+            SegmentValue::CenterOf(i) => labels.get(*i).cloned().unwrap_or_default(),
+            _ => String::new(),
+        })
+        .draw()?;
+    chart.draw_series(bins.iter().enumerate().map(|(i, (_, n, ok))| {
+        let rate = if *n == 0 { 0.0 } else { *ok as f64 / *n as f64 * 100.0 };
+        let mut bar = Rectangle::new(
+            [(SegmentValue::Exact(i), 0.0), (SegmentValue::Exact(i + 1), rate)],
+            RGBColor(31, 119, 180).mix(0.8).filled(),
+        );
+        bar.set_margin(0, 0, 8, 8);
+        bar
+    }))?;
+    root.present()?;
+    Ok(())
+}

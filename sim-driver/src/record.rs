@@ -5,6 +5,7 @@ use std::io::Write;
 use detour_core::cycle::Mode;
 use detour_core::frames::{Pose, SENSOR_COUNT};
 use detour_core::kinematics::WheelSpeeds;
+use nalgebra::Point2;
 
 /// One recorded instant.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -18,6 +19,18 @@ pub struct Row {
     pub mode: Mode,
     /// d_0 … d_5 from the published raw readings, metres.
     pub distances: [f64; SENSOR_COUNT],
+    /// The controller's active target: the goal, or the temporary goal while avoiding.
+    pub target: Point2<f64>,
+    /// The daemon's loop statistics at that instant (live runs).
+    pub loop_stats: Option<LoopStats>,
+}
+
+/// A summary of the daemon's loop health, from its status message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LoopStats {
+    pub deadline_misses: u64,
+    pub lateness_p99_ns: u64,
+    pub execution_p99_ns: u64,
 }
 
 /// Rows of a run, in time order.

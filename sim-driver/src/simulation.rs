@@ -11,7 +11,7 @@ use rand_distr::{Distribution, Normal};
 use serde::Serialize;
 
 use crate::physics::Robot;
-use crate::record::{Recorder, Row};
+use crate::record::{LoopStats, Recorder, Row};
 use crate::scenario::Scenario;
 use crate::sensors::IrSensors;
 use crate::world::World;
@@ -172,11 +172,14 @@ impl Simulation {
         }
     }
 
-    /// A recording row for the current instant.
+    /// A recording row for the current instant: what the controller did (`commanded`, `mode`,
+    /// `target`, `loop_stats`) and what the world looked like.
     pub fn row(
         &self,
         commanded: &WheelSpeeds,
         mode: Mode,
+        target: Point2<f64>,
+        loop_stats: Option<LoopStats>,
         ir: &detour_core::ir_calibration::IrCalibration,
     ) -> Row {
         Row {
@@ -185,6 +188,8 @@ impl Simulation {
             wheels: *commanded,
             mode,
             distances: self.last_ir.map(|raw| ir.distance(raw).unwrap_or(f64::NAN)),
+            target,
+            loop_stats,
         }
     }
 
@@ -224,7 +229,7 @@ pub fn run_in_process(
     let dt = 1.0 / physics_hz;
     let goal = sim.goal();
     let (mut state, mut ir, mut pose) = (ControllerState::default(), sim.read_ir(), sim.measured_pose());
-    let (mut wheels, mut mode) = ([0.0; 3], Mode::Waiting);
+    let (mut wheels, mut mode, mut target) = ([0.0; 3], Mode::Waiting, goal);
     for tick in 0u64.. {
         if tick.is_multiple_of(ir_every) {
             ir = sim.read_ir();
@@ -234,10 +239,11 @@ pub fn run_in_process(
         }
         if tick.is_multiple_of(loop_every) {
             let out = step(controller, &state, &ir, &pose, Some(&goal));
-            (state, wheels, mode) = (out.state, out.wheels, out.diagnostics.mode);
+            (state, wheels, mode, target) =
+                (out.state, out.wheels, out.diagnostics.mode, out.diagnostics.target);
         }
         if let Some(r) = recorder.as_deref_mut().filter(|_| tick.is_multiple_of(record_every)) {
-            r.push(sim.row(&wheels, mode, &controller.config().ir));
+            r.push(sim.row(&wheels, mode, target, None, &controller.config().ir));
         }
         if let Some(outcome) = sim.advance(&wheels, dt) {
             return Ok(sim.report(outcome));

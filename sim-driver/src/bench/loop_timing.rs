@@ -93,6 +93,8 @@ fn run_loop(rate_hz: f64, cycles: u64, policy: Policy) -> LoopRun {
             Policy::Fifo(p) => SchedulingPolicy::Fifo(p),
         };
         let _ = set_scheduling(sched);
+        // As detourd does with its default `[realtime] timer_slack_ns = 1`.
+        let _ = detourd::rt::set_timer_slack_ns(1);
         let config =
             DaemonConfig::parse(&format!("[loop]\nrate_hz = {rate_hz}\n"), "bench").expect("valid rate");
         let settings = LoopSettings::from_config(&config);

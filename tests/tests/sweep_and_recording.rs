@@ -1,0 +1,84 @@
+//! The sweep's in-process runs against the real two-process runs, and MCAP recordings.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::process::Stdio;
+use std::time::Duration;
+
+use detour_tests::{Process, Sandbox, exit_code, last_json_line, repo_root};
+
+/// A sweep seed (default sweep file) whose scenario has obstacles and is reached.
+const REACHED_SEED: u64 = 1_000_007;
+
+fn emit(sandbox: &Sandbox, seed: u64) -> PathBuf {
+    let output = sandbox.command("detour-sim").args(["sweep", "--emit", &seed.to_string()]).output().unwrap();
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    let path = sandbox.root.join(format!("sweep-{seed}.toml"));
+    std::fs::write(&path, &output.stdout).unwrap();
+    path
+}
+
+fn run(sandbox: &Sandbox, args: &[&str]) -> serde_json::Value {
+    let mut command = sandbox.command("detour-sim");
+    command.arg("run").args(args).arg("--json").stdout(Stdio::piped()).stderr(Stdio::piped());
+    let output = Process::from_child(command.spawn().unwrap()).wait_with_timeout(Duration::from_secs(120));
+    last_json_line(&output)
+}
+
+#[test]
+fn a_seed_ends_the_same_in_process_and_through_the_real_daemon() {
+    let sandbox = Sandbox::new("seed-replay");
+    let scenario = emit(&sandbox, REACHED_SEED);
+    let text = std::fs::read_to_string(&scenario).unwrap();
+    assert!(text.contains("[[obstacles]]"), "the seed's scenario has obstacles:\n{text}");
+    let path = scenario.to_str().unwrap();
+    let in_process = run(&sandbox, &[path, "--in-process"]);
+    let daemon = sandbox.daemon(&[]);
+    let two_process = run(&sandbox, &[path, "--namespace", &sandbox.namespace]);
+    assert_eq!(exit_code(daemon.stop().status), 0);
+    assert_eq!(in_process["outcome"], "reached", "{in_process}");
+    assert_eq!(
+        two_process["outcome"], in_process["outcome"],
+        "in-process {in_process}\ntwo-process {two_process}"
+    );
+    let gap = |k: &str| (in_process[k].as_f64().unwrap() - two_process[k].as_f64().unwrap()).abs();
+    assert!(
+        gap("final_x") < 0.005 && gap("final_y") < 0.005,
+        "in-process {in_process}\ntwo-process {two_process}"
+    );
+}
+
+#[test]
+fn a_recording_has_every_channel_with_its_schema_and_messages() {
+    let sandbox = Sandbox::new("mcap");
+    let mcap = sandbox.root.join("run.mcap");
+    let daemon = sandbox.daemon(&[]);
+    let scenario = repo_root().join("scenarios/lab-demo-obstacle.toml");
+    let report = run(
+        &sandbox,
+        &[scenario.to_str().unwrap(), "--namespace", &sandbox.namespace, "--mcap", mcap.to_str().unwrap()],
+    );
+    assert_eq!(exit_code(daemon.stop().status), 0);
+    assert_eq!(report["outcome"], "reached");
+    let bytes = std::fs::read(&mcap).unwrap();
+    let mut counts: BTreeMap<String, (String, usize)> = BTreeMap::new();
+    for message in mcap::MessageStream::new(&bytes).unwrap() {
+        let message = message.unwrap();
+        let schema = message.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default();
+        assert_eq!(message.channel.message_encoding, "json");
+        serde_json::from_slice::<serde_json::Value>(&message.data).expect("every message is JSON");
+        counts.entry(message.channel.topic.clone()).or_insert((schema, 0)).1 += 1;
+    }
+    let rows = (report["time_s"].as_f64().unwrap() * 100.0) as usize; // recorded at 100 Hz
+    let expect = |topic: &str, schema: &str| {
+        let (s, n) = counts.get(topic).unwrap_or_else(|| panic!("no {topic} in {counts:?}"));
+        assert_eq!(s, schema, "{topic}");
+        *n
+    };
+    assert!(expect("/tf", "foxglove.FrameTransform").abs_diff(rows) <= 2, "{counts:?}");
+    assert!(expect("/robot/pose", "foxglove.PoseInFrame").abs_diff(rows) <= 2);
+    assert!(expect("/wheel_cmd", "detour.WheelCommand").abs_diff(rows) <= 2);
+    assert_eq!(expect("/world", "foxglove.SceneUpdate"), 1);
+    assert!(expect("/robot/scene", "foxglove.SceneUpdate").abs_diff(rows / 20) <= 2);
+    assert!(expect("/loop", "detour.LoopStats") > rows / 2, "{counts:?}");
+}
