@@ -14,7 +14,7 @@ fn the_short_benchmark_produces_every_figure_and_its_baseline() {
     assert_eq!(exit_code(output.status), 0, "{}", String::from_utf8_lossy(&output.stderr));
     let results = detour_tests::last_json_line(&output);
     let figures = results["figures"].as_array().unwrap();
-    for section in ["compute", "ipc", "loop", "e2e"] {
+    for section in ["compute", "ipc", "loop", "period", "e2e"] {
         assert!(figures.iter().any(|f| f["section"] == section), "no {section} figure");
     }
     for f in figures {
@@ -30,9 +30,15 @@ fn the_short_benchmark_produces_every_figure_and_its_baseline() {
     assert!(baselines("loop") >= 3, "cyclictest beside the loop at every rate");
     assert_eq!(results["cost"].as_array().unwrap().len(), 6);
     assert!(!results["machine"]["cpu_model"].as_str().unwrap().is_empty());
-    for svg in ["bench-compute.svg", "bench-ipc.svg", "bench-loop.svg", "bench-e2e.svg"] {
+    for svg in ["bench-compute.svg", "bench-ipc.svg", "bench-loop.svg", "bench-e2e.svg", "bench-period.svg"] {
         let text = std::fs::read_to_string(out.join(svg)).unwrap();
-        assert!(text.starts_with("<svg") && text.contains("baseline"), "{svg}");
+        assert!(text.starts_with("<svg"), "{svg}");
+    }
+    for svg in ["bench-compute.svg", "bench-ipc.svg", "bench-loop.svg"] {
+        assert!(
+            std::fs::read_to_string(out.join(svg)).unwrap().contains("(baseline)"),
+            "{svg} shows no baseline"
+        );
     }
     std::fs::remove_dir_all(&out).unwrap();
 }

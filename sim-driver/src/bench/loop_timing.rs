@@ -190,8 +190,9 @@ pub fn measure(rates_and_cycles: &[(f64, u64)], fifo_permitted: bool) -> Vec<Fig
                 "rate_error_percent": (run.mean_rate_hz - rate) / rate * 100.0,
                 "deadline_misses_per_million": run.misses_per_million,
             });
+            let name = format!("{rate} Hz, {}", policy.name());
             let mut lateness =
-                Figure::new("loop", format!("release lateness, {rate} Hz"), &settings, run.lateness)
+                Figure::new("loop", format!("release lateness, {name}"), &settings, run.lateness)
                     .with_extra(extra);
             match cyclictest(rate, cycles, policy) {
                 Ok(baseline) => {
@@ -201,12 +202,7 @@ pub fn measure(rates_and_cycles: &[(f64, u64)], fifo_permitted: bool) -> Vec<Fig
                 Err(e) => lateness = lateness.with_note(e),
             }
             figures.push(lateness);
-            figures.push(Figure::new(
-                "loop",
-                format!("period error, {rate} Hz"),
-                &settings,
-                run.period_error,
-            ));
+            figures.push(Figure::new("period", format!("period error, {name}"), &settings, run.period_error));
         }
     }
     figures

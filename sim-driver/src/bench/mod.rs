@@ -277,7 +277,7 @@ pub fn write_outputs(r: &Results, out_dir: &Path) -> Result<Vec<PathBuf>, String
     std::fs::write(&json_path, serde_json::to_string_pretty(r).expect("results serialise"))
         .map_err(|e| format!("cannot write {}: {e}", json_path.display()))?;
     let mut written = vec![json_path];
-    for section in ["compute", "ipc", "loop", "e2e"] {
+    for section in ["compute", "ipc", "loop", "period", "e2e"] {
         let figures: Vec<&Figure> = r.figures.iter().filter(|f| f.section == section).collect();
         let path = out_dir.join(format!("bench-{section}.svg"));
         plot::cdf(&path, section, &figures)?;
