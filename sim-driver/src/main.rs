@@ -139,7 +139,9 @@ fn main() -> ExitCode {
             )
         }
         Command::Bench { short, json, out } => {
-            let results = detour_sim::bench::run(detour_sim::bench::Plan::new(short));
+            let Some(results) = detour_sim::bench::run(detour_sim::bench::Plan::new(short), &shutdown) else {
+                return fail(EXIT_INTERRUPTED, "interrupted; no results written");
+            };
             let written = match detour_sim::bench::write_outputs(&results, &out) {
                 Ok(w) => w,
                 Err(e) => return fail(EXIT_SOFTWARE, &e),
@@ -160,7 +162,7 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         Command::Sweep { runs, sweep, config, json, out, emit } => {
-            run_sweep(runs, sweep.as_deref(), config.as_deref(), json, &out, emit)
+            run_sweep(runs, sweep.as_deref(), config.as_deref(), json, &out, emit, &shutdown)
         }
         Command::Demo { out, daemon, config } => {
             let daemon = daemon.unwrap_or_else(|| {
@@ -270,6 +272,7 @@ fn run_sweep(
     json: bool,
     out: &Path,
     emit: Option<u64>,
+    stop: &std::sync::atomic::AtomicBool,
 ) -> ExitCode {
     use detour_sim::sweep::{
         SweepConfig, obstacle_size_m, render, summary, sweep, write_csv, write_failures,
@@ -294,7 +297,13 @@ fn run_sweep(
         progress.set_draw_target(indicatif::ProgressDrawTarget::hidden());
     }
     let started = std::time::Instant::now();
-    let results = sweep(&config, &controller, daemon.control_loop.rate_hz, threads, &progress);
+    let results = sweep(&config, &controller, daemon.control_loop.rate_hz, threads, &progress, stop);
+    if stop.load(std::sync::atomic::Ordering::Relaxed) {
+        return fail(
+            EXIT_INTERRUPTED,
+            &format!("interrupted after {} runs; no results written", results.len()),
+        );
+    }
     let seconds = started.elapsed().as_secs_f64();
     progress.finish_and_clear();
     let failures_dir = out.join("failures");

@@ -210,13 +210,14 @@ pub struct Run {
     pub report: Report,
 }
 
-/// Runs `config.runs` scenarios on `threads` threads.
+/// Runs `config.runs` scenarios on `threads` threads; stops taking new runs once `stop` is set.
 pub fn sweep(
     config: &SweepConfig,
     controller: &Controller,
     loop_rate_hz: f64,
     threads: usize,
     progress: &indicatif::ProgressBar,
+    stop: &std::sync::atomic::AtomicBool,
 ) -> Vec<Run> {
     let next = AtomicUsize::new(0);
     let results = Mutex::new(Vec::with_capacity(config.runs));
@@ -225,7 +226,7 @@ pub fn sweep(
             scope.spawn(|| {
                 loop {
                     let index = next.fetch_add(1, Ordering::Relaxed);
-                    if index >= config.runs {
+                    if index >= config.runs || stop.load(Ordering::Relaxed) {
                         break;
                     }
                     let seed = config.run_seed(index);

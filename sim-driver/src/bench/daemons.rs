@@ -2,6 +2,7 @@
 //! process: end-to-end sensor-to-actuator latency, and CPU and memory as the work grows.
 
 use std::process::{Child, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use detour_core::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
@@ -113,6 +114,7 @@ impl Driver {
 
     /// Publishes until the daemon answers with commands computed from our samples.
     fn wait_for_daemon(&mut self, namespace: &str) {
+        // (A stop during these 10 s is honoured by the measurement loop that follows.)
         let deadline = monotonic_now_ns() + 10_000_000_000;
         while monotonic_now_ns() < deadline {
             self.publish();
@@ -133,7 +135,7 @@ impl Driver {
 /// computed from it. The driver spins on `wheel_cmd` and publishes slightly slower than the
 /// loop, so that over the run its samples arrive at every phase of the loop's period once, as
 /// an unsynchronised sensor's would.
-pub fn end_to_end(sandbox: &Sandbox, rate_hz: f64, seconds: f64) -> Figure {
+pub fn end_to_end(sandbox: &Sandbox, rate_hz: f64, seconds: f64, stop: &AtomicBool) -> Figure {
     let namespace = format!("e2e-{}", rate_hz as u64);
     let _daemon = Daemon::start(sandbox, &namespace, rate_hz);
     let mut driver = Driver::attach(sandbox, &namespace);
@@ -145,7 +147,7 @@ pub fn end_to_end(sandbox: &Sandbox, rate_hz: f64, seconds: f64) -> Figure {
     let mut latencies = Vec::new();
     let (start, mut next) = (monotonic_now_ns(), monotonic_now_ns());
     let mut last_seen = 0;
-    while monotonic_now_ns() - start < (seconds * 1e9) as u64 {
+    while monotonic_now_ns() - start < (seconds * 1e9) as u64 && !stop.load(Ordering::Relaxed) {
         if monotonic_now_ns() >= next {
             sent.push_back(driver.publish());
             next += publish_period;
@@ -191,7 +193,7 @@ pub struct Cost {
 
 /// CPU time per cycle and resident memory of `daemons` daemons at `rate_hz`, each driven at
 /// min(rate, 100 Hz) like a robot's sensors.
-pub fn cost(sandbox: &Sandbox, rate_hz: f64, daemons: usize, seconds: f64) -> Cost {
+pub fn cost(sandbox: &Sandbox, rate_hz: f64, daemons: usize, seconds: f64, stop: &AtomicBool) -> Cost {
     let names: Vec<String> = (0..daemons).map(|i| format!("cost-{}-{daemons}-{i}", rate_hz as u64)).collect();
     let running: Vec<Daemon> = names.iter().map(|n| Daemon::start(sandbox, n, rate_hz)).collect();
     let mut drivers: Vec<Driver> = names.iter().map(|n| Driver::attach(sandbox, n)).collect();
@@ -202,7 +204,7 @@ pub fn cost(sandbox: &Sandbox, rate_hz: f64, daemons: usize, seconds: f64) -> Co
     let status_before: Vec<Option<DaemonStatus>> = drivers.iter().map(Driver::latest_status).collect();
     let (start, period) = (monotonic_now_ns(), (1e9 / rate_hz.min(100.0)) as u64);
     let mut next = start;
-    while monotonic_now_ns() - start < (seconds * 1e9) as u64 {
+    while monotonic_now_ns() - start < (seconds * 1e9) as u64 && !stop.load(Ordering::Relaxed) {
         next += period;
         let _ = sleep_until_ns(next);
         for d in &mut drivers {

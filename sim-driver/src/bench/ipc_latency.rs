@@ -8,6 +8,7 @@ use std::io::{BufRead, BufReader};
 use std::os::unix::net::UnixDatagram;
 use std::path::Path;
 use std::process::Stdio;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use detour_core::messages::IrSample;
@@ -122,6 +123,7 @@ fn run(
     wait: Wait,
     count: usize,
     interval: Duration,
+    stop: &AtomicBool,
 ) -> Distribution {
     let namespace = format!("ipc-{transport:?}-{wait:?}").to_lowercase();
     let socket = sandbox.root.join(format!("{namespace}.sock"));
@@ -150,7 +152,8 @@ fn run(
     publisher.update_connections();
     std::thread::sleep(Duration::from_millis(100)); // let the ports connect
     let mut next = monotonic_now_ns();
-    for seq in 1..=count as u64 {
+    // On a stop the peer gives up after its silence timeout, and reports what it has.
+    for seq in (1..=count as u64).take_while(|_| !stop.load(Ordering::Relaxed)) {
         next += interval.as_nanos() as u64;
         let _ = sleep_until_ns(next);
         let sample = IrSample { seq, timestamp_ns: monotonic_now_ns(), raw: [76; 6], reserved: 0 };
@@ -171,13 +174,13 @@ fn run(
     Distribution::from_u64(serde_json::from_str::<Vec<u64>>(&json).expect("latencies"))
 }
 
-pub fn measure(sandbox: &Sandbox, count: usize) -> Vec<Figure> {
+pub fn measure(sandbox: &Sandbox, count: usize, stop: &AtomicBool) -> Vec<Figure> {
     let interval = Duration::from_micros(200);
     [Wait::Poll, Wait::Block]
         .into_iter()
         .map(|wait| {
-            let iceoryx2 = run(sandbox, Transport::Iceoryx2, wait, count, interval);
-            let uds = run(sandbox, Transport::Uds, wait, count, interval);
+            let iceoryx2 = run(sandbox, Transport::Iceoryx2, wait, count, interval, stop);
+            let uds = run(sandbox, Transport::Uds, wait, count, interval, stop);
             let (name, how) = match wait {
                 Wait::Poll => ("IPC one-way, busy polling", "receiver spins on receive()"),
                 Wait::Block => ("IPC one-way, blocking wake-up", "iceoryx2 event listener / blocking recv"),

@@ -86,43 +86,49 @@ struct LoopRun {
     misses_per_million: f64,
 }
 
-fn run_loop(rate_hz: f64, cycles: u64, policy: Policy) -> LoopRun {
-    std::thread::spawn(move || {
-        let sched = match policy {
-            Policy::Normal => SchedulingPolicy::Normal,
-            Policy::Fifo(p) => SchedulingPolicy::Fifo(p),
-        };
-        let _ = set_scheduling(sched);
-        // As detourd does with its default `[realtime] timer_slack_ns = 1`.
-        let _ = detourd::rt::set_timer_slack_ns(1);
-        let config =
-            DaemonConfig::parse(&format!("[loop]\nrate_hz = {rate_hz}\n"), "bench").expect("valid rate");
-        let settings = LoopSettings::from_config(&config);
-        let mut control =
-            ControlLoop::new(config.controller().expect("valid"), settings, Some(Point2::new(5.0, 5.0)));
-        let clock = RecordingClock { wakes: RefCell::new(Vec::with_capacity(cycles as usize + 2)) };
-        let shutdown = AtomicBool::new(false);
-        control.run(&clock, &mut FreshPorts(0), &shutdown, |c| {
-            if c.monitor().cycles >= cycles {
-                shutdown.store(true, Ordering::Relaxed);
-            }
-        });
-        let wakes = clock.wakes.into_inner();
-        let period = settings.period_ns as f64;
-        let lateness = Distribution::from_u64(wakes.iter().map(|(release, wake)| wake - release));
-        let period_error = Distribution::from_samples(
-            wakes.windows(2).map(|w| ((w[1].1 - w[0].1) as f64 - period).abs()).collect(),
-        );
-        let span = (wakes[wakes.len() - 1].1 - wakes[0].1) as f64;
-        let monitor = control.monitor();
-        LoopRun {
-            lateness,
-            period_error,
-            mean_rate_hz: (wakes.len() - 1) as f64 * 1e9 / span,
-            misses_per_million: monitor.deadline_misses as f64 * 1e6 / monitor.cycles as f64,
-        }
+fn run_loop(rate_hz: f64, cycles: u64, policy: Policy, stop: &AtomicBool) -> LoopRun {
+    std::thread::scope(|scope| {
+        scope
+            .spawn(move || {
+                let sched = match policy {
+                    Policy::Normal => SchedulingPolicy::Normal,
+                    Policy::Fifo(p) => SchedulingPolicy::Fifo(p),
+                };
+                let _ = set_scheduling(sched);
+                // As detourd does with its default `[realtime] timer_slack_ns = 1`.
+                let _ = detourd::rt::set_timer_slack_ns(1);
+                let config = DaemonConfig::parse(&format!("[loop]\nrate_hz = {rate_hz}\n"), "bench")
+                    .expect("valid rate");
+                let settings = LoopSettings::from_config(&config);
+                let mut control = ControlLoop::new(
+                    config.controller().expect("valid"),
+                    settings,
+                    Some(Point2::new(5.0, 5.0)),
+                );
+                let clock = RecordingClock { wakes: RefCell::new(Vec::with_capacity(cycles as usize + 2)) };
+                let shutdown = AtomicBool::new(false);
+                control.run(&clock, &mut FreshPorts(0), &shutdown, |c| {
+                    if c.monitor().cycles >= cycles || stop.load(Ordering::Relaxed) {
+                        shutdown.store(true, Ordering::Relaxed);
+                    }
+                });
+                let wakes = clock.wakes.into_inner();
+                let period = settings.period_ns as f64;
+                let lateness = Distribution::from_u64(wakes.iter().map(|(release, wake)| wake - release));
+                let period_error = Distribution::from_samples(
+                    wakes.windows(2).map(|w| ((w[1].1 - w[0].1) as f64 - period).abs()).collect(),
+                );
+                let span = (wakes[wakes.len() - 1].1 - wakes[0].1) as f64;
+                let monitor = control.monitor();
+                LoopRun {
+                    lateness,
+                    period_error,
+                    mean_rate_hz: (wakes.len() - 1) as f64 * 1e9 / span,
+                    misses_per_million: monitor.deadline_misses as f64 * 1e6 / monitor.cycles as f64,
+                }
+            })
+            .join()
     })
-    .join()
     .expect("the loop thread finishes")
 }
 
@@ -174,7 +180,7 @@ fn cyclictest(rate_hz: f64, cycles: u64, policy: Policy) -> Result<Distribution,
     Ok(Distribution::from_samples(samples))
 }
 
-pub fn measure(rates_and_cycles: &[(f64, u64)], fifo_permitted: bool) -> Vec<Figure> {
+pub fn measure(rates_and_cycles: &[(f64, u64)], fifo_permitted: bool, stop: &AtomicBool) -> Vec<Figure> {
     let mut policies = vec![Policy::Normal];
     if fifo_permitted {
         policies.push(Policy::Fifo(80));
@@ -182,7 +188,10 @@ pub fn measure(rates_and_cycles: &[(f64, u64)], fifo_permitted: bool) -> Vec<Fig
     let mut figures = Vec::new();
     for &(rate, cycles) in rates_and_cycles {
         for &policy in &policies {
-            let run = run_loop(rate, cycles, policy);
+            if stop.load(Ordering::Relaxed) {
+                return figures;
+            }
+            let run = run_loop(rate, cycles, policy, stop);
             let settings = format!("{rate} Hz, {}, {cycles} cycles", policy.name());
             let extra = json!({
                 "nominal_rate_hz": rate,

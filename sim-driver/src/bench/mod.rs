@@ -15,6 +15,7 @@ pub mod stats;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use serde::Serialize;
 use serde_json::json;
@@ -172,8 +173,10 @@ pub struct Results {
     pub cost: Vec<serde_json::Value>,
 }
 
-/// Runs every benchmark, logging progress to stderr.
-pub fn run(plan: Plan) -> Results {
+/// Runs every benchmark, logging progress to stderr. Returns `None` when `stop` was set
+/// (SIGINT/SIGTERM): every stage stops at its next sample, and children are stopped and reaped.
+pub fn run(plan: Plan, stop: &AtomicBool) -> Option<Results> {
+    let stopped = || stop.load(Ordering::Relaxed);
     let machine = Machine::probe();
     eprintln!("bench: {}", machine.describe());
     let sandbox = Sandbox::new();
@@ -181,19 +184,19 @@ pub fn run(plan: Plan) -> Results {
     eprintln!("bench: 1/5 compute time of step");
     figures.extend(compute::measure(plan.compute_samples));
     eprintln!("bench: 2/5 IPC one-way latency");
-    figures.extend(ipc_latency::measure(&sandbox, plan.ipc_samples));
+    figures.extend(ipc_latency::measure(&sandbox, plan.ipc_samples, stop));
     eprintln!("bench: 3/5 loop timing against cyclictest");
     let rates: Vec<(f64, u64)> =
         [100.0, 1000.0, 2000.0].iter().map(|&r| (r, ((r * plan.loop_seconds) as u64).max(50))).collect();
-    figures.extend(loop_timing::measure(&rates, machine.sched_fifo_permitted));
+    figures.extend(loop_timing::measure(&rates, machine.sched_fifo_permitted, stop));
     eprintln!("bench: 4/5 end-to-end latency");
     for rate in [100.0, 1000.0] {
-        figures.push(daemons::end_to_end(&sandbox, rate, plan.e2e_seconds));
+        figures.push(daemons::end_to_end(&sandbox, rate, plan.e2e_seconds, stop));
     }
     eprintln!("bench: 5/5 cost as work grows");
     let mut cost = Vec::new();
     for (rate, n) in [(100.0, 1), (1000.0, 1), (2000.0, 1), (100.0, 2), (100.0, 4), (100.0, 8)] {
-        let c = daemons::cost(&sandbox, rate, n, plan.cost_seconds);
+        let c = daemons::cost(&sandbox, rate, n, plan.cost_seconds, stop);
         cost.push(json!({
             "rate_hz": c.rate_hz,
             "daemons": c.daemons,
@@ -204,8 +207,11 @@ pub fn run(plan: Plan) -> Results {
             "cycles": c.cycles,
         }));
     }
+    if stopped() {
+        return None;
+    }
     let command = std::env::args().collect::<Vec<_>>().join(" ");
-    Results { machine, plan, command, figures, cost }
+    Some(Results { machine, plan, command, figures, cost })
 }
 
 /// The results as a text table.
@@ -214,7 +220,10 @@ pub fn table(r: &Results) -> String {
         format!("machine: {}\nmode: {}\n", r.machine.describe(), if r.plan.short { "short" } else { "full" });
     let header: Vec<&str> = PERCENTILES.iter().map(|(n, _)| *n).collect();
     let mut section = "";
-    for f in &r.figures {
+    let mut figures: Vec<&Figure> = r.figures.iter().collect();
+    let order = ["compute", "ipc", "loop", "period", "e2e"];
+    figures.sort_by_key(|f| order.iter().position(|s| *s == f.section)); // stable: keeps run order within
+    for f in figures {
         if f.section != section {
             section = f.section;
             out += &format!(
