@@ -128,6 +128,10 @@ pub fn run(config: &DaemonConfig, namespace: &str, shutdown: &AtomicBool) -> Res
     let controller = config.controller().expect("validated when the configuration was loaded");
     let link = Link::attach(&config.ipc, namespace, "detourd")?;
     let mut ports = IpcPorts::open(&link)?;
+    // Threads started from here on inherit the loop's real-time settings: start the supervisor
+    // first, so it never competes with the loop at its priority or on its pinned CPU.
+    let heartbeat = Arc::new(Heartbeat::default());
+    let supervisor = Supervisor::start(Arc::clone(&heartbeat));
     config.realtime.apply()?;
     let settings = LoopSettings::from_config(config);
     let goal = config.goal.map(|g| Point2::new(g.x, g.y));
@@ -138,8 +142,6 @@ pub fn run(config: &DaemonConfig, namespace: &str, shutdown: &AtomicBool) -> Res
         deadline_ms = settings.deadline_ns as f64 / 1e6,
         "detourd running"
     );
-    let heartbeat = Arc::new(Heartbeat::default());
-    let supervisor = Supervisor::start(Arc::clone(&heartbeat));
     control.run(&MonotonicClock, &mut ports, shutdown, |c| heartbeat.beat(c));
     supervisor.stop();
     Ok(())

@@ -3,7 +3,8 @@
 //!
 //! Time and I/O come in through the [`Clock`] and [`Ports`] traits, so tests drive the loop
 //! with a fake clock, scripted samples and forced overruns. Only [`ControlLoop::cycle`] and
-//! the status publication are on the critical path; neither allocates.
+//! the status publication are on the critical path; neither allocates in steady state (a log
+//! event — a mode change, a rejection, inputs going stale — formats one message).
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -120,7 +121,8 @@ impl LoopSettings {
                 stale_after_ns: ms(config.inputs.pose_timeout_ms),
                 future_tolerance_ns: future,
             },
-            // A goal is not a stream: it is held indefinitely, so any newer one may follow.
+            // Goals are commands from any number of publishers (drivers, detourctl), each with
+            // its own numbering: the newest received wins, so their sequence is not enforced.
             goal_limits: Limits { stale_after_ns: 0, future_tolerance_ns: future },
         }
     }

@@ -90,8 +90,10 @@ impl RealtimeConfig {
             Policy::Normal => SchedulingPolicy::Normal,
             Policy::Fifo => SchedulingPolicy::Fifo(self.priority),
         };
-        let mut results: Vec<(&'static str, std::io::Result<()>)> =
-            vec![("policy", rt::set_scheduling(policy))];
+        let mut results: Vec<(&'static str, std::io::Result<()>)> = vec![
+            ("policy", rt::set_scheduling(policy)),
+            ("timer_slack_ns", rt::set_timer_slack_ns(self.timer_slack_ns)),
+        ];
         if !self.cpu_affinity.is_empty() {
             results.push(("cpu_affinity", rt::set_cpu_affinity(&self.cpu_affinity)));
         }

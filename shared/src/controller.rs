@@ -79,8 +79,8 @@ impl Gains {
         FRAC_2_PI * self.k_rho - 5.0 / 3.0 * self.k_beta
     }
 
-    /// Eq. (4.12) and (4.13): (v, ω). Driving in reverse negates v; `error` must already be
-    /// expressed for that direction (see [`PolarError::for_direction`]).
+    /// Eq. (4.12) and (4.13): (v, ω). `error` is the forward error; in reverse it is shifted by
+    /// π here ([`PolarError::for_direction`]) and v is negated.
     pub fn control(&self, error: &PolarError, direction: Direction) -> (f64, f64) {
         let e = error.for_direction(direction);
         let v = self.k_rho * e.rho * direction.sign();

@@ -9,7 +9,6 @@
 //! assert_eq!(gate.admit(1, 1_000, 3_000, &limits), Err(Rejection::SequenceNotIncreasing { previous: 1, received: 1 }));
 //! ```
 
-use crate::frames::SENSOR_COUNT;
 use crate::ir_calibration::RAW_MAX;
 use crate::messages::{Goal, IrSample, PoseSample};
 
@@ -70,10 +69,8 @@ impl StreamGate {
 /// Content checks of an IR sample.
 pub fn check_ir(sample: &IrSample) -> Result<(), Rejection> {
     match sample.raw.iter().position(|&raw| raw > RAW_MAX) {
-        Some(sensor) if sensor < SENSOR_COUNT => {
-            Err(Rejection::RawOutOfRange { sensor, raw: sample.raw[sensor] })
-        }
-        _ => Ok(()),
+        Some(sensor) => Err(Rejection::RawOutOfRange { sensor, raw: sample.raw[sensor] }),
+        None => Ok(()),
     }
 }
 

@@ -33,6 +33,8 @@ pub enum DemoError {
     #[error("cannot write into {path}: {source}")]
     Output { path: String, source: std::io::Error },
     #[error("{0}")]
+    Config(String),
+    #[error("{0}")]
     Plot(String),
     #[error("{0}")]
     Live(#[from] LiveError),
@@ -55,7 +57,8 @@ struct DaemonProcess {
 impl DaemonProcess {
     fn spawn(daemon: &Path, namespace: &str, config: Option<&Path>, log: &Path) -> Result<Self, DemoError> {
         let spawn_error = |source| DemoError::Spawn { path: daemon.display().to_string(), source };
-        let log_file = std::fs::File::create(log).map_err(spawn_error)?;
+        let log_file = std::fs::File::create(log)
+            .map_err(|source| DemoError::Output { path: log.display().to_string(), source })?;
         let mut command = Command::new(daemon);
         command.arg("--namespace").arg(namespace).stdin(Stdio::null()).stdout(Stdio::null()).stderr(log_file);
         if let Some(config) = config {
@@ -101,7 +104,7 @@ pub fn run_demo(
     };
     std::fs::create_dir_all(out_dir).map_err(output_error(out_dir))?;
     let config = match config_path {
-        Some(p) => DaemonConfig::load(p).map_err(|e| DemoError::Plot(e.to_string()))?,
+        Some(p) => DaemonConfig::load(p).map_err(|e| DemoError::Config(e.to_string()))?,
         None => DaemonConfig::default(),
     };
     let namespace = format!("demo-{}", std::process::id());

@@ -29,6 +29,8 @@ pub enum LiveError {
     NoDaemon { namespace: String },
     #[error("interrupted")]
     Interrupted,
+    #[error("clock_nanosleep failed: {0}")]
+    Clock(std::io::Error),
     #[error("invalid robot configuration: {0}")]
     Config(#[from] detour_core::config::ConfigError),
 }
@@ -119,8 +121,7 @@ pub fn run_live(
         if shutdown.load(Ordering::Relaxed) {
             return Err(LiveError::Interrupted);
         }
-        sleep_until_ns(schedule.release_ns())
-            .map_err(|e| IpcError::Receive { service: "clock".into(), detail: e.to_string() })?;
+        sleep_until_ns(schedule.release_ns()).map_err(LiveError::Clock)?;
         let now = monotonic_now_ns();
         if let Some(c) = ports.commands.latest()?
             && c.seq != last_command_seq

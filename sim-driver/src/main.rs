@@ -33,9 +33,10 @@ enum Command {
     Run {
         /// Scenario file (TOML), e.g. scenarios/lab-demo-obstacle.toml.
         scenario: PathBuf,
-        /// Robot namespace of the daemon to drive with.
-        #[arg(long, short, default_value = "default")]
-        namespace: String,
+        /// Robot namespace of the daemon to drive with (default: `ipc.namespace` of --config,
+        /// else "default").
+        #[arg(long, short)]
+        namespace: Option<String>,
         /// detourd's configuration file, for the robot geometry and IR calibration.
         #[arg(long, short)]
         config: Option<PathBuf>,
@@ -130,13 +131,7 @@ fn main() -> ExitCode {
         Command::Run { scenario, namespace, config, json, record, plot, mcap, in_process } => {
             let outputs =
                 Outputs { json, record: record.as_deref(), plot: plot.as_deref(), mcap: mcap.as_deref() };
-            run(
-                &scenario,
-                (!in_process).then_some(namespace.as_str()),
-                config.as_deref(),
-                &outputs,
-                &shutdown,
-            )
+            run(&scenario, namespace, in_process, config.as_deref(), &outputs, &shutdown)
         }
         Command::Bench { short, json, out } => {
             let Some(results) = detour_sim::bench::run(detour_sim::bench::Plan::new(short), &shutdown) else {
@@ -193,10 +188,11 @@ struct Outputs<'a> {
     mcap: Option<&'a Path>,
 }
 
-/// Plays a scenario against the daemon on `namespace`, or in-process when it is `None`.
+/// Plays a scenario against the daemon on `namespace`, or in this process.
 fn run(
     scenario_path: &Path,
-    namespace: Option<&str>,
+    namespace: Option<String>,
+    in_process: bool,
     config_path: Option<&Path>,
     outputs: &Outputs,
     shutdown: &std::sync::atomic::AtomicBool,
@@ -209,8 +205,9 @@ fn run(
         Ok(c) => c,
         Err(e) => return fail(EXIT_CONFIG, &e.to_string()),
     };
+    let namespace = namespace.or_else(|| config.ipc.namespace.clone()).unwrap_or_else(|| "default".into());
     let mut recorder = Recorder::default();
-    let result = match namespace {
+    let result = match (!in_process).then_some(namespace.as_str()) {
         Some(namespace) => Link::attach(&config.ipc, namespace, "detour-sim")
             .and_then(|link| DriverPorts::open(&link).map(|ports| (link, ports)))
             .map_err(LiveError::from)

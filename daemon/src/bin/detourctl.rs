@@ -11,9 +11,9 @@ use detourd::ipc::Link;
 #[derive(Debug, Parser)]
 #[command(version, about)]
 struct Cli {
-    /// Robot namespace of the daemon.
-    #[arg(long, short, default_value = "default", global = true)]
-    namespace: String,
+    /// Robot namespace of the daemon (default: `ipc.namespace` of --config, else "default").
+    #[arg(long, short, global = true)]
+    namespace: Option<String>,
     /// detourd's configuration file, for its `[ipc]` root path and prefix.
     #[arg(long, short, global = true)]
     config: Option<std::path::PathBuf>,
@@ -40,10 +40,6 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    if let Err(reason) = detourd::ipc::validate_namespace(&cli.namespace) {
-        eprintln!("detourctl: invalid `--namespace`: {reason}");
-        return ExitCode::from(64);
-    }
     let ipc = match cli.config.as_deref().map(DaemonConfig::load).transpose() {
         Ok(config) => config.map(|c| c.ipc).unwrap_or_default(),
         Err(e) => {
@@ -51,18 +47,24 @@ fn main() -> ExitCode {
             return ExitCode::from(78);
         }
     };
-    let result = Link::attach(&ipc, &cli.namespace, "detourctl").map_err(CtlError::from).and_then(|link| {
-        match cli.command {
-            Command::Status { json } => read_status(&link).map(|s| {
-                if json {
-                    println!("{}", to_json(&cli.namespace, &s));
-                } else {
-                    print!("{}", render(&cli.namespace, &s));
-                }
-            }),
-            Command::Goal { x, y } => set_goal(&link, x, y).map(|_| println!("goal set to ({x}, {y})")),
-        }
-    });
+    let namespace = cli.namespace.or_else(|| ipc.namespace.clone()).unwrap_or_else(|| "default".into());
+    if let Err(reason) = detourd::ipc::validate_namespace(&namespace) {
+        eprintln!("detourctl: invalid `--namespace`: {reason}");
+        return ExitCode::from(64);
+    }
+    let result =
+        Link::attach(&ipc, &namespace, "detourctl").map_err(CtlError::from).and_then(|link| {
+            match cli.command {
+                Command::Status { json } => read_status(&link).map(|s| {
+                    if json {
+                        println!("{}", to_json(&namespace, &s));
+                    } else {
+                        print!("{}", render(&namespace, &s));
+                    }
+                }),
+                Command::Goal { x, y } => set_goal(&link, x, y).map(|_| println!("goal set to ({x}, {y})")),
+            }
+        });
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -221,7 +221,7 @@ pub fn cost(sandbox: &Sandbox, rate_hz: f64, daemons: usize, seconds: f64, stop:
         total.0 += daemon.cpu_ns() - cpu_before[i];
         total.1 += after.cycles.saturating_sub(before.cycles);
         total.2 += daemon.rss_bytes();
-        total.3 += after.deadline_misses;
+        total.3 += after.deadline_misses.saturating_sub(before.deadline_misses);
     }
     Cost {
         label: running.first().map_or_else(String::new, |d| d.namespace.clone()),
