@@ -71,7 +71,8 @@ pub fn measured_rate_hz(status: &DaemonStatus) -> f64 {
     }
 }
 
-fn micros(ns: u64) -> String {
+/// A duration for humans: µs below a millisecond, ms above.
+fn duration(ns: u64) -> String {
     match ns {
         0..1_000_000 => format!("{:.1} us", ns as f64 / 1e3),
         _ => format!("{:.2} ms", ns as f64 / 1e6),
@@ -79,16 +80,16 @@ fn micros(ns: u64) -> String {
 }
 
 fn age(ns: u64) -> String {
-    if ns == u64::MAX { "none yet".into() } else { micros(ns) }
+    if ns == u64::MAX { "none yet".into() } else { duration(ns) }
 }
 
 fn percentiles(d: &DurationStats) -> String {
     format!(
         "p50 {}, p99 {}, p99.9 {}, max {}",
-        micros(d.p50_ns),
-        micros(d.p99_ns),
-        micros(d.p999_ns),
-        micros(d.max_ns)
+        duration(d.p50_ns),
+        duration(d.p99_ns),
+        duration(d.p999_ns),
+        duration(d.max_ns)
     )
 }
 

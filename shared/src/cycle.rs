@@ -21,7 +21,7 @@ use crate::avoidance::{Distances, Risk, temporary_goal};
 use crate::config::{ConfigError, CoreConfig};
 use crate::controller::{Direction, PolarError};
 use crate::frames::{Pose, SENSOR_ANGLES_RAD, SENSOR_COUNT, SensorFrames, wrap_angle};
-use crate::kinematics::{Kinematics, WheelSpeeds, unicycle_rate};
+use crate::kinematics::{Kinematics, WheelSpeeds};
 
 /// What the controller is doing this cycle. The discriminants are part of the IPC contract
 /// (`docs/interface.md`).
@@ -275,8 +275,7 @@ pub fn step(
     let v = if travel_is_blocked(&distances, v, cfg.avoidance.d_min_m) { 0.0 } else { v };
     diagnostics.v = v;
     diagnostics.omega = omega;
-    let rate = unicycle_rate(v, omega, pose.theta);
-    let wheels = controller.kinematics.saturate(controller.kinematics.inverse(&rate, pose.theta));
+    let wheels = controller.kinematics.saturate(controller.kinematics.unicycle_wheels(v, omega));
     Step { wheels, state: next, diagnostics }
 }
 

@@ -101,6 +101,14 @@ impl Kinematics {
         [phi.x, phi.y, phi.z]
     }
 
+    /// Wheel speeds for the handout's ṗ = [v cos θ, v sin θ, ω]^T. In the robot frame that
+    /// rate is (v, 0, ω) whatever θ, so this is `inverse(unicycle_rate(v, ω, θ), θ)` without
+    /// the rotation there and back.
+    pub fn unicycle_wheels(&self, v: f64, omega: f64) -> WheelSpeeds {
+        let phi = self.wheel_from_robot * Vector3::new(v, 0.0, omega);
+        [phi.x, phi.y, phi.z]
+    }
+
     /// Forward kinematics: the posture rate ṗ (base frame) that wheel speeds produce at θ.
     pub fn forward(&self, wheels: &WheelSpeeds, theta: f64) -> Vector3<f64> {
         let robot = self.robot_from_wheel * Vector3::from(*wheels);
@@ -182,6 +190,14 @@ mod tests {
             let k = kinematics();
             let pdot = Vector3::new(x, y, w);
             prop_assert!((k.forward(&k.inverse(&pdot, t), t) - pdot).norm() < 1e-9);
+        }
+
+        #[test]
+        fn unicycle_wheels_equal_the_inverse_kinematics_of_the_unicycle_rate(v in -2.0..2.0f64, w in -5.0..5.0f64, t in -7.0..7.0f64) {
+            let k = kinematics();
+            let direct = k.unicycle_wheels(v, w);
+            let via_base = k.inverse(&unicycle_rate(v, w, t), t);
+            prop_assert!(direct.iter().zip(via_base).all(|(a, b)| (a - b).abs() < 1e-9));
         }
 
         #[test]

@@ -2,15 +2,13 @@
 //! obstacle scenario against it, draw both paths, stop and reap the daemon.
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::atomic::AtomicBool;
-use std::time::{Duration, Instant};
 
 use detourd::config::DaemonConfig;
 use detourd::ipc::Link;
-use nix::sys::signal::{Signal, kill};
-use nix::unistd::Pid;
 
+use crate::child::DaemonChild;
 use crate::live::{DriverPorts, LiveError, run_live};
 use crate::plot::plot_run;
 use crate::record::Recorder;
@@ -49,46 +47,22 @@ pub struct DemoRun {
     pub csv: PathBuf,
 }
 
-/// A child `detourd`, stopped with SIGTERM and reaped when dropped.
-struct DaemonProcess {
-    child: Child,
-}
-
-impl DaemonProcess {
-    fn spawn(daemon: &Path, namespace: &str, config: Option<&Path>, log: &Path) -> Result<Self, DemoError> {
-        let spawn_error = |source| DemoError::Spawn { path: daemon.display().to_string(), source };
-        let log_file = std::fs::File::create(log)
-            .map_err(|source| DemoError::Output { path: log.display().to_string(), source })?;
-        let mut command = Command::new(daemon);
-        command.arg("--namespace").arg(namespace).stdin(Stdio::null()).stdout(Stdio::null()).stderr(log_file);
-        if let Some(config) = config {
-            command.arg("--config").arg(config);
-        }
-        Ok(Self { child: command.spawn().map_err(spawn_error)? })
+/// Starts `detourd` on `namespace`, its log into `log`.
+fn spawn_daemon(
+    daemon: &Path,
+    namespace: &str,
+    config: Option<&Path>,
+    log: &Path,
+) -> Result<DaemonChild, DemoError> {
+    let log_file = std::fs::File::create(log)
+        .map_err(|source| DemoError::Output { path: log.display().to_string(), source })?;
+    let mut command = Command::new(daemon);
+    command.arg("--namespace").arg(namespace).stdin(Stdio::null()).stdout(Stdio::null()).stderr(log_file);
+    if let Some(config) = config {
+        command.arg("--config").arg(config);
     }
-
-    /// SIGTERM, then up to five seconds for a clean exit, then SIGKILL.
-    fn stop(&mut self) -> std::io::Result<std::process::ExitStatus> {
-        if let Some(status) = self.child.try_wait()? {
-            return Ok(status);
-        }
-        let _ = kill(Pid::from_raw(self.child.id() as i32), Signal::SIGTERM);
-        let deadline = Instant::now() + Duration::from_secs(5);
-        while Instant::now() < deadline {
-            if let Some(status) = self.child.try_wait()? {
-                return Ok(status);
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        self.child.kill()?;
-        self.child.wait()
-    }
-}
-
-impl Drop for DaemonProcess {
-    fn drop(&mut self) {
-        let _ = self.stop();
-    }
+    DaemonChild::spawn(&mut command)
+        .map_err(|source| DemoError::Spawn { path: daemon.display().to_string(), source })
 }
 
 /// Runs Demo 4.1 and writes `<scenario>.svg` and `<scenario>.csv` into `out_dir`.
@@ -109,7 +83,7 @@ pub fn run_demo(
     };
     let namespace = format!("demo-{}", std::process::id());
     let log = out_dir.join("detourd.log");
-    let mut daemon = DaemonProcess::spawn(daemon, &namespace, config_path, &log)?;
+    let mut daemon = spawn_daemon(daemon, &namespace, config_path, &log)?;
     let link = Link::attach(&config.ipc, &namespace, "detour-sim").map_err(LiveError::from)?;
     let mut ports = DriverPorts::open(&link).map_err(LiveError::from)?;
     let mut runs = Vec::new();

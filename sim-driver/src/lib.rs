@@ -9,9 +9,11 @@
 //! - [`sweep`]: randomised scenarios in-process, in parallel, each reproducible from its seed.
 //! - [`record`] and [`plot`]: the recorded path as CSV and as SVG; [`mcap_export`]: as MCAP.
 //! - [`bench`]: `detour-sim bench`, latency benchmarks with their baselines.
+//! - [`child`]: a `detourd` child process, always stopped and reaped.
 //! - [`live`]: the real-time driver over iceoryx2; [`demo`]: Demo 4.1 in one command.
 
 pub mod bench;
+pub mod child;
 pub mod demo;
 pub mod live;
 pub mod mcap_export;

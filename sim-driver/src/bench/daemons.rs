@@ -1,24 +1,22 @@
 //! Figures 4 and 5: the real `detourd` as a child process, driven by a light driver in this
 //! process: end-to-end sensor-to-actuator latency, and CPU and memory as the work grows.
 
-use std::process::{Child, Stdio};
+use std::process::Stdio;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use detour_core::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
 use detourd::ipc::{Link, Publisher, Subscriber};
 use detourd::rt::{monotonic_now_ns, sleep_until_ns};
-use nix::sys::signal::{Signal, kill};
-use nix::unistd::Pid;
 use serde_json::json;
 
 use super::stats::Distribution;
 use super::{Figure, Sandbox};
+use crate::child::DaemonChild;
 
 /// A `detourd` child at a given rate, on its own namespace; stopped and reaped when dropped.
 struct Daemon {
-    child: Child,
-    namespace: String,
+    process: DaemonChild,
 }
 
 impl Daemon {
@@ -26,23 +24,18 @@ impl Daemon {
         let config = sandbox.root.join(format!("{namespace}.toml"));
         std::fs::write(&config, format!("[loop]\nrate_hz = {rate_hz}\nstatus_rate_hz = 10.0\n"))
             .expect("config written");
-        let child = sandbox
-            .command("detourd")
-            .arg("--namespace")
-            .arg(namespace)
-            .arg("--config")
-            .arg(&config)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("detourd starts (build it with cargo build --release)");
-        Daemon { child, namespace: namespace.to_owned() }
+        let mut command = sandbox.command("detourd");
+        command.arg("--namespace").arg(namespace).arg("--config").arg(&config);
+        command.stdout(Stdio::null()).stderr(Stdio::null());
+        let process =
+            DaemonChild::spawn(&mut command).expect("detourd starts (build it with cargo build --release)");
+        Daemon { process }
     }
 
     /// CPU time of all its threads so far, ns (the scheduler's own accounting, from
     /// `/proc/<pid>/task/*/schedstat`, which resolves nanoseconds where `stat` has 10 ms ticks).
     fn cpu_ns(&self) -> u64 {
-        let tasks = std::fs::read_dir(format!("/proc/{}/task", self.child.id()));
+        let tasks = std::fs::read_dir(format!("/proc/{}/task", self.process.id()));
         tasks
             .into_iter()
             .flatten()
@@ -54,20 +47,14 @@ impl Daemon {
 
     /// Resident set size, bytes.
     fn rss_bytes(&self) -> u64 {
-        let status = std::fs::read_to_string(format!("/proc/{}/status", self.child.id())).unwrap_or_default();
+        let status =
+            std::fs::read_to_string(format!("/proc/{}/status", self.process.id())).unwrap_or_default();
         status
             .lines()
             .find(|l| l.starts_with("VmRSS:"))
             .and_then(|l| l.split_whitespace().nth(1))
             .and_then(|kb| kb.parse::<u64>().ok())
             .map_or(0, |kb| kb * 1024)
-    }
-}
-
-impl Drop for Daemon {
-    fn drop(&mut self) {
-        let _ = kill(Pid::from_raw(self.child.id() as i32), Signal::SIGTERM);
-        let _ = self.child.wait();
     }
 }
 
@@ -181,7 +168,6 @@ pub fn end_to_end(sandbox: &Sandbox, rate_hz: f64, seconds: f64, stop: &AtomicBo
 
 /// One point of figure 5.
 pub struct Cost {
-    pub label: String,
     pub rate_hz: f64,
     pub daemons: usize,
     pub cpu_ns_per_cycle: f64,
@@ -224,7 +210,6 @@ pub fn cost(sandbox: &Sandbox, rate_hz: f64, daemons: usize, seconds: f64, stop:
         total.3 += after.deadline_misses.saturating_sub(before.deadline_misses);
     }
     Cost {
-        label: running.first().map_or_else(String::new, |d| d.namespace.clone()),
         rate_hz,
         daemons,
         cpu_ns_per_cycle: total.0 as f64 / total.1.max(1) as f64,
