@@ -1,37 +1,17 @@
-//! Wiring of the `detourd` binary: logging, configuration, real-time settings, channels,
-//! signals and exit codes. `main` only parses arguments and calls [`run`].
+//! Wiring of the `detourd` binary: channels, real-time settings, the loop on the real clock,
+//! and exit codes. `main` only parses arguments, sets up logging and signals, and calls [`run`].
 
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
-use detour_core::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
+use detour_control::config::DaemonConfig;
+use detour_control::control_loop::{ControlLoop, LoopEnd, LoopSettings, MonotonicClock, Ports};
+use detour_interface::exit::ExitCode;
+use detour_interface::ipc::{IpcError, Link, Publisher, Subscriber};
+use detour_interface::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
 use nalgebra::Point2;
 
-use crate::config::DaemonConfig;
-use crate::control_loop::{ControlLoop, LoopSettings, MonotonicClock, Ports};
-use crate::ipc::{IpcError, Link, Publisher, Subscriber};
 use crate::supervisor::{Heartbeat, Supervisor};
-
-/// Exit codes of `detourd`, after sysexits.h where one fits.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-#[repr(u8)]
-pub enum ExitCode {
-    Ok = 0,
-    /// Another process (or internal failure) broke the IPC set-up.
-    Software = 70,
-    /// Another controller already owns the robot's wheel_cmd channel (EX_UNAVAILABLE).
-    Unavailable = 69,
-    /// `realtime.strict` and a real-time setting could not be applied (EX_NOPERM).
-    NoPermission = 77,
-    /// The configuration is invalid (EX_CONFIG).
-    Config = 78,
-}
-
-impl From<ExitCode> for std::process::ExitCode {
-    fn from(code: ExitCode) -> Self {
-        std::process::ExitCode::from(code as u8)
-    }
-}
 
 /// Why the daemon could not run.
 #[derive(Debug, thiserror::Error)]
@@ -39,7 +19,7 @@ pub enum RunError {
     #[error(transparent)]
     Ipc(#[from] IpcError),
     #[error(transparent)]
-    Realtime(#[from] crate::realtime::RealtimeError),
+    Realtime(#[from] detour_control::realtime::RealtimeError),
     #[error("cannot install the SIGINT/SIGTERM handler: {0}")]
     Signal(#[from] ctrlc::Error),
 }
@@ -52,32 +32,6 @@ impl RunError {
             RunError::Realtime(_) => ExitCode::NoPermission,
         }
     }
-}
-
-/// Installs the tracing subscriber: level from `RUST_LOG` (default `default_level`), written to stderr
-/// through a non-blocking writer so the loop never waits on the terminal or the journal. Keep
-/// the returned guard alive until exit: dropping it flushes the log.
-pub fn init_logging(default_level: &str) -> tracing_appender::non_blocking::WorkerGuard {
-    let (writer, guard) = tracing_appender::non_blocking(std::io::stderr());
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default_level));
-    let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
-    tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(writer)
-        .with_target(false)
-        .with_ansi(ansi)
-        .init();
-    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Warn);
-    guard
-}
-
-/// A handle that SIGINT and SIGTERM set.
-pub fn shutdown_on_signals() -> Result<Arc<AtomicBool>, ctrlc::Error> {
-    let flag = Arc::new(AtomicBool::new(false));
-    let handler_flag = Arc::clone(&flag);
-    ctrlc::set_handler(move || handler_flag.store(true, std::sync::atomic::Ordering::Relaxed))?;
-    Ok(flag)
 }
 
 /// The daemon's channels over iceoryx2.
@@ -123,8 +77,8 @@ impl Ports for IpcPorts {
     }
 }
 
-/// Runs the daemon on `namespace` until `shutdown` is set.
-pub fn run(config: &DaemonConfig, namespace: &str, shutdown: &AtomicBool) -> Result<(), RunError> {
+/// Runs the daemon on `namespace` until `shutdown` is set or the overrun policy stops it.
+pub fn run(config: &DaemonConfig, namespace: &str, shutdown: &AtomicBool) -> Result<LoopEnd, RunError> {
     let controller = config.controller().expect("validated when the configuration was loaded");
     let link = Link::attach(&config.ipc, namespace, "detourd")?;
     let mut ports = IpcPorts::open(&link)?;
@@ -142,7 +96,7 @@ pub fn run(config: &DaemonConfig, namespace: &str, shutdown: &AtomicBool) -> Res
         deadline_ms = settings.deadline_ns as f64 / 1e6,
         "detourd running"
     );
-    control.run(&MonotonicClock, &mut ports, shutdown, |c| heartbeat.beat(c));
+    let end = control.run(&MonotonicClock, &mut ports, shutdown, |c| heartbeat.beat(c));
     supervisor.stop();
-    Ok(())
+    Ok(end)
 }

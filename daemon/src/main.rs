@@ -3,9 +3,11 @@
 use std::path::PathBuf;
 use std::process::ExitCode as ProcessExit;
 
-use clap::{Parser, Subcommand};
-use detourd::app::{self, ExitCode};
-use detourd::config::DaemonConfig;
+use clap::Parser;
+use detour_control::config::DaemonConfig;
+use detour_control::control_loop::LoopEnd;
+use detour_interface::exit::ExitCode;
+use detourd::app;
 
 /// Real-time obstacle-avoidance control daemon for a 3WD omnidirectional robot.
 #[derive(Debug, Parser)]
@@ -23,48 +25,11 @@ struct Cli {
     /// Print the effective configuration as TOML and exit.
     #[arg(long)]
     print_config: bool,
-    #[command(subcommand)]
-    command: Option<Command>,
-}
-
-#[derive(Debug, Subcommand)]
-enum Command {
-    /// Fit Eq. (4.15) to a measured IR table (CSV: V_raw,d in metres) and print the [ir] section.
-    Calibrate {
-        /// The table, e.g. shared/data/table_4_2.csv.
-        table: PathBuf,
-        /// Draw the data and both fitted curves as SVG.
-        #[arg(long)]
-        plot: Option<PathBuf>,
-    },
-}
-
-/// EX_DATAERR: the calibration table is unusable.
-const EXIT_DATA: u8 = 65;
-
-fn calibrate(table: &std::path::Path, plot: Option<&std::path::Path>) -> ProcessExit {
-    use detourd::calibrate::{fit_file, plot as draw, render};
-    let result = fit_file(table).and_then(|(points, report)| {
-        print!("{}", render(&points, &report));
-        plot.map_or(Ok(()), |path| {
-            draw(path, &points, &report).map(|()| eprintln!("plot written to {}", path.display()))
-        })
-    });
-    match result {
-        Ok(()) => ProcessExit::SUCCESS,
-        Err(e) => {
-            eprintln!("detourd calibrate: {e}");
-            ProcessExit::from(EXIT_DATA)
-        }
-    }
 }
 
 fn main() -> ProcessExit {
     let cli = Cli::parse();
-    if let Some(Command::Calibrate { table, plot }) = &cli.command {
-        return calibrate(table, plot.as_deref());
-    }
-    let _log = app::init_logging("info");
+    let _log = detour_rt::process::init_logging("info");
     let config = match cli.config.as_deref().map_or_else(|| Ok(DaemonConfig::default()), DaemonConfig::load) {
         Ok(config) => config,
         Err(e) => {
@@ -74,9 +39,9 @@ fn main() -> ProcessExit {
     };
     let namespace =
         cli.namespace.or_else(|| config.ipc.namespace.clone()).unwrap_or_else(|| "default".into());
-    if let Err(reason) = detourd::ipc::validate_namespace(&namespace) {
+    if let Err(reason) = detour_interface::ipc::validate_namespace(&namespace) {
         eprintln!("detourd: invalid `--namespace`: {reason}");
-        return ExitCode::Config.into();
+        return ExitCode::Usage.into();
     }
     if cli.check_config {
         println!("configuration is valid");
@@ -86,11 +51,12 @@ fn main() -> ProcessExit {
         print!("{}", config.to_toml());
         return ExitCode::Ok.into();
     }
-    let result = app::shutdown_on_signals()
+    let result = detour_rt::process::shutdown_on_signals()
         .map_err(app::RunError::from)
         .and_then(|shutdown| app::run(&config, &namespace, &shutdown));
     match result {
-        Ok(()) => ExitCode::Ok.into(),
+        Ok(LoopEnd::Shutdown) => ExitCode::Ok.into(),
+        Ok(LoopEnd::Overrun) => ExitCode::Overrun.into(),
         Err(e) => {
             tracing::error!("{e}");
             e.exit_code().into()

@@ -14,7 +14,7 @@ use std::time::Duration;
 use detour_core::cycle::Mode;
 use sd_notify::NotifyState;
 
-use crate::control_loop::ControlLoop;
+use detour_control::control_loop::ControlLoop;
 
 /// The loop's progress, shared with the supervisor.
 #[derive(Debug, Default)]

@@ -18,7 +18,9 @@ fn print_config_prints_every_section_with_the_defaults() {
     let output = detourd().arg("--print-config").output().unwrap();
     assert!(output.status.success());
     let text = String::from_utf8(output.stdout).unwrap();
-    for section in ["[loop]", "[inputs]", "[controller]", "[avoidance]", "[robot]", "[ir]", "[realtime]"] {
+    for section in
+        ["[loop]", "[inputs]", "[controller]", "[avoidance]", "[robot]", "[ir]", "[realtime]", "[monitor]"]
+    {
         assert!(text.contains(section), "{section} missing from:\n{text}");
     }
     assert!(text.contains("k_rho = 1.0") && text.contains("k_beta = -1.0"), "{text}");
@@ -64,6 +66,11 @@ fn every_kind_of_bad_configuration_exits_78_naming_the_key() {
         ),
         ("negative timeout", "[inputs]\nir_timeout_ms = -1.0\n", "inputs.ir_timeout_ms"),
         ("bad fifo priority", "[realtime]\npolicy = \"fifo\"\npriority = 0\n", "realtime.priority"),
+        (
+            "exit before hold",
+            "[monitor]\nhold_after_misses = 10\nexit_after_misses = 3\n",
+            "monitor.exit_after_misses",
+        ),
     ];
     let dir = std::env::temp_dir().join(format!("detourd-cases-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -74,45 +81,6 @@ fn every_kind_of_bad_configuration_exits_78_naming_the_key() {
         let stderr = String::from_utf8_lossy(&output.stderr);
         assert_eq!(output.status.code(), Some(78), "{case}: {stderr}");
         assert!(stderr.contains(&format!("`{key}`")), "{case}: expected `{key}` in: {stderr}");
-    }
-    std::fs::remove_dir_all(&dir).unwrap();
-}
-
-#[test]
-fn calibrate_fits_table_4_2_and_prints_the_ir_section() {
-    let table = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/table_4_2.csv");
-    let plot = std::env::temp_dir().join(format!("detourd-fit-{}.svg", std::process::id()));
-    let output = detourd().arg("calibrate").arg(table).arg("--plot").arg(&plot).output().unwrap();
-    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
-    let text = String::from_utf8(output.stdout).unwrap();
-    assert!(text.contains("log-linear") && text.contains("Levenberg-Marquardt"), "{text}");
-    assert!(text.contains("RMS 5.28 mm") && text.contains("RMS 2.70 mm"), "{text}");
-    // The printed section is valid configuration, and it is the default calibration.
-    let section = &text[text.find("[ir]").expect("an [ir] section")..];
-    let config = detourd::config::DaemonConfig::parse(section, "printed").unwrap();
-    assert!((config.ir.c1 - detour_core::ir_calibration::DEFAULT_C1).abs() < 1e-12);
-    let svg = std::fs::read_to_string(&plot).unwrap();
-    std::fs::remove_file(&plot).unwrap();
-    assert!(svg.starts_with("<svg") && svg.contains("Levenberg"));
-}
-
-#[test]
-fn calibrate_names_the_bad_line_and_exits_65() {
-    let dir = std::env::temp_dir().join(format!("detourd-cal-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let cases = [
-        ("v_raw,d_m\n3106,0.03\n", "a fit of c1 and c2 needs at least 3"),
-        ("v_raw,d_m\n3106,0.03\n2727,-0.04\n1622,0.07\n", "line 3"),
-        ("v_raw,d_m\n-5,0.03\n2727,0.04\n1622,0.07\n", "line 2"),
-        ("v_raw,d_m\n3106,0.03\n2727;0.04\n1622,0.07\n", "line 3"),
-    ];
-    for (i, (text, expected)) in cases.iter().enumerate() {
-        let path = dir.join(format!("t{i}.csv"));
-        std::fs::write(&path, text).unwrap();
-        let output = detourd().arg("calibrate").arg(&path).output().unwrap();
-        let stderr = String::from_utf8_lossy(&output.stderr);
-        assert_eq!(output.status.code(), Some(65), "{stderr}");
-        assert!(stderr.contains(expected), "expected {expected:?} in {stderr}");
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -1,6 +1,6 @@
 //! The configuration parser never panics, whatever the file holds.
 
-use detourd::config::DaemonConfig;
+use detour_control::config::DaemonConfig;
 use proptest::prelude::*;
 
 /// TOML-looking text: known section and key names, random values and junk.

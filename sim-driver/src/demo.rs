@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::atomic::AtomicBool;
 
-use detourd::config::DaemonConfig;
-use detourd::ipc::Link;
+use detour_control::config::DaemonConfig;
+use detour_interface::ipc::Link;
 
 use crate::child::DaemonChild;
 use crate::live::{DriverPorts, LiveError, run_live};

@@ -3,13 +3,13 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use detour_control::schedule::ReleaseSchedule;
 use detour_core::cycle::Mode;
 use detour_core::ir_calibration::IrCalibration;
 use detour_core::kinematics::RobotGeometry;
-use detour_core::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
-use detourd::ipc::{IpcError, Link, Publisher, Subscriber};
-use detourd::rt::{monotonic_now_ns, sleep_until_ns};
-use detourd::schedule::ReleaseSchedule;
+use detour_interface::ipc::{IpcError, Link, Publisher, Subscriber};
+use detour_interface::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
+use detour_rt::{monotonic_now_ns, sleep_until_ns};
 
 use crate::record::{LoopStats, Recorder};
 use crate::scenario::Scenario;

@@ -4,20 +4,15 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use detour_control::config::DaemonConfig;
+use detour_interface::exit::ExitCode as Exit;
+use detour_interface::ipc::Link;
 use detour_sim::demo::{run_demo, table};
 use detour_sim::live::{DriverPorts, LiveError, run_live};
 use detour_sim::plot::plot_run;
 use detour_sim::record::Recorder;
 use detour_sim::scenario::Scenario;
 use detour_sim::simulation::{Outcome, run_in_process};
-use detourd::config::DaemonConfig;
-use detourd::ipc::Link;
-
-/// Exit codes besides the outcomes' (0 reached, 3 collision, 4 timeout).
-const EXIT_NO_DAEMON: u8 = 69;
-const EXIT_SOFTWARE: u8 = 70;
-const EXIT_CONFIG: u8 = 78;
-const EXIT_INTERRUPTED: u8 = 130;
 
 /// Simulated 3WD robot with six IR sensors, driven by detourd over iceoryx2.
 #[derive(Debug, Parser)]
@@ -122,10 +117,10 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     // The benchmark runs the daemon's loop in-process: its per-run logs would drown the table.
     let quiet = matches!(cli.command, Command::Bench { .. } | Command::BenchPeer { .. });
-    let _log = detourd::app::init_logging(if quiet { "warn" } else { "info" });
-    let shutdown = match detourd::app::shutdown_on_signals() {
+    let _log = detour_rt::process::init_logging(if quiet { "warn" } else { "info" });
+    let shutdown = match detour_rt::process::shutdown_on_signals() {
         Ok(flag) => flag,
-        Err(e) => return fail(EXIT_SOFTWARE, &e.to_string()),
+        Err(e) => return fail(Exit::Software, &e.to_string()),
     };
     match cli.command {
         Command::Run { scenario, namespace, config, json, record, plot, mcap, in_process } => {
@@ -135,11 +130,11 @@ fn main() -> ExitCode {
         }
         Command::Bench { short, json, out } => {
             let Some(results) = detour_sim::bench::run(detour_sim::bench::Plan::new(short), &shutdown) else {
-                return fail(EXIT_INTERRUPTED, "interrupted; no results written");
+                return fail(Exit::Interrupted, "interrupted; no results written");
             };
             let written = match detour_sim::bench::write_outputs(&results, &out) {
                 Ok(w) => w,
-                Err(e) => return fail(EXIT_SOFTWARE, &e),
+                Err(e) => return fail(Exit::Software, &e),
             };
             if json {
                 println!("{}", serde_json::to_string(&results).expect("results serialise"));
@@ -152,7 +147,7 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         Command::BenchPeer { transport, wait, count, namespace, socket } => {
-            let ipc = detourd::ipc::IpcConfig::default();
+            let ipc = detour_interface::ipc::IpcConfig::default();
             detour_sim::bench::ipc_latency::peer(transport, wait, count, &ipc, &namespace, &socket);
             ExitCode::SUCCESS
         }
@@ -174,7 +169,7 @@ fn main() -> ExitCode {
                     let all_reached = runs.iter().all(|r| r.report.outcome == Outcome::Reached);
                     if all_reached { ExitCode::SUCCESS } else { ExitCode::FAILURE }
                 }
-                Err(e) => fail(EXIT_SOFTWARE, &e.to_string()),
+                Err(e) => fail(Exit::Software, &e.to_string()),
             }
         }
     }
@@ -199,11 +194,11 @@ fn run(
 ) -> ExitCode {
     let scenario = match Scenario::load(scenario_path) {
         Ok(s) => s,
-        Err(e) => return fail(EXIT_CONFIG, &e.to_string()),
+        Err(e) => return fail(Exit::Config, &e.to_string()),
     };
     let config = match config_path.map_or_else(|| Ok(DaemonConfig::default()), DaemonConfig::load) {
         Ok(c) => c,
-        Err(e) => return fail(EXIT_CONFIG, &e.to_string()),
+        Err(e) => return fail(Exit::Config, &e.to_string()),
     };
     let namespace = namespace.or_else(|| config.ipc.namespace.clone()).unwrap_or_else(|| "default".into());
     let mut recorder = Recorder::default();
@@ -214,36 +209,32 @@ fn run(
             .and_then(|(_link, mut ports)| {
                 run_live(&mut ports, &scenario, config.robot, &config.ir, Some(&mut recorder), shutdown)
             }),
-        None => {
-            let controller = config.controller().expect("validated with the configuration");
-            run_in_process(&scenario, &controller, config.control_loop.rate_hz, Some(&mut recorder))
-                .map_err(LiveError::from)
-        }
+        None => run_in_process(&scenario, &config, Some(&mut recorder)).map_err(LiveError::from),
     };
     let report = match result {
         Ok(r) => r,
         Err(LiveError::NoDaemon { namespace }) => {
-            return fail(EXIT_NO_DAEMON, &LiveError::NoDaemon { namespace }.to_string());
+            return fail(Exit::Unavailable, &LiveError::NoDaemon { namespace }.to_string());
         }
-        Err(LiveError::Interrupted) => return fail(EXIT_INTERRUPTED, "interrupted"),
-        Err(e) => return fail(EXIT_SOFTWARE, &e.to_string()),
+        Err(LiveError::Interrupted) => return fail(Exit::Interrupted, "interrupted"),
+        Err(e) => return fail(Exit::Software, &e.to_string()),
     };
     if let Some(path) = outputs.record {
         let written =
             std::fs::File::create(path).and_then(|f| recorder.write_csv(std::io::BufWriter::new(f)));
         if let Err(e) = written {
-            return fail(EXIT_SOFTWARE, &format!("cannot write {}: {e}", path.display()));
+            return fail(Exit::Software, &format!("cannot write {}: {e}", path.display()));
         }
     }
     if let Some(path) = outputs.plot
         && let Err(e) = plot_run(path, &scenario, &recorder.rows, &report)
     {
-        return fail(EXIT_SOFTWARE, &e);
+        return fail(Exit::Software, &e);
     }
     if let Some(path) = outputs.mcap
         && let Err(e) = detour_sim::mcap_export::write(path, &scenario, &recorder.rows, &config.robot)
     {
-        return fail(EXIT_SOFTWARE, &e);
+        return fail(Exit::Software, &e);
     }
     if outputs.json {
         println!("{}", serde_json::to_string(&report).expect("reports serialise"));
@@ -259,7 +250,7 @@ fn run(
             report.min_clearance_m.map_or("-".into(), |c| format!("{:.1} mm", c * 1000.0)),
         );
     }
-    ExitCode::from(report.outcome.exit_code() as u8)
+    report.outcome.exit_code().into()
 }
 
 fn run_sweep(
@@ -276,7 +267,7 @@ fn run_sweep(
     };
     let mut config = match sweep_path.map_or_else(|| Ok(SweepConfig::default()), SweepConfig::load) {
         Ok(c) => c,
-        Err(e) => return fail(EXIT_CONFIG, &e),
+        Err(e) => return fail(Exit::Config, &e),
     };
     if let Some(seed) = emit {
         print!("{}", config.scenario(seed).to_toml());
@@ -285,19 +276,18 @@ fn run_sweep(
     config.runs = runs.unwrap_or(config.runs);
     let daemon = match config_path.map_or_else(|| Ok(DaemonConfig::default()), DaemonConfig::load) {
         Ok(c) => c,
-        Err(e) => return fail(EXIT_CONFIG, &e.to_string()),
+        Err(e) => return fail(Exit::Config, &e.to_string()),
     };
-    let controller = daemon.controller().expect("validated with the configuration");
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     let progress = indicatif::ProgressBar::new(config.runs as u64);
     if json {
         progress.set_draw_target(indicatif::ProgressDrawTarget::hidden());
     }
     let started = std::time::Instant::now();
-    let results = sweep(&config, &controller, daemon.control_loop.rate_hz, threads, &progress, stop);
+    let results = sweep(&config, &daemon, threads, &progress, stop);
     if stop.load(std::sync::atomic::Ordering::Relaxed) {
         return fail(
-            EXIT_INTERRUPTED,
+            Exit::Interrupted,
             &format!("interrupted after {} runs; no results written", results.len()),
         );
     }
@@ -308,7 +298,7 @@ fn run_sweep(
         .and_then(|()| write_csv(&results, &out.join("sweep-runs.csv")))
         .and_then(|()| write_failures(&results, &failures_dir));
     if let Err(e) = written {
-        return fail(EXIT_SOFTWARE, &format!("cannot write into {}: {e}", out.display()));
+        return fail(Exit::Software, &format!("cannot write into {}: {e}", out.display()));
     }
     let bins = |edges: &[f64], value: &dyn Fn(&detour_sim::sweep::Run) -> f64, unit: &str| {
         edges
@@ -340,7 +330,7 @@ fn run_sweep(
     ];
     for (file, title, label, data) in plots {
         if let Err(e) = detour_sim::plot::success_rate(&out.join(file), title, label, data) {
-            return fail(EXIT_SOFTWARE, &e);
+            return fail(Exit::Software, &e);
         }
     }
     let summary = summary(&results, seconds, threads, Some(&failures_dir));
@@ -356,7 +346,7 @@ fn run_sweep(
     ExitCode::SUCCESS
 }
 
-fn fail(code: u8, message: &str) -> ExitCode {
+fn fail(code: Exit, message: &str) -> ExitCode {
     eprintln!("detour-sim: {message}");
-    ExitCode::from(code)
+    code.into()
 }

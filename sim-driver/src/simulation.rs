@@ -1,9 +1,14 @@
 //! One simulated run: world, robot body, sensors and the referee that decides the outcome.
 //! The real-time IPC driver and the in-process runner both advance the same [`Simulation`].
 
+use detour_control::config::DaemonConfig;
+use detour_control::control_loop::{ControlLoop, LoopSettings};
+use detour_control::memory_ports::MemoryPorts;
 use detour_core::cycle::Mode;
 use detour_core::frames::{Pose, SENSOR_COUNT};
 use detour_core::kinematics::{Kinematics, RobotGeometry, WheelSpeeds};
+use detour_interface::exit::ExitCode;
+use detour_interface::messages::{Goal, IrSample, PoseSample};
 use nalgebra::Point2;
 use rand::SeedableRng;
 use rand::rngs::StdRng;
@@ -37,11 +42,11 @@ pub enum Outcome {
 
 impl Outcome {
     /// The process exit code of `detour-sim run` for this outcome.
-    pub fn exit_code(self) -> i32 {
+    pub fn exit_code(self) -> ExitCode {
         match self {
-            Outcome::Reached => 0,
-            Outcome::Collision => 3,
-            Outcome::Timeout => 4,
+            Outcome::Reached => ExitCode::Ok,
+            Outcome::Collision => ExitCode::Collision,
+            Outcome::Timeout => ExitCode::Timeout,
         }
     }
 }
@@ -210,40 +215,63 @@ impl Simulation {
     }
 }
 
-/// Runs a scenario against the control core in this process, faster than real time: physics
-/// at the scenario's rate, the very `step` the daemon runs at `loop_rate_hz`, IR and pose
-/// sampled at their publish rates and held in between.
+/// The simulated clock of an in-process run starts here, so that every timestamp is positive.
+const IN_PROCESS_START_NS: u64 = 1_000_000_000;
+
+/// Runs a scenario in this process, faster than real time, through the daemon's own loop:
+/// physics at the scenario's rate, IR and pose published into in-memory ports at their rates,
+/// and [`ControlLoop::cycle`] at `[loop] rate_hz` on the simulated clock — so validation,
+/// staleness and goal handling are exactly those of `detourd`. The goal is published once at
+/// the start, as the live driver does.
 pub fn run_in_process(
     scenario: &Scenario,
-    controller: &detour_core::cycle::Controller,
-    loop_rate_hz: f64,
+    config: &DaemonConfig,
     mut recorder: Option<&mut Recorder>,
 ) -> Result<Report, detour_core::config::ConfigError> {
-    use detour_core::cycle::{ControllerState, step};
-    let mut sim = Simulation::new(scenario, controller.config().robot)?;
+    let mut sim = Simulation::new(scenario, config.robot)?;
+    let mut control = ControlLoop::new(config.controller()?, LoopSettings::from_config(config), None);
+    let mut ports = MemoryPorts::default();
     let physics_hz = scenario.physics.rate_hz;
     let every = |rate_hz: f64| ((physics_hz / rate_hz).round() as u64).max(1);
-    let (loop_every, ir_every, pose_every) =
-        (every(loop_rate_hz), every(scenario.sensors.ir_rate_hz), every(scenario.sensors.pose_rate_hz));
+    let (loop_every, ir_every, pose_every) = (
+        every(config.control_loop.rate_hz),
+        every(scenario.sensors.ir_rate_hz),
+        every(scenario.sensors.pose_rate_hz),
+    );
     let record_every = every(100.0);
     let dt = 1.0 / physics_hz;
     let goal = sim.goal();
-    let (mut state, mut ir, mut pose) = (ControllerState::default(), sim.read_ir(), sim.measured_pose());
+    ports.goal.push(Goal { seq: 1, timestamp_ns: IN_PROCESS_START_NS, x: goal.x, y: goal.y });
     let (mut wheels, mut mode, mut target) = ([0.0; 3], Mode::Waiting, goal);
     for tick in 0u64.. {
+        let now_ns = IN_PROCESS_START_NS + (tick as f64 * 1e9 / physics_hz).round() as u64;
+        let seq = |every: u64| tick / every + 1;
         if tick.is_multiple_of(ir_every) {
-            ir = sim.read_ir();
+            ports.ir.push(IrSample {
+                seq: seq(ir_every),
+                timestamp_ns: now_ns,
+                raw: sim.read_ir(),
+                reserved: 0,
+            });
         }
         if tick.is_multiple_of(pose_every) {
-            pose = sim.measured_pose();
+            let p = sim.measured_pose();
+            ports.pose.push(PoseSample {
+                seq: seq(pose_every),
+                timestamp_ns: now_ns,
+                x: p.x,
+                y: p.y,
+                theta: p.theta,
+            });
         }
         if tick.is_multiple_of(loop_every) {
-            let out = step(controller, &state, &ir, &pose, Some(&goal));
-            (state, wheels, mode, target) =
-                (out.state, out.wheels, out.diagnostics.mode, out.diagnostics.target);
+            let command = control.cycle(now_ns, &mut ports);
+            wheels = command.wheel_rad_s;
+            mode = control.mode();
+            target = control.last_step().map_or(goal, |s| s.diagnostics.target);
         }
         if let Some(r) = recorder.as_deref_mut().filter(|_| tick.is_multiple_of(record_every)) {
-            r.push(sim.row(&wheels, mode, target, None, &controller.config().ir));
+            r.push(sim.row(&wheels, mode, target, None, &config.ir));
         }
         if let Some(outcome) = sim.advance(&wheels, dt) {
             return Ok(sim.report(outcome));

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use detour_core::cycle::Controller;
+use detour_control::config::DaemonConfig;
 use nalgebra::{Point2, Rotation2, Vector2};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -210,11 +210,11 @@ pub struct Run {
     pub report: Report,
 }
 
-/// Runs `config.runs` scenarios on `threads` threads; stops taking new runs once `stop` is set.
+/// Runs `config.runs` scenarios on `threads` threads, each through the loop `daemon`
+/// configures; stops taking new runs once `stop` is set.
 pub fn sweep(
     config: &SweepConfig,
-    controller: &Controller,
-    loop_rate_hz: f64,
+    daemon: &DaemonConfig,
     threads: usize,
     progress: &indicatif::ProgressBar,
     stop: &std::sync::atomic::AtomicBool,
@@ -231,8 +231,7 @@ pub fn sweep(
                     }
                     let seed = config.run_seed(index);
                     let scenario = config.scenario(seed);
-                    let report = run_in_process(&scenario, controller, loop_rate_hz, None)
-                        .expect("validated geometry");
+                    let report = run_in_process(&scenario, daemon, None).expect("validated geometry");
                     results.lock().expect("no thread panics holding it").push(Run { seed, scenario, report });
                     progress.inc(1);
                 }

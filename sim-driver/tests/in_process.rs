@@ -1,9 +1,8 @@
-//! The shipped scenarios, run in-process against the control core (no IPC).
+//! The shipped scenarios, run in-process through the daemon's loop (no IPC).
 
 use std::path::Path;
 
-use detour_core::config::CoreConfig;
-use detour_core::cycle::Controller;
+use detour_control::config::DaemonConfig;
 use detour_sim::scenario::Scenario;
 use detour_sim::simulation::{GOAL_BOX_M, Outcome, run_in_process};
 
@@ -11,8 +10,7 @@ fn run(name: &str, noise_raw: f64) -> detour_sim::simulation::Report {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(format!("{name}.toml"));
     let mut scenario = Scenario::load(&path).unwrap();
     scenario.sensors.noise_raw = noise_raw;
-    let controller = Controller::new(CoreConfig::default()).unwrap();
-    run_in_process(&scenario, &controller, 100.0, None).unwrap()
+    run_in_process(&scenario, &DaemonConfig::default(), None).unwrap()
 }
 
 #[test]
@@ -39,10 +37,9 @@ fn every_shipped_scenario_is_reached_in_process() {
         .collect();
     names.sort();
     assert!(names.len() >= 7, "{names:?}");
-    let controller = Controller::new(CoreConfig::default()).unwrap();
     for path in names {
         let scenario = Scenario::load(&path).unwrap();
-        let r = run_in_process(&scenario, &controller, 100.0, None).unwrap();
+        let r = run_in_process(&scenario, &DaemonConfig::default(), None).unwrap();
         println!("{}: {:?} {:.1} s, clearance {:?}", scenario.name, r.outcome, r.time_s, r.min_clearance_m);
         assert_eq!(r.outcome, Outcome::Reached, "{}: {r:?}", path.display());
     }

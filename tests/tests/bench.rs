@@ -3,16 +3,16 @@
 
 use std::time::Duration;
 
-use detour_tests::{Process, exit_code};
+use detour_testkit::process::{Process, exit_code};
 
 #[test]
 fn the_short_benchmark_produces_every_figure_and_its_baseline() {
     let out = std::env::temp_dir().join(format!("detour-bench-{}", std::process::id()));
-    let mut command = std::process::Command::new(detour_tests::binary("detour-sim"));
+    let mut command = std::process::Command::new(detour_testkit::process::binary("detour-sim"));
     command.args(["bench", "--short", "--json", "--out"]).arg(&out).stdout(std::process::Stdio::piped());
     let output = Process::from_child(command.spawn().unwrap()).wait_with_timeout(Duration::from_secs(300));
     assert_eq!(exit_code(output.status), 0, "{}", String::from_utf8_lossy(&output.stderr));
-    let results = detour_tests::last_json_line(&output);
+    let results = detour_testkit::process::last_json_line(&output);
     let figures = results["figures"].as_array().unwrap();
     for section in ["compute", "ipc", "loop", "period", "e2e"] {
         assert!(figures.iter().any(|f| f["section"] == section), "no {section} figure");

@@ -4,16 +4,16 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use detour_core::cycle::Mode;
-use detour_core::messages::{Goal, IrSample, PoseSample};
-use detour_tests::{Observer, Process, Sandbox, exit_code, last_json_line, repo_root};
-use detourd::rt::monotonic_now_ns;
+use detour_interface::messages::{Goal, IrSample, PoseSample};
+use detour_rt::monotonic_now_ns;
+use detour_testkit::process::{Observer, Process, Sandbox, exit_code, last_json_line, repo_root};
 use nix::sys::signal::Signal;
 
 fn demo_scenario() -> PathBuf {
     repo_root().join("scenarios/lab-demo-free.toml")
 }
 
-const MOVING: fn(&detour_core::messages::DaemonStatus) -> bool = |s| s.mode == Mode::GoToGoal as u32;
+const MOVING: fn(&detour_interface::messages::DaemonStatus) -> bool = |s| s.mode == Mode::GoToGoal as u32;
 
 /// Starts a simulator and waits until the daemon drives its robot.
 fn driving_sim(sandbox: &Sandbox, observer: &Observer) -> Process {
@@ -117,7 +117,7 @@ fn bad_driver_input_is_rejected_counted_and_never_moves_the_robot() {
         ir.send(IrSample { seq: *ir_seq, timestamp_ns: t, raw: [0; 6], reserved: 0 }).unwrap();
         pose.send(PoseSample { seq: *pose_seq, timestamp_ns: t, x: 0.5, y: 0.5, theta: 0.0 }).unwrap();
     };
-    let settled = detour_tests::wait_for(Duration::from_secs(10), || {
+    let settled = detour_testkit::process::wait_for(Duration::from_secs(10), || {
         send_valid(&mut ir_seq, &mut pose_seq);
         std::thread::sleep(Duration::from_millis(10));
         observer.status.latest().unwrap().filter(|s| s.mode == Mode::GoalReached as u32)

@@ -7,8 +7,8 @@ use std::process::{Command, Stdio};
 use std::sync::Mutex;
 use std::time::Duration;
 
-use detour_core::messages::{DaemonStatus, DurationStats, Goal, IrSample, PoseSample, WheelCommand};
-use detour_tests::{Sandbox, exit_code, last_json_line, repo_root};
+use detour_interface::messages::{DaemonStatus, DurationStats, Goal, IrSample, PoseSample, WheelCommand};
+use detour_testkit::process::{Sandbox, exit_code, last_json_line, repo_root};
 use serde_json::{Value, json};
 
 /// `{"size": …, "align": …, "fields": {name: offset}}` of a Rust payload.
@@ -51,7 +51,8 @@ fn python_structs_match_the_rust_layout_byte_for_byte() {
 fn python_with_iceoryx2() -> PathBuf {
     static MADE: Mutex<()> = Mutex::new(());
     let _once = MADE.lock().unwrap();
-    let target = detour_tests::binary("detourd").parent().and_then(|p| p.parent()).unwrap().to_path_buf();
+    let target =
+        detour_testkit::process::binary("detourd").parent().and_then(|p| p.parent()).unwrap().to_path_buf();
     let venv = target.join("py-venv");
     let python = venv.join("bin/python");
     let ready = |python: &PathBuf| {
@@ -86,7 +87,8 @@ fn the_python_driver_reaches_the_demo_goal_through_the_real_daemon() {
         .stderr(Stdio::piped());
     sandbox.apply(&mut command);
     let child = command.spawn().expect("the driver starts");
-    let output = detour_tests::Process::from_child(child).wait_with_timeout(Duration::from_secs(90));
+    let output =
+        detour_testkit::process::Process::from_child(child).wait_with_timeout(Duration::from_secs(90));
     let report = last_json_line(&output);
     assert_eq!(report["outcome"], "reached", "{report}\n{}", String::from_utf8_lossy(&output.stderr));
     assert_eq!(exit_code(output.status), 0);

@@ -4,7 +4,7 @@ use std::os::unix::net::UnixDatagram;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use detour_tests::{Sandbox, exit_code, repo_root};
+use detour_testkit::process::{Sandbox, exit_code, repo_root};
 use nix::sys::signal::Signal;
 
 #[test]
@@ -18,7 +18,7 @@ fn the_unit_file_passes_systemd_analyze_verify() {
     std::fs::create_dir_all(root.join("usr/lib/systemd")).unwrap();
     std::fs::copy(repo_root().join("daemon/systemd/detourd.service"), unit_dir.join("detourd.service"))
         .unwrap();
-    std::fs::copy(detour_tests::binary("detourd"), root.join("usr/local/bin/detourd")).unwrap();
+    std::fs::copy(detour_testkit::process::binary("detourd"), root.join("usr/local/bin/detourd")).unwrap();
     let copied = Command::new("cp")
         .arg("-r")
         .arg("/usr/lib/systemd/system")
@@ -84,7 +84,7 @@ fn detourd_without_sys_nice(sandbox: &Sandbox, realtime: &str) -> Command {
     let mut command = Command::new("setpriv");
     command
         .args(["--bounding-set=-sys_nice", "--inh-caps=-sys_nice", "--"])
-        .arg(detour_tests::binary("detourd"))
+        .arg(detour_testkit::process::binary("detourd"))
         .arg("--namespace")
         .arg(&sandbox.namespace)
         .arg("--config")
@@ -107,7 +107,7 @@ fn a_strict_realtime_setting_that_cannot_be_applied_exits_77() {
 #[test]
 fn a_realtime_setting_that_cannot_be_applied_is_one_warning_without_strict() {
     let sandbox = Sandbox::new("rt-lenient");
-    let observer = detour_tests::Observer::new(&sandbox);
+    let observer = detour_testkit::process::Observer::new(&sandbox);
     let mut command = detourd_without_sys_nice(&sandbox, "policy = \"fifo\"\npriority = 50\n");
     let child = command.stderr(std::process::Stdio::piped()).spawn().unwrap();
     observer.status_where(Duration::from_secs(10), |_| true).expect("the daemon runs without SCHED_FIFO");

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::process::Stdio;
 use std::time::Duration;
 
-use detour_tests::{Process, Sandbox, exit_code, last_json_line, repo_root};
+use detour_testkit::process::{Process, Sandbox, exit_code, last_json_line, repo_root};
 
 /// A sweep seed (default sweep file) whose scenario has obstacles and is reached.
 const REACHED_SEED: u64 = 1_000_007;

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use detour_core::cycle::Mode;
-use detour_tests::{Observer, Sandbox, exit_code, last_json_line, repo_root};
+use detour_testkit::process::{Observer, Sandbox, exit_code, last_json_line, repo_root};
 use nix::sys::signal::Signal;
 
 /// A scenario from `scenarios/`, optionally with IR noise, written into the sandbox.

@@ -4,7 +4,7 @@
 use detour_core::config::CoreConfig;
 use detour_core::cycle::{Controller, ControllerState, step};
 use detour_core::frames::Pose;
-use detourd::rt::monotonic_now_ns;
+use detour_rt::monotonic_now_ns;
 use nalgebra::Point2;
 
 use super::{Figure, Ratio};

@@ -5,9 +5,9 @@ use std::process::Stdio;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use detour_core::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
-use detourd::ipc::{Link, Publisher, Subscriber};
-use detourd::rt::{monotonic_now_ns, sleep_until_ns};
+use detour_interface::ipc::{Link, Publisher, Subscriber};
+use detour_interface::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
+use detour_rt::{monotonic_now_ns, sleep_until_ns};
 use serde_json::json;
 
 use super::stats::Distribution;

@@ -11,9 +11,9 @@ use std::process::Stdio;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use detour_core::messages::IrSample;
-use detourd::ipc::{IpcConfig, Link};
-use detourd::rt::{monotonic_now_ns, sleep_until_ns};
+use detour_interface::ipc::{IpcConfig, Link};
+use detour_interface::messages::IrSample;
+use detour_rt::{monotonic_now_ns, sleep_until_ns};
 use serde::{Deserialize, Serialize};
 
 use super::stats::Distribution;

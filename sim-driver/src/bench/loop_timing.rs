@@ -5,11 +5,11 @@ use std::cell::RefCell;
 use std::process::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use detour_core::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
-use detourd::config::DaemonConfig;
-use detourd::control_loop::{Clock, ControlLoop, LoopSettings, Ports};
-use detourd::ipc::IpcError;
-use detourd::rt::{SchedulingPolicy, monotonic_now_ns, set_scheduling, sleep_until_ns};
+use detour_control::config::DaemonConfig;
+use detour_control::control_loop::{Clock, ControlLoop, LoopSettings, Ports};
+use detour_interface::ipc::IpcError;
+use detour_interface::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
+use detour_rt::{SchedulingPolicy, monotonic_now_ns, set_scheduling, sleep_until_ns};
 use nalgebra::Point2;
 use serde_json::json;
 
@@ -96,7 +96,7 @@ fn run_loop(rate_hz: f64, cycles: u64, policy: Policy, stop: &AtomicBool) -> Loo
                 };
                 let _ = set_scheduling(sched);
                 // As detourd does with its default `[realtime] timer_slack_ns = 1`.
-                let _ = detourd::rt::set_timer_slack_ns(1);
+                let _ = detour_rt::set_timer_slack_ns(1);
                 let config = DaemonConfig::parse(&format!("[loop]\nrate_hz = {rate_hz}\n"), "bench")
                     .expect("valid rate");
                 let settings = LoopSettings::from_config(&config);

@@ -50,7 +50,7 @@ impl Machine {
 
 /// Tries SCHED_FIFO on a short-lived thread.
 fn fifo_permitted() -> bool {
-    use detourd::rt::{SchedulingPolicy, set_scheduling};
+    use detour_rt::{SchedulingPolicy, set_scheduling};
     std::thread::spawn(|| set_scheduling(SchedulingPolicy::Fifo(1)).is_ok()).join().unwrap_or(false)
 }
 

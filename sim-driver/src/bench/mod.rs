@@ -100,12 +100,12 @@ impl Figure {
 
 /// A private iceoryx2 world for the benchmark's processes, with sibling binaries.
 pub struct Sandbox {
-    inner: detourd::sandbox::Sandbox,
+    inner: detour_interface::sandbox::Sandbox,
     bin_dir: PathBuf,
 }
 
 impl std::ops::Deref for Sandbox {
-    type Target = detourd::sandbox::Sandbox;
+    type Target = detour_interface::sandbox::Sandbox;
     fn deref(&self) -> &Self::Target {
         &self.inner
     }
@@ -115,7 +115,7 @@ impl Sandbox {
     fn new() -> Self {
         let exe = std::env::current_exe().expect("the benchmark knows its own path");
         Self {
-            inner: detourd::sandbox::Sandbox::new("dbench"),
+            inner: detour_interface::sandbox::Sandbox::new("dbench"),
             bin_dir: exe.parent().expect("a directory").to_owned(),
         }
     }

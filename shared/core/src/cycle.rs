@@ -45,10 +45,13 @@ pub enum Mode {
     InvalidInput = 6,
     /// (Daemon) the controller is shutting down: the final zero command.
     Shutdown = 7,
+    /// (Daemon) deadlines were missed several cycles in a row (`[monitor]`): stopped until
+    /// cycles are on time again.
+    Overrun = 8,
 }
 
 impl Mode {
-    pub const ALL: [Mode; 8] = [
+    pub const ALL: [Mode; 9] = [
         Mode::Waiting,
         Mode::GoToGoal,
         Mode::Avoid,
@@ -57,6 +60,7 @@ impl Mode {
         Mode::Stale,
         Mode::InvalidInput,
         Mode::Shutdown,
+        Mode::Overrun,
     ];
 
     /// The mode of a wire value, or `None` for a value this version does not know.
@@ -75,6 +79,7 @@ impl Mode {
             Mode::Stale => "stale",
             Mode::InvalidInput => "invalid-input",
             Mode::Shutdown => "shutdown",
+            Mode::Overrun => "overrun",
         }
     }
 

@@ -9,10 +9,9 @@
 //! CLOCK_MONOTONIC nanoseconds of the host, taken when the sample was produced.
 //!
 //! ```
-//! use detour_core::messages::IrSample;
+//! use detour_interface::messages::IrSample;
 //! assert_eq!(std::mem::size_of::<IrSample>(), 32);
 //! ```
-#![allow(unsafe_code)] // `derive(ZeroCopySend)` expands to an `unsafe impl`.
 
 use iceoryx2::prelude::ZeroCopySend;
 
@@ -70,7 +69,7 @@ pub struct WheelCommand {
     /// Sequence number and timestamp of the pose sample this command was computed from (0: none).
     pub pose_seq: u64,
     pub pose_timestamp_ns: u64,
-    /// [`Mode`](crate::cycle::Mode) as its wire value.
+    /// [`Mode`](detour_core::cycle::Mode) as its wire value.
     pub mode: u32,
     pub reserved: u32,
 }
@@ -95,7 +94,7 @@ pub struct DurationStats {
 pub struct DaemonStatus {
     pub seq: u64,
     pub timestamp_ns: u64,
-    /// [`Mode`](crate::cycle::Mode) of the last cycle, as its wire value.
+    /// [`Mode`](detour_core::cycle::Mode) of the last cycle, as its wire value.
     pub mode: u32,
     /// 1 when a goal is set, 0 otherwise (then `goal_x`, `goal_y` are 0).
     pub has_goal: u32,

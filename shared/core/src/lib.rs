@@ -10,14 +10,13 @@
 //! - [`kinematics`]: 3WD inverse and forward kinematics, wheel-speed saturation.
 //! - [`cycle`]: the whole control cycle, `step`, and its modes and diagnostics.
 //! - [`config`]: the configuration sections and their validation.
-//! - [`messages`]: the `#[repr(C)]` IPC payloads.
-//! - [`validation`]: checks that decide whether a sample from a driver may be used.
+//!
+//! The IPC payloads and their validity rules are the contract's (crate `detour-interface`);
+//! this crate knows nothing of processes, and forbids `unsafe` (workspace lints).
 //!
 //! # Errors
 //! Set-up errors are typed ([`config::ConfigError`] names the key); the cycle itself never
 //! fails: bad input yields a zero command in a mode that says why.
-#![deny(unsafe_code)]
-
 pub mod avoidance;
 pub mod config;
 pub mod controller;
@@ -25,5 +24,3 @@ pub mod cycle;
 pub mod frames;
 pub mod ir_calibration;
 pub mod kinematics;
-pub mod messages;
-pub mod validation;

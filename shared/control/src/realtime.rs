@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use detour_core::config::ConfigError;
 
-use crate::rt::{self, SchedulingPolicy};
+use detour_rt::{self as rt, SchedulingPolicy};
 
 /// The scheduling policy names of the config file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]

@@ -1,7 +1,17 @@
-//! The platform layer: the only module that calls libc. Each call is wrapped once into a safe
-//! function with a typed error.
+//! Detour's platform layer: the only crate that calls libc (and so the only one that may use
+//! `unsafe`; every block carries a `// SAFETY:` comment, which clippy enforces). Each call is
+//! wrapped once into a safe function returning `io::Result`.
+//!
+//! # Layout
+//! - this module: CLOCK_MONOTONIC, absolute sleeps, scheduling policy, CPU affinity, timer
+//!   slack, memory locking, stack prefaulting;
+//! - [`process`]: process set-up shared by the binaries (logging, SIGINT/SIGTERM).
+//! - [`heap`]: a counting allocator for tests that prove a path allocation-free.
 
 use std::io;
+
+pub mod heap;
+pub mod process;
 
 /// Nanoseconds on CLOCK_MONOTONIC: the clock of every timestamp in the IPC contract.
 pub fn monotonic_now_ns() -> u64 {

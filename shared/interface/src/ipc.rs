@@ -6,8 +6,8 @@
 
 use std::fmt::Debug;
 
+use crate::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
 use detour_core::config::ConfigError;
-use detour_core::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
 use iceoryx2::config::Config as IceoryxConfig;
 use iceoryx2::node::NodeView;
 use iceoryx2::port::publisher::PublisherCreateError;
@@ -185,6 +185,9 @@ impl Link {
     /// Creates a node named `node_name` with the given root path and prefix, and removes the
     /// resources of dead nodes (e.g. a daemon killed with SIGKILL) before anything is opened.
     pub fn attach(ipc: &IpcConfig, namespace: &str, node_name: &str) -> Result<Link, IpcError> {
+        // iceoryx2 logs through `tracing` (its "tracing" feature); it is chatty below warn.
+        static LOG_LEVEL: std::sync::Once = std::sync::Once::new();
+        LOG_LEVEL.call_once(|| set_log_level_from_env_or(LogLevel::Warn));
         let (root, prefix) = ipc.resolved();
         let mut config = IceoryxConfig::default();
         let root_path = iceoryx2::prelude::Path::new(root.as_bytes())

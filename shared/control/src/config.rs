@@ -2,7 +2,7 @@
 //! every field documented with its default, validated once at start-up.
 //!
 //! ```
-//! let config = detourd::config::DaemonConfig::parse("[loop]\nrate_hz = 200.0\n", "inline").unwrap();
+//! let config = detour_control::config::DaemonConfig::parse("[loop]\nrate_hz = 200.0\n", "inline").unwrap();
 //! assert_eq!(config.period_ns(), 5_000_000);
 //! ```
 
@@ -16,8 +16,9 @@ use detour_core::ir_calibration::IrCalibration;
 use detour_core::kinematics::RobotGeometry;
 use serde::{Deserialize, Serialize};
 
-use crate::ipc::IpcConfig;
+use crate::monitor::OverrunPolicy;
 use crate::realtime::RealtimeConfig;
+use detour_interface::ipc::IpcConfig;
 
 /// The whole file.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -34,6 +35,8 @@ pub struct DaemonConfig {
     pub ipc: IpcConfig,
     /// `[realtime]`: scheduling policy, CPU affinity, memory locking.
     pub realtime: RealtimeConfig,
+    /// `[monitor]`: what sustained deadline misses lead to.
+    pub monitor: OverrunPolicy,
     /// `[controller]`: k_rho, k_alpha, k_beta (Eq. 4.12–4.13) and the goal tolerance.
     pub controller: ControllerConfig,
     /// `[avoidance]`: d_min, d_free (Eq. 4.4–4.5).
@@ -210,6 +213,7 @@ impl DaemonConfig {
         }
         self.ipc.validate()?;
         self.realtime.validate()?;
+        self.monitor.validate()?;
         self.controller().map(|_| ())
     }
 }

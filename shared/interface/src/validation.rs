@@ -2,15 +2,15 @@
 //! their own, whether a sample may be used.
 //!
 //! ```
-//! use detour_core::validation::{Rejection, StreamGate};
+//! use detour_interface::validation::{Rejection, StreamGate};
 //! let mut gate = StreamGate::default();
-//! let limits = detour_core::validation::Limits { stale_after_ns: 50_000_000, future_tolerance_ns: 1_000_000 };
+//! let limits = detour_interface::validation::Limits { stale_after_ns: 50_000_000, future_tolerance_ns: 1_000_000 };
 //! assert_eq!(gate.admit(1, 1_000, 2_000, &limits), Ok(()));
 //! assert_eq!(gate.admit(1, 1_000, 3_000, &limits), Err(Rejection::SequenceNotIncreasing { previous: 1, received: 1 }));
 //! ```
 
-use crate::ir_calibration::RAW_MAX;
 use crate::messages::{Goal, IrSample, PoseSample};
+use detour_core::ir_calibration::RAW_MAX;
 
 /// Why a sample was rejected.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]

@@ -1,11 +1,7 @@
 //! Sample validation never panics and never lets a bad value through, on any input.
 
-use detour_core::config::CoreConfig;
-use detour_core::cycle::{Controller, ControllerState, Mode, step};
-use detour_core::frames::Pose;
-use detour_core::messages::{Goal, IrSample, PoseSample};
-use detour_core::validation::{Limits, StreamGate, check_goal, check_ir, check_pose};
-use nalgebra::Point2;
+use detour_interface::messages::{Goal, IrSample, PoseSample};
+use detour_interface::validation::{Limits, StreamGate, check_goal, check_ir, check_pose};
 use proptest::prelude::*;
 
 fn any_f64() -> impl Strategy<Value = f64> {
@@ -49,13 +45,5 @@ proptest! {
                 last = Some((seq, now));
             }
         }
-    }
-
-    #[test]
-    fn the_cycle_never_moves_on_invalid_input(raw in prop::array::uniform6(4096u16..), x in any_f64(), gx in any_f64()) {
-        let controller = Controller::new(CoreConfig::default()).unwrap();
-        let out = step(&controller, &ControllerState::default(), &raw, &Pose::new(x, 0.0, 0.0), Some(&Point2::new(gx, 0.0)));
-        prop_assert_eq!(out.wheels, [0.0; 3]);
-        prop_assert_eq!(out.diagnostics.mode, Mode::InvalidInput);
     }
 }

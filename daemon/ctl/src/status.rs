@@ -1,13 +1,14 @@
-//! `detourctl`: the operator's view of a running daemon (status) and a way to set its goal.
+//! The operator's view of a running daemon (status) and a way to set its goal.
 
 use std::time::Duration;
 
 use detour_core::cycle::Mode;
-use detour_core::messages::{DaemonStatus, DurationStats, Goal};
+use detour_interface::messages::{DaemonStatus, DurationStats, Goal};
 use serde_json::json;
 
-use crate::ipc::{IpcError, Link};
-use crate::rt::monotonic_now_ns;
+use detour_interface::exit::ExitCode;
+use detour_interface::ipc::{IpcError, Link};
+use detour_rt::monotonic_now_ns;
 
 /// Why a `detourctl` command failed.
 #[derive(Debug, thiserror::Error)]
@@ -20,6 +21,15 @@ pub enum CtlError {
     NoDaemon(String),
     #[error("detourd on namespace {0:?} did not take the goal within 2 s (see its log for a rejection)")]
     GoalNotTaken(String),
+}
+
+impl CtlError {
+    pub fn exit_code(&self) -> ExitCode {
+        match self {
+            CtlError::Ipc(_) => ExitCode::Software,
+            CtlError::NoDaemon(_) | CtlError::GoalNotTaken(_) => ExitCode::Unavailable,
+        }
+    }
 }
 
 const WAIT: Duration = Duration::from_secs(2);

@@ -10,13 +10,14 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use detour_core::cycle::{Controller, ControllerState, Mode, Step, step};
 use detour_core::frames::Pose;
-use detour_core::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
-use detour_core::validation::{Limits, Rejection, StreamGate, check_goal, check_ir, check_pose};
+use detour_interface::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
+use detour_interface::validation::{Limits, Rejection, StreamGate, check_goal, check_ir, check_pose};
 use nalgebra::Point2;
 
+use detour_interface::ipc::IpcError;
+
 use crate::config::DaemonConfig;
-use crate::ipc::IpcError;
-use crate::monitor::{DeadlineMonitor, Verdict};
+use crate::monitor::{DeadlineMonitor, Decision, OverrunPolicy, Verdict};
 use crate::schedule::ReleaseSchedule;
 
 /// The loop's source of time.
@@ -33,11 +34,11 @@ pub struct MonotonicClock;
 
 impl Clock for MonotonicClock {
     fn now_ns(&self) -> u64 {
-        crate::rt::monotonic_now_ns()
+        detour_rt::monotonic_now_ns()
     }
 
     fn sleep_until_ns(&self, deadline_ns: u64) {
-        if let Err(e) = crate::rt::sleep_until_ns(deadline_ns) {
+        if let Err(e) = detour_rt::sleep_until_ns(deadline_ns) {
             tracing::error!(error = %e, "clock_nanosleep failed");
         }
     }
@@ -103,6 +104,7 @@ pub struct LoopSettings {
     pub ir_limits: Limits,
     pub pose_limits: Limits,
     pub goal_limits: Limits,
+    pub overrun: OverrunPolicy,
 }
 
 impl LoopSettings {
@@ -124,8 +126,18 @@ impl LoopSettings {
             // Goals are commands from any number of publishers (drivers, detourctl), each with
             // its own numbering: the newest received wins, so their sequence is not enforced.
             goal_limits: Limits { stale_after_ns: 0, future_tolerance_ns: future },
+            overrun: config.monitor,
         }
     }
+}
+
+/// Why [`ControlLoop::run`] returned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LoopEnd {
+    /// The shutdown flag was set (SIGINT/SIGTERM).
+    Shutdown,
+    /// The overrun policy gave up after `monitor.exit_after_misses` consecutive misses.
+    Overrun,
 }
 
 /// The daemon's control loop and everything it remembers.
@@ -139,6 +151,7 @@ pub struct ControlLoop {
     goals: Input<Goal>,
     monitor: DeadlineMonitor,
     mode: Mode,
+    mode_throttle: Throttle,
     last_step: Option<Step>,
     stale_events: u64,
     io_errors: u64,
@@ -160,8 +173,9 @@ impl ControlLoop {
             ir: Input::default(),
             pose: Input::default(),
             goals: Input::default(),
-            monitor: DeadlineMonitor::new(settings.deadline_ns),
+            monitor: DeadlineMonitor::new(settings.deadline_ns, settings.overrun),
             mode: Mode::Waiting,
+            mode_throttle: Throttle::default(),
             last_step: None,
             stale_events: 0,
             io_errors: 0,
@@ -182,16 +196,27 @@ impl ControlLoop {
         self.mode
     }
 
-    /// Runs at the configured rate until `shutdown` is set, then publishes a final zero
-    /// command. `after_cycle` is called after each cycle (the daemon uses it for systemd
-    /// notifications).
+    /// The core's step of the last cycle, if the inputs allowed one.
+    pub fn last_step(&self) -> Option<&Step> {
+        self.last_step.as_ref()
+    }
+
+    /// The goal being pursued, if any.
+    pub fn goal(&self) -> Option<Point2<f64>> {
+        self.goal
+    }
+
+    /// Runs at the configured rate until `shutdown` is set or the overrun policy gives up,
+    /// then publishes a final zero command. `after_cycle` is called after each cycle (the
+    /// daemon uses it for systemd notifications).
     pub fn run(
         &mut self,
         clock: &impl Clock,
         ports: &mut impl Ports,
         shutdown: &AtomicBool,
         mut after_cycle: impl FnMut(&ControlLoop),
-    ) {
+    ) -> LoopEnd {
+        let mut end = LoopEnd::Shutdown;
         let mut schedule =
             ReleaseSchedule::new(clock.now_ns() + self.settings.period_ns, self.settings.period_ns);
         self.first_release_ns = schedule.release_ns();
@@ -220,23 +245,38 @@ impl ControlLoop {
                 self.count_io(sent, done);
             }
             after_cycle(self);
+            if self.monitor.decision() == Decision::Exit {
+                tracing::error!(
+                    consecutive_misses = self.settings.overrun.exit_after_misses,
+                    "deadlines missed too long: stopping (monitor.exit_after_misses)"
+                );
+                end = LoopEnd::Overrun;
+                break;
+            }
         }
         self.shutdown(clock.now_ns(), ports);
+        end
     }
 
     /// One cycle at time `now_ns`: read, validate, decide, publish. Returns the command sent.
     pub fn cycle(&mut self, now_ns: u64, ports: &mut impl Ports) -> WheelCommand {
         self.receive(now_ns, ports);
-        let (mode, step) = self.decide(now_ns);
-        if mode != self.mode {
-            tracing::info!(from = self.mode.name(), to = mode.name(), "mode changed");
-            self.mode = mode;
-        }
+        let (mut mode, step) = self.decide(now_ns);
         if let Some(s) = step {
             self.state = s.state;
         }
         self.last_step = step;
-        let command = self.command(now_ns, step.map_or([0.0; 3], |s| s.wheels), mode);
+        let mut wheels = step.map_or([0.0; 3], |s| s.wheels);
+        if self.monitor.decision() == Decision::Hold && mode != Mode::Stale {
+            (mode, wheels) = (Mode::Overrun, [0.0; 3]);
+        }
+        if mode != self.mode {
+            if let Some(suppressed) = self.mode_throttle.admit(now_ns) {
+                tracing::info!(from = self.mode.name(), to = mode.name(), suppressed, "mode changed");
+            }
+            self.mode = mode;
+        }
+        let command = self.command(now_ns, wheels, mode);
         let sent = ports.publish_command(&command);
         self.count_io(sent, now_ns);
         command

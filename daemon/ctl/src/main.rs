@@ -1,0 +1,121 @@
+//! `detourctl`: the operator's CLI. A running detourd's status, a new goal, and the fit of
+//! Eq. (4.15) to a measured IR table. See `detourctl --help`.
+
+mod calibrate;
+mod status;
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode as ProcessExit;
+
+use clap::{Parser, Subcommand};
+use detour_control::config::DaemonConfig;
+use detour_interface::exit::ExitCode;
+use detour_interface::ipc::Link;
+
+use crate::status::{CtlError, read_status, render, set_goal, to_json};
+
+/// Operator CLI for detourd.
+#[derive(Debug, Parser)]
+#[command(version, about)]
+struct Cli {
+    /// Robot namespace of the daemon (default: `ipc.namespace` of --config, else "default").
+    #[arg(long, short, global = true)]
+    namespace: Option<String>,
+    /// detourd's configuration file, for its `[ipc]` root path and prefix.
+    #[arg(long, short, global = true)]
+    config: Option<PathBuf>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Print the daemon's live status.
+    Status {
+        /// Print one JSON object instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Send the daemon a new goal, in metres of the base frame.
+    Goal {
+        #[arg(allow_hyphen_values = true)]
+        x: f64,
+        #[arg(allow_hyphen_values = true)]
+        y: f64,
+    },
+    /// Fit Eq. (4.15) to a measured IR table (CSV: V_raw,d in metres) and print the [ir] section.
+    Calibrate {
+        /// The table, e.g. shared/core/data/table_4_2.csv.
+        table: PathBuf,
+        /// Draw the data and both fitted curves as SVG.
+        #[arg(long)]
+        plot: Option<PathBuf>,
+    },
+}
+
+fn main() -> ProcessExit {
+    let cli = Cli::parse();
+    let (config, namespace) = (cli.config.as_deref(), cli.namespace);
+    match cli.command {
+        Command::Calibrate { table, plot } => run_calibrate(&table, plot.as_deref()),
+        Command::Status { json } => with_daemon(config, namespace, |link| {
+            let status = read_status(link)?;
+            match json {
+                true => println!("{}", to_json(link.namespace(), &status)),
+                false => print!("{}", render(link.namespace(), &status)),
+            }
+            Ok(())
+        }),
+        Command::Goal { x, y } => with_daemon(config, namespace, |link| {
+            set_goal(link, x, y)?;
+            println!("goal set to ({x}, {y})");
+            Ok(())
+        }),
+    }
+    .into()
+}
+
+/// Attaches to the daemon's namespace (from `--namespace`, else `[ipc] namespace` of
+/// `--config`, else "default") and runs `request` there.
+fn with_daemon(
+    config: Option<&Path>,
+    namespace: Option<String>,
+    request: impl FnOnce(&Link) -> Result<(), CtlError>,
+) -> ExitCode {
+    let ipc = match config.map(DaemonConfig::load).transpose() {
+        Ok(config) => config.map(|c| c.ipc).unwrap_or_default(),
+        Err(e) => {
+            eprintln!("detourctl: {e}");
+            return ExitCode::Config;
+        }
+    };
+    let namespace = namespace.or_else(|| ipc.namespace.clone()).unwrap_or_else(|| "default".into());
+    if let Err(reason) = detour_interface::ipc::validate_namespace(&namespace) {
+        eprintln!("detourctl: invalid `--namespace`: {reason}");
+        return ExitCode::Usage;
+    }
+    match Link::attach(&ipc, &namespace, "detourctl").map_err(CtlError::from).and_then(|l| request(&l)) {
+        Ok(()) => ExitCode::Ok,
+        Err(e) => {
+            eprintln!("detourctl: {e}");
+            e.exit_code()
+        }
+    }
+}
+
+/// `calibrate`: both fits with their residuals, the `[ir]` section, optionally the plot.
+fn run_calibrate(table: &Path, plot: Option<&Path>) -> ExitCode {
+    let result = calibrate::fit_file(table).and_then(|(points, report)| {
+        print!("{}", calibrate::render(&points, &report));
+        plot.map_or(Ok(()), |path| {
+            calibrate::plot(path, &points, &report).map(|()| eprintln!("plot written to {}", path.display()))
+        })
+    });
+    match result {
+        Ok(()) => ExitCode::Ok,
+        Err(e) => {
+            eprintln!("detourctl calibrate: {e}");
+            ExitCode::Data
+        }
+    }
+}

@@ -1,0 +1,25 @@
+//! Detour's control loop, the one the daemon runs and in-process simulations run alike: each
+//! cycle takes the newest valid samples, checks their freshness, takes new goals, runs the
+//! core's [`step`](detour_core::cycle::step), publishes the command, and reports to the
+//! deadline monitor. Time and I/O come in through traits ([`control_loop::Clock`],
+//! [`control_loop::Ports`]); this crate opens no channel and forbids `unsafe`.
+//!
+//! # Layout
+//! - [`config`]: the configuration file (TOML) shared by `detourd`, `detourctl` and
+//!   `detour-sim`, and its validation.
+//! - [`control_loop`]: one cycle and the fixed-rate loop.
+//! - [`memory_ports`]: in-memory ports for in-process runs and tests.
+//! - [`schedule`]: absolute-time releases with overrun skipping.
+//! - [`monitor`]: deadline monitoring, latency histograms, and the overrun policy.
+//! - [`realtime`]: the `[realtime]` settings and how they are applied.
+//!
+//! # Errors
+//! Set-up errors are typed enums whose messages say what to do. The loop itself does not fail:
+//! a send or receive error is logged and counted, and the robot is held safe.
+
+pub mod config;
+pub mod control_loop;
+pub mod memory_ports;
+pub mod monitor;
+pub mod realtime;
+pub mod schedule;

@@ -1,0 +1,22 @@
+//! Detour's IPC contract, owned by neither end: what the daemon, the simulator, `detourctl`
+//! and any robot driver (Rust, C, C++, Python) agree on. `docs/interface.md` documents every
+//! item field by field; changing a payload is a versioned event (a new `::vN` type name).
+//!
+//! # Layout
+//! - [`messages`]: the `#[repr(C)]` payloads with their iceoryx2 type names.
+//! - [`validation`]: which samples a consumer may use (ranges, finiteness, sequence, time).
+//! - [`ipc`]: channel names, QoS, root path and prefix, and the iceoryx2 link every peer opens.
+//! - [`sandbox`]: a private root path and prefix, removed when dropped (tests, benchmarks).
+//! - [`exit`]: the exit codes of every Detour binary.
+//!
+//! # Unsafe
+//! `derive(ZeroCopySend)` expands to an `unsafe impl` (the payload is self-contained and
+//! `#[repr(C)]`, so it may live in shared memory). This crate denies `unsafe` everywhere else:
+//! only [`messages`] allows it, for those derives.
+
+pub mod exit;
+pub mod ipc;
+#[allow(unsafe_code)]
+pub mod messages;
+pub mod sandbox;
+pub mod validation;

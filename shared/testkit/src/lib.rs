@@ -1,0 +1,11 @@
+//! Detour's test kit, a dev-dependency only: what tests need to drive the real pieces.
+//!
+//! # Layout
+//! - [`process`]: the real binaries as child processes, built from the current source, each
+//!   test in its own iceoryx2 sandbox ([`process::Sandbox`]), every child reaped.
+//! - [`fakes`]: a [`Clock`](detour_control::control_loop::Clock) the test moves and scripted
+//!   [`Ports`](detour_control::control_loop::Ports), to drive `ControlLoop::run` without time
+//!   or IPC.
+
+pub mod fakes;
+pub mod process;
