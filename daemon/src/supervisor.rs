@@ -78,32 +78,81 @@ impl Supervisor {
 }
 
 fn supervise(heartbeat: &Heartbeat, stop: &AtomicBool, watchdog: Option<Duration>) {
-    let interval = watchdog.map_or(STATUS_INTERVAL, |timeout| timeout / 2);
-    let tick = interval.min(Duration::from_millis(10));
-    let (mut ready, mut last_cycles, mut since_ping) = (false, 0, Duration::ZERO);
+    let mut pacer = Pacer::new(watchdog);
     while !stop.load(Ordering::Relaxed) {
-        std::thread::sleep(tick);
-        since_ping += tick;
-        let cycles = heartbeat.cycles.load(Ordering::Acquire);
-        if !ready && cycles > 0 {
-            send(&[NotifyState::Ready, NotifyState::Status(&heartbeat.status())]);
-            ready = true;
-            last_cycles = cycles;
-            since_ping = Duration::ZERO;
-        }
-        if !ready || since_ping < interval {
-            continue;
-        }
-        since_ping = Duration::ZERO;
-        let progressed = cycles > last_cycles;
-        last_cycles = cycles;
-        let status = heartbeat.status();
-        match (watchdog.is_some(), progressed) {
-            (true, true) => send(&[NotifyState::Watchdog, NotifyState::Status(&status)]),
-            (true, false) => {
+        std::thread::sleep(pacer.tick);
+        let status = || heartbeat.status();
+        match pacer.observe(heartbeat.cycles.load(Ordering::Acquire)) {
+            Notice::Nothing => {}
+            Notice::Ready => send(&[NotifyState::Ready, NotifyState::Status(&status())]),
+            Notice::Watchdog => send(&[NotifyState::Watchdog, NotifyState::Status(&status())]),
+            Notice::Status => send(&[NotifyState::Status(&status())]),
+            Notice::WithholdWatchdog => {
                 tracing::error!("the control loop made no progress: withholding the watchdog ping")
             }
-            (false, _) => send(&[NotifyState::Status(&status)]),
+        }
+    }
+}
+
+/// What the supervisor tells systemd after one tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Notice {
+    Nothing,
+    /// The first cycle has run: `READY=1`.
+    Ready,
+    /// Cycles progressed during the interval: `WATCHDOG=1`.
+    Watchdog,
+    /// No cycle completed during the interval: no ping, so systemd's watchdog fires.
+    WithholdWatchdog,
+    /// Without a watchdog: just the periodic `STATUS=`.
+    Status,
+}
+
+/// The supervisor's decisions, from the loop's cycle count alone, one tick at a time.
+#[derive(Debug)]
+struct Pacer {
+    tick: Duration,
+    interval: Duration,
+    watchdog: bool,
+    ready: bool,
+    last_cycles: u64,
+    since_notice: Duration,
+}
+
+impl Pacer {
+    /// Pings every half `watchdog` timeout (systemd's advice), or sends the status every
+    /// [`STATUS_INTERVAL`] without one; looks at the heartbeat every 10 ms at most.
+    fn new(watchdog: Option<Duration>) -> Self {
+        let interval = watchdog.map_or(STATUS_INTERVAL, |timeout| timeout / 2);
+        Self {
+            tick: interval.min(Duration::from_millis(10)),
+            interval,
+            watchdog: watchdog.is_some(),
+            ready: false,
+            last_cycles: 0,
+            since_notice: Duration::ZERO,
+        }
+    }
+
+    /// One tick later the loop has completed `cycles` cycles in all.
+    fn observe(&mut self, cycles: u64) -> Notice {
+        self.since_notice += self.tick;
+        if !self.ready {
+            if cycles == 0 {
+                return Notice::Nothing;
+            }
+            (self.ready, self.last_cycles, self.since_notice) = (true, cycles, Duration::ZERO);
+            return Notice::Ready;
+        }
+        if self.since_notice < self.interval {
+            return Notice::Nothing;
+        }
+        self.since_notice = Duration::ZERO;
+        let progressed = cycles > std::mem::replace(&mut self.last_cycles, cycles);
+        match (self.watchdog, progressed) {
+            (true, true) => Notice::Watchdog,
+            (true, false) => Notice::WithholdWatchdog,
+            (false, _) => Notice::Status,
         }
     }
 }
@@ -111,5 +160,46 @@ fn supervise(heartbeat: &Heartbeat, stop: &AtomicBool, watchdog: Option<Duration
 fn send(states: &[NotifyState]) {
     if let Err(e) = sd_notify::notify(states) {
         tracing::warn!(error = %e, "sd_notify failed");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Feeds the pacer one cycle count per tick and returns its non-empty notices.
+    fn notices(pacer: &mut Pacer, counts: impl IntoIterator<Item = u64>) -> Vec<Notice> {
+        counts.into_iter().map(|c| pacer.observe(c)).filter(|n| *n != Notice::Nothing).collect()
+    }
+
+    #[test]
+    fn ready_comes_after_the_first_cycle_and_pings_while_cycles_progress() {
+        // WatchdogSec = 200 ms: a ping every 100 ms, ticks of 10 ms.
+        let mut pacer = Pacer::new(Some(Duration::from_millis(200)));
+        assert_eq!(notices(&mut pacer, [0, 0, 0]), []);
+        assert_eq!(notices(&mut pacer, [1]), [Notice::Ready]);
+        let running = (2..=31).map(|k| k * 10);
+        assert_eq!(notices(&mut pacer, running), [Notice::Watchdog; 3]);
+    }
+
+    #[test]
+    fn the_watchdog_ping_is_held_back_when_cycles_stop() {
+        let mut pacer = Pacer::new(Some(Duration::from_millis(200)));
+        assert_eq!(notices(&mut pacer, (1..=10).map(|k| k * 10)), [Notice::Ready]);
+        // The loop hangs at 100 cycles: every later interval withholds the ping.
+        assert_eq!(
+            notices(&mut pacer, std::iter::repeat_n(100, 30)),
+            [Notice::Watchdog, Notice::WithholdWatchdog, Notice::WithholdWatchdog]
+        );
+        // It recovers: pings resume.
+        assert_eq!(notices(&mut pacer, (11..=20).map(|k| k * 10)), [Notice::Watchdog]);
+    }
+
+    #[test]
+    fn without_a_watchdog_only_the_status_is_sent() {
+        let mut pacer = Pacer::new(None);
+        assert_eq!(pacer.tick, Duration::from_millis(10));
+        assert_eq!(notices(&mut pacer, [1]), [Notice::Ready]);
+        assert_eq!(notices(&mut pacer, std::iter::repeat_n(1, 100)), [Notice::Status]);
     }
 }

@@ -1,6 +1,6 @@
 """The Detour IPC contract (version 1) in Python: payloads, channels, QoS and how to attach.
 
-This module mirrors ``shared/src/messages.rs`` and ``daemon/src/ipc.rs``; ``docs/interface.md``
+This module mirrors ``shared/interface/src/messages.rs`` and ``shared/interface/src/ipc.rs``; ``docs/interface.md``
 documents every field. Each payload is a :class:`ctypes.Structure` whose layout equals the Rust
 ``#[repr(C)]`` struct byte for byte (natural alignment 8, no implicit padding), and whose
 ``type_name()`` equals the Rust ``#[type_name(...)]``, so iceoryx2 lets both sides open the same
@@ -299,7 +299,7 @@ PREFIX_ENV = "DETOUR_IPC_PREFIX"
 def ipc_root_and_prefix() -> tuple[str, str]:
     """Root path and prefix in force: the environment, else the per-user default.
 
-    Same rule as ``IpcConfig::resolved`` in ``daemon/src/ipc.rs`` (minus the daemon's own config
+    Same rule as ``IpcConfig::resolved`` in ``shared/interface/src/ipc.rs`` (minus the daemon's own config
     file, which a driver does not read): root ``/tmp/detour-<uid>/``, prefix ``detour<uid>_``.
     """
     uid = os.getuid()

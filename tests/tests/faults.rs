@@ -130,7 +130,7 @@ fn bad_driver_input_is_rejected_counted_and_never_moves_the_robot() {
     let t = monotonic_now_ns();
     pose.send(far(pose_seq + 1, t, f64::NAN)).unwrap();
     pose.send(far(pose_seq + 2, t, f64::INFINITY)).unwrap();
-    pose.send(far(pose_seq - 5, t, 3.0)).unwrap(); // sequence number going backwards
+    pose.send(far(pose_seq.saturating_sub(5), t, 3.0)).unwrap(); // sequence number going backwards
     pose.send(far(pose_seq + 3, t + 1_000_000_000, 3.0)).unwrap(); // a second in the future
     ir.send(IrSample { seq: ir_seq + 1, timestamp_ns: t, raw: [4096, 4095, 0, 9999, 0, 0], reserved: 0 })
         .unwrap();
@@ -140,17 +140,25 @@ fn bad_driver_input_is_rejected_counted_and_never_moves_the_robot() {
         pose.send(far(1, t, 3.0)).unwrap();
     }
     std::thread::sleep(Duration::from_millis(50));
+    let mut commands_seen = 0;
     for _ in 0..20 {
         send_valid(&mut ir_seq, &mut pose_seq);
         std::thread::sleep(Duration::from_millis(10));
-        if let Some(c) = observer.commands.latest().unwrap() {
-            assert_eq!(c.wheel_rad_s, [0.0; 3], "a bad sample moved the robot: {c:?}");
-        }
+        observer
+            .commands
+            .drain(|c| {
+                commands_seen += 1;
+                assert_eq!(c.wheel_rad_s, [0.0; 3], "a bad sample moved the robot: {c:?}");
+            })
+            .unwrap();
     }
+    assert!(commands_seen >= 10, "only {commands_seen} commands observed in 200 ms at 100 Hz");
+    let after_bad_samples = monotonic_now_ns();
     let status = observer
-        .status_where(Duration::from_secs(5), |s| s.seq > settled.seq && s.rejected_pose >= 4)
-        .expect("rejections are counted");
-    assert!(status.rejected_pose >= 4, "{status:?}"); // the burst is mostly overwritten (safe overflow)
+        .status_where(Duration::from_secs(5), |s| s.seq > settled.seq && s.timestamp_ns > after_bad_samples)
+        .expect("the daemon reports after the bad samples");
+    // NaN, inf, backwards, future: 4 at least; the burst is mostly overwritten (safe overflow).
+    assert!(status.rejected_pose >= 4, "{status:?}");
     assert_eq!(status.rejected_ir, 1, "{status:?}");
     assert_eq!(status.rejected_goal, 1, "{status:?}");
     assert_eq!(status.mode, Mode::GoalReached as u32);

@@ -9,9 +9,17 @@ use std::fmt::Debug;
 use crate::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
 use detour_core::config::ConfigError;
 use iceoryx2::config::Config as IceoryxConfig;
+use iceoryx2::node::NodeCreationFailure;
 use iceoryx2::node::NodeView;
+use iceoryx2::port::listener::ListenerCreateError;
+use iceoryx2::port::notifier::NotifierCreateError;
 use iceoryx2::port::publisher::PublisherCreateError;
+use iceoryx2::port::subscriber::SubscriberCreateError;
+use iceoryx2::port::{LoanError, ReceiveError, SendError};
 use iceoryx2::prelude::*;
+use iceoryx2::service::builder::event::EventOpenOrCreateError;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
+use iceoryx2::service::service_name::ServiceNameError;
 use serde::{Deserialize, Serialize};
 
 /// Environment variable that overrides `ipc.root_path` for every Detour process.
@@ -151,27 +159,40 @@ fn current_uid() -> u32 {
     std::fs::metadata("/proc/self").map(|m| m.uid()).unwrap_or(0)
 }
 
-/// Why attaching to the channels failed.
+/// Why attaching to, or using, the channels failed. Each variant keeps iceoryx2's own error as
+/// its `source`, so callers can match on it and logs show its message.
 #[derive(Debug, thiserror::Error)]
 pub enum IpcError {
-    #[error("invalid iceoryx2 setting {what}: {detail}")]
-    Setting { what: &'static str, detail: String },
-    #[error("cannot create the iceoryx2 node {name:?} under {root}: {detail} (is the directory writable?)")]
-    Node { name: String, root: String, detail: String },
+    #[error("invalid iceoryx2 {what} {value:?}: {source}")]
+    Setting { what: &'static str, value: String, source: SemanticStringError },
+    #[error("invalid service name {service:?}: {source}")]
+    ServiceName { service: String, source: ServiceNameError },
+    #[error("cannot create the iceoryx2 node {name:?} under {root}: {source} (is the directory writable?)")]
+    Node { name: String, root: String, source: NodeCreationFailure },
     #[error(
-        "cannot open channel {service}: {detail} (a peer with another Detour version or other settings may hold it; stop it, or use another --namespace)"
+        "cannot open channel {service}: {source} (a peer with another Detour version or other settings may hold it; stop it, or use another --namespace)"
     )]
-    Open { service: String, detail: String },
+    Open { service: String, source: PublishSubscribeOpenOrCreateError },
+    #[error("cannot open event {service}: {source}")]
+    OpenEvent { service: String, source: EventOpenOrCreateError },
     #[error(
         "another controller owns the robot: {service} already has its one publisher; stop the other detourd or use another --namespace"
     )]
     Owned { service: String },
-    #[error("cannot create a port on {service}: {detail}")]
-    Port { service: String, detail: String },
-    #[error("sending on {service} failed: {detail}")]
-    Send { service: String, detail: String },
-    #[error("receiving on {service} failed: {detail}")]
-    Receive { service: String, detail: String },
+    #[error("cannot create a publisher on {service}: {source}")]
+    Publisher { service: String, source: PublisherCreateError },
+    #[error("cannot create a subscriber on {service}: {source}")]
+    Subscriber { service: String, source: SubscriberCreateError },
+    #[error("cannot create a notifier on {service}: {source}")]
+    Notifier { service: String, source: NotifierCreateError },
+    #[error("cannot create a listener on {service}: {source}")]
+    Listener { service: String, source: ListenerCreateError },
+    #[error("no shared-memory sample to send on {service}: {source}")]
+    Loan { service: String, source: LoanError },
+    #[error("sending on {service} failed: {source}")]
+    Send { service: String, source: SendError },
+    #[error("receiving on {service} failed: {source}")]
+    Receive { service: String, source: ReceiveError },
 }
 
 /// A process's attachment to one robot namespace.
@@ -191,15 +212,23 @@ impl Link {
         let (root, prefix) = ipc.resolved();
         let mut config = IceoryxConfig::default();
         let root_path = iceoryx2::prelude::Path::new(root.as_bytes())
-            .map_err(|e| IpcError::Setting { what: "root_path", detail: format!("{root:?}: {e:?}") })?;
+            .map_err(|source| IpcError::Setting { what: "root_path", value: root.clone(), source })?;
         config.global.set_root_path(&root_path);
-        config.global.prefix = FileName::new(prefix.as_bytes())
-            .map_err(|e| IpcError::Setting { what: "prefix", detail: format!("{prefix:?}: {e:?}") })?;
-        let name = NodeName::new(node_name)
-            .map_err(|e| IpcError::Setting { what: "node name", detail: format!("{node_name:?}: {e:?}") })?;
-        let node = NodeBuilder::new().name(&name).config(&config).create::<ipc::Service>().map_err(|e| {
-            IpcError::Node { name: node_name.to_owned(), root: root.clone(), detail: format!("{e:?}") }
+        config.global.prefix = FileName::new(prefix.as_bytes()).map_err(|source| IpcError::Setting {
+            what: "prefix",
+            value: prefix.clone(),
+            source,
         })?;
+        let name = NodeName::new(node_name).map_err(|source| IpcError::Setting {
+            what: "node name",
+            value: node_name.to_owned(),
+            source,
+        })?;
+        let node = NodeBuilder::new()
+            .name(&name)
+            .config(&config)
+            .create::<ipc::Service>()
+            .map_err(|e| IpcError::Node { name: node_name.to_owned(), root: root.clone(), source: e })?;
         let link = Link { node, namespace: namespace.to_owned(), config };
         link.remove_dead_nodes();
         Ok(link)
@@ -239,7 +268,7 @@ impl Link {
     {
         let service = T::CHANNEL.service_name(&self.namespace);
         let name = ServiceName::new(&service)
-            .map_err(|e| IpcError::Setting { what: "service name", detail: format!("{service:?}: {e:?}") })?;
+            .map_err(|source| IpcError::ServiceName { service: service.clone(), source })?;
         let qos = T::CHANNEL.qos();
         self.node
             .service_builder(&name)
@@ -250,7 +279,7 @@ impl Link {
             .subscriber_max_buffer_size(qos.subscriber_buffer_size)
             .enable_safe_overflow(true)
             .open_or_create()
-            .map_err(|e| IpcError::Open { service, detail: format!("{e:?}") })
+            .map_err(|source| IpcError::Open { service, source })
     }
 
     fn event_service(
@@ -259,13 +288,13 @@ impl Link {
     ) -> Result<(iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, String), IpcError> {
         let service = format!("detour/{}/{name}", self.namespace);
         let service_name = ServiceName::new(&service)
-            .map_err(|e| IpcError::Setting { what: "service name", detail: format!("{service:?}: {e:?}") })?;
+            .map_err(|source| IpcError::ServiceName { service: service.clone(), source })?;
         let event = self
             .node
             .service_builder(&service_name)
             .event()
             .open_or_create()
-            .map_err(|e| IpcError::Open { service: service.clone(), detail: format!("{e:?}") })?;
+            .map_err(|source| IpcError::OpenEvent { service: service.clone(), source })?;
         Ok((event, service))
     }
 
@@ -273,13 +302,13 @@ impl Link {
     /// block instead of polling (used by the latency benchmark).
     pub fn notifier(&self, name: &str) -> Result<iceoryx2::port::notifier::Notifier<ipc::Service>, IpcError> {
         let (event, service) = self.event_service(name)?;
-        event.notifier_builder().create().map_err(|e| IpcError::Port { service, detail: format!("{e:?}") })
+        event.notifier_builder().create().map_err(|source| IpcError::Notifier { service, source })
     }
 
     /// The receiving end of the wake-up event `detour/<namespace>/<name>`.
     pub fn listener(&self, name: &str) -> Result<iceoryx2::port::listener::Listener<ipc::Service>, IpcError> {
         let (event, service) = self.event_service(name)?;
-        event.listener_builder().create().map_err(|e| IpcError::Port { service, detail: format!("{e:?}") })
+        event.listener_builder().create().map_err(|source| IpcError::Listener { service, source })
     }
 
     pub fn publisher<T: Payload>(&self) -> Result<Publisher<T>, IpcError> {
@@ -288,7 +317,7 @@ impl Link {
             PublisherCreateError::ExceedsMaxSupportedPublishers => {
                 IpcError::Owned { service: service.clone() }
             }
-            other => IpcError::Port { service: service.clone(), detail: format!("{other:?}") },
+            source => IpcError::Publisher { service: service.clone(), source },
         })?;
         Ok(Publisher { port, service })
     }
@@ -299,7 +328,7 @@ impl Link {
             .service::<T>()?
             .subscriber_builder()
             .create()
-            .map_err(|e| IpcError::Port { service: service.clone(), detail: format!("{e:?}") })?;
+            .map_err(|source| IpcError::Subscriber { service: service.clone(), source })?;
         Ok(Subscriber { port, service })
     }
 }
@@ -316,12 +345,12 @@ impl<T: Payload> Publisher<T> {
         let sample = self
             .port
             .loan_uninit()
-            .map_err(|e| IpcError::Send { service: self.service.clone(), detail: format!("{e:?}") })?;
+            .map_err(|source| IpcError::Loan { service: self.service.clone(), source })?;
         sample
             .write_payload(value)
             .send()
             .map(|_| ())
-            .map_err(|e| IpcError::Send { service: self.service.clone(), detail: format!("{e:?}") })
+            .map_err(|source| IpcError::Send { service: self.service.clone(), source })
     }
 
     /// Connects subscribers that appeared since the last send, delivering them the history.
@@ -346,12 +375,7 @@ impl<T: Payload> Subscriber<T> {
             match self.port.receive() {
                 Ok(Some(sample)) => accept(*sample),
                 Ok(None) => return Ok(()),
-                Err(e) => {
-                    return Err(IpcError::Receive {
-                        service: self.service.clone(),
-                        detail: format!("{e:?}"),
-                    });
-                }
+                Err(source) => return Err(IpcError::Receive { service: self.service.clone(), source }),
             }
         }
     }

@@ -12,10 +12,11 @@ use detour_interface::messages::{DaemonStatus, Goal, IrSample, PoseSample, Wheel
 
 /// A clock that jumps to each deadline the loop sleeps until, and charges each cycle a cost.
 ///
-/// `ControlLoop::run` reads the clock once when it wakes and once when the cycle is done; the
-/// second read advances time by the cycle's cost: the next of [`FakeClock::charge`]'s costs, or
-/// zero. So a test makes a cycle overrun by charging it more than the deadline.
-#[derive(Debug, Default)]
+/// `ControlLoop::run` reads the clock once to schedule its first release, then once when each
+/// cycle wakes and once when it is done; that last read advances time by the cycle's cost:
+/// the next of [`FakeClock::charge`]'s costs, or zero. So a test makes a cycle overrun by
+/// charging it more than the deadline.
+#[derive(Debug)]
 pub struct FakeClock {
     now_ns: Cell<u64>,
     just_woke: Cell<bool>,
@@ -24,7 +25,7 @@ pub struct FakeClock {
 
 impl FakeClock {
     pub fn starting_at(now_ns: u64) -> Self {
-        Self { now_ns: Cell::new(now_ns), ..Self::default() }
+        Self { now_ns: Cell::new(now_ns), just_woke: Cell::new(true), costs: RefCell::default() }
     }
 
     /// The time, without moving it (for scripts that stamp samples).

@@ -1,0 +1,151 @@
+//! `ControlLoop::run` through its seams: a fake clock that the loop's sleeps and the cycles'
+//! costs move, and scripted ports. Every behaviour here is decided by the loop, not by timing.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use detour_control::config::DaemonConfig;
+use detour_control::control_loop::{ControlLoop, LoopEnd, LoopSettings};
+use detour_control::memory_ports::MemoryPorts;
+use detour_core::cycle::Mode;
+use detour_interface::messages::{Goal, IrSample, PoseSample, WheelCommand};
+use detour_testkit::fakes::{FakeClock, ScriptedPorts};
+use nalgebra::Point2;
+
+const PERIOD_NS: u64 = 10_000_000;
+const MS: u64 = 1_000_000;
+
+/// Publishes cycle `k`'s IR and pose samples, stamped now: a robot at rest with nothing in view.
+fn publish_samples(k: u64, now_ns: u64, ports: &mut MemoryPorts) {
+    let seq = k + 1;
+    ports.ir.push(IrSample { seq, timestamp_ns: now_ns, raw: [0; 6], reserved: 0 });
+    ports.pose.push(PoseSample { seq, timestamp_ns: now_ns, x: 0.0, y: 0.0, theta: 0.0 });
+}
+
+fn control_loop(config: &str, goal: Option<Point2<f64>>) -> ControlLoop {
+    let config = DaemonConfig::parse(config, "test").unwrap();
+    ControlLoop::new(config.controller().unwrap(), LoopSettings::from_config(&config), goal)
+}
+
+/// Runs `control` for `cycles` cycles (then SIGTERM, as it were) and returns why it ended.
+fn run_for(
+    control: &mut ControlLoop,
+    clock: &FakeClock,
+    ports: &mut ScriptedPorts<impl FnMut(u64, &mut MemoryPorts)>,
+    cycles: u64,
+) -> LoopEnd {
+    let shutdown = AtomicBool::new(false);
+    control.run(clock, ports, &shutdown, |c| {
+        if c.monitor().cycles == cycles {
+            shutdown.store(true, Ordering::Relaxed);
+        }
+    })
+}
+
+fn moves(command: &WheelCommand) -> bool {
+    command.wheel_rad_s.iter().any(|w| *w != 0.0)
+}
+
+fn mode(command: &WheelCommand) -> Mode {
+    Mode::from_wire(command.mode).unwrap()
+}
+
+#[test]
+fn stale_input_commands_zero_within_the_timeout() {
+    let clock = FakeClock::starting_at(MS);
+    let last_fed = 20;
+    let mut ports = ScriptedPorts::new(|k, ports| {
+        if k < last_fed {
+            publish_samples(k, clock.peek_ns(), ports);
+        }
+    });
+    let mut control =
+        control_loop("[inputs]\nir_timeout_ms = 50.0\npose_timeout_ms = 50.0\n", Some(Point2::new(1.0, 0.0)));
+    run_for(&mut control, &clock, &mut ports, 40);
+    let commands = &ports.commands;
+    assert!(commands[..last_fed as usize].iter().all(moves), "fresh samples drive the robot");
+    // The newest sample is from cycle 19; at cycle k it is (k − 19) periods old. Cycle 24 sees
+    // it exactly 50 ms old, still fresh; from cycle 25 on it is older than the timeout.
+    let first_stale = commands.iter().position(|c| mode(c) == Mode::Stale).unwrap();
+    assert_eq!(first_stale, 25);
+    let last_sample_ns = commands[last_fed as usize - 1].timestamp_ns;
+    assert!(commands[first_stale].timestamp_ns - last_sample_ns <= 50 * MS + PERIOD_NS);
+    assert!(commands[first_stale..commands.len() - 1].iter().all(|c| !moves(c) && mode(c) == Mode::Stale));
+}
+
+#[test]
+fn an_overrun_skips_the_releases_it_covered_and_counts_one_miss() {
+    let clock = FakeClock::starting_at(MS);
+    // Cycle 10 takes 35 ms: releases 11, 12 and 13 pass while it runs.
+    clock.charge(std::iter::repeat_n(100_000, 10).chain([35 * MS]));
+    let mut ports = ScriptedPorts::new(|k, ports| publish_samples(k, clock.peek_ns(), ports));
+    let mut control = control_loop("", Some(Point2::new(1.0, 0.0)));
+    run_for(&mut control, &clock, &mut ports, 20);
+    let m = control.monitor();
+    assert_eq!((m.deadline_misses, m.missed_releases), (1, 3));
+    let release = |i: usize| ports.commands[i].timestamp_ns;
+    assert_eq!(release(11) - release(10), 4 * PERIOD_NS, "the loop resumes on its original phase");
+    assert_eq!(release(12) - release(11), PERIOD_NS);
+    assert!(ports.commands[..20].iter().all(moves), "one miss does not stop the robot");
+}
+
+#[test]
+fn a_new_goal_is_taken() {
+    let clock = FakeClock::starting_at(MS);
+    let mut ports = ScriptedPorts::new(|k, ports| {
+        publish_samples(k, clock.peek_ns(), ports);
+        if k == 10 {
+            ports.goal.push(Goal { seq: 1, timestamp_ns: clock.peek_ns(), x: -0.5, y: 0.3 });
+        }
+    });
+    let mut control = control_loop("", None);
+    run_for(&mut control, &clock, &mut ports, 20);
+    let commands = &ports.commands;
+    assert!(commands[..10].iter().all(|c| !moves(c) && mode(c) == Mode::Waiting), "no goal, no motion");
+    assert!(commands[10..20].iter().all(moves), "the goal is pursued from the cycle it arrived in");
+    assert_eq!(control.goal(), Some(Point2::new(-0.5, 0.3)));
+}
+
+#[test]
+fn shutdown_publishes_a_final_zero_command_and_status() {
+    let clock = FakeClock::starting_at(MS);
+    let mut ports = ScriptedPorts::new(|k, ports| publish_samples(k, clock.peek_ns(), ports));
+    let mut control = control_loop("", Some(Point2::new(1.0, 0.0)));
+    assert_eq!(run_for(&mut control, &clock, &mut ports, 30), LoopEnd::Shutdown);
+    let (last, before) = (ports.commands.last().unwrap(), &ports.commands[ports.commands.len() - 2]);
+    assert!(moves(before), "the robot was moving");
+    assert!(!moves(last) && mode(last) == Mode::Shutdown);
+    assert_eq!(last.seq, before.seq + 1);
+    let status = ports.ports.status.last.unwrap();
+    assert_eq!(status.mode, Mode::Shutdown as u32);
+    assert_eq!(status.cycles, 30);
+}
+
+#[test]
+fn sustained_overruns_hold_the_robot_then_stop_the_loop() {
+    let policy = "[monitor]\nhold_after_misses = 3\nresume_after_on_time = 4\nexit_after_misses = 6\n";
+    let clock = FakeClock::starting_at(MS);
+    // Cycles 5–7 overrun (3 misses: hold), 8–11 are on time (4: resume), then overruns for good.
+    let late = 15 * MS;
+    clock.charge(
+        std::iter::repeat_n(0, 5)
+            .chain(std::iter::repeat_n(late, 3))
+            .chain(std::iter::repeat_n(0, 4))
+            .chain(std::iter::repeat_n(late, 100)),
+    );
+    let mut ports = ScriptedPorts::new(|k, ports| publish_samples(k, clock.peek_ns(), ports));
+    let mut control = control_loop(policy, Some(Point2::new(1.0, 0.0)));
+    assert_eq!(run_for(&mut control, &clock, &mut ports, 1000), LoopEnd::Overrun);
+    let modes: Vec<Mode> = ports.commands.iter().map(mode).collect();
+    let driving = |m: &Mode| m.moves();
+    assert!(modes[..8].iter().all(driving), "{modes:?}");
+    // Decided after cycle 7 (the third miss): cycles 8–11 are held although they are on time,
+    // the fourth of them ends the hold.
+    assert!(modes[8..12].iter().all(|m| *m == Mode::Overrun), "{modes:?}");
+    assert!(ports.commands[8..12].iter().all(|c| !moves(c)));
+    assert!(modes[12..15].iter().all(driving), "{modes:?}");
+    // Cycles 12–14 miss (hold from 15), 15–17 too: the sixth miss in a row stops the loop.
+    assert!(modes[15..18].iter().all(|m| *m == Mode::Overrun), "{modes:?}");
+    assert_eq!(modes.len(), 19, "18 cycles and the final command: {modes:?}");
+    assert_eq!(modes[18], Mode::Shutdown);
+    assert!(!moves(ports.commands.last().unwrap()));
+}
