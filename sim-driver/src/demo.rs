@@ -93,7 +93,7 @@ pub fn run_demo(
         let report =
             run_live(&mut ports, &scenario, config.robot, &config.ir, Some(&mut recorder), shutdown)?;
         let (plot, csv) = (out_dir.join(format!("{name}.svg")), out_dir.join(format!("{name}.csv")));
-        plot_run(&plot, &scenario, &recorder.rows, &report).map_err(DemoError::Plot)?;
+        plot_run(&plot, &scenario, &recorder.rows, &report, &config.robot).map_err(DemoError::Plot)?;
         let file = std::fs::File::create(&csv).map_err(output_error(&csv))?;
         recorder.write_csv(std::io::BufWriter::new(file)).map_err(output_error(&csv))?;
         runs.push(DemoRun { report, plot, csv });

@@ -115,8 +115,10 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    // The benchmark runs the daemon's loop in-process: its per-run logs would drown the table.
-    let quiet = matches!(cli.command, Command::Bench { .. } | Command::BenchPeer { .. });
+    // The benchmark and the sweep run the daemon's loop in-process: its per-run logs would drown
+    // their tables.
+    let quiet =
+        matches!(cli.command, Command::Bench { .. } | Command::BenchPeer { .. } | Command::Sweep { .. });
     let _log = detour_rt::process::init_logging(if quiet { "warn" } else { "info" });
     let shutdown = match detour_rt::process::shutdown_on_signals() {
         Ok(flag) => flag,
@@ -227,7 +229,7 @@ fn run(
         }
     }
     if let Some(path) = outputs.plot
-        && let Err(e) = plot_run(path, &scenario, &recorder.rows, &report)
+        && let Err(e) = plot_run(path, &scenario, &recorder.rows, &report, &config.robot)
     {
         return fail(Exit::Software, &e);
     }

@@ -1,9 +1,15 @@
-//! The recorded path as an SVG: obstacles, start, goal with its ±1 cm box, and the path
-//! coloured by the controller's mode.
+//! The recorded path as an SVG: obstacles, start, goal with its ±1 cm box, the path coloured
+//! by the controller's mode, the robot's body (disc and heading) every second and at the end,
+//! and, after a collision, the six IR rays as they were at that instant. The legend sits in a
+//! panel beside the map, never on the data.
 
 use std::path::Path;
 
 use detour_core::cycle::Mode;
+use detour_core::frames::{SENSOR_COUNT, SensorFrames};
+use detour_core::kinematics::RobotGeometry;
+use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 use crate::record::Row;
@@ -22,9 +28,22 @@ fn mode_colour(mode: Mode) -> RGBColor {
     }
 }
 
+const START_COLOUR: RGBColor = BLACK;
+const GOAL_COLOUR: RGBColor = RGBColor(44, 160, 44);
+const BODY_COLOUR: RGBColor = RGBColor(60, 60, 60);
+const RAY_COLOUR: RGBColor = RGBColor(255, 127, 14);
+/// The body is drawn every this many seconds along the path.
+const BODY_INTERVAL_S: f64 = 1.0;
+
 /// Draws the run into an SVG file at `path`.
-pub fn plot_run(path: &Path, scenario: &Scenario, rows: &[Row], report: &Report) -> Result<(), String> {
-    draw(path, scenario, rows, report).map_err(|e| format!("cannot draw {}: {e}", path.display()))
+pub fn plot_run(
+    path: &Path,
+    scenario: &Scenario,
+    rows: &[Row],
+    report: &Report,
+    robot: &RobotGeometry,
+) -> Result<(), String> {
+    draw(path, scenario, rows, report, robot).map_err(|e| format!("cannot draw {}: {e}", path.display()))
 }
 
 fn draw(
@@ -32,10 +51,13 @@ fn draw(
     scenario: &Scenario,
     rows: &[Row],
     report: &Report,
+    robot: &RobotGeometry,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    let (x_range, y_range) = bounds(scenario, rows);
-    let root = SVGBackend::new(path, (800, 800)).into_drawing_area();
+    let (x_range, y_range) = bounds(scenario, rows, robot.body_radius_m);
+    let root = SVGBackend::new(path, (1040, 800)).into_drawing_area();
     root.fill(&WHITE)?;
+    let (map, legend_panel) = root.split_horizontally(800);
+    let mut legend = Vec::new();
     let caption = format!(
         "{}: {:?}, final error {:.1} mm, {:.1} s",
         scenario.name,
@@ -43,7 +65,7 @@ fn draw(
         report.final_error_m * 1000.0,
         report.time_s
     );
-    let mut chart = ChartBuilder::on(&root)
+    let mut chart = ChartBuilder::on(&map)
         .caption(caption, ("sans-serif", 20))
         .margin(15)
         .x_label_area_size(40)
@@ -73,6 +95,10 @@ fn draw(
         }
     }
 
+    if !scenario.obstacles.is_empty() {
+        legend.push(("obstacle".into(), RGBColor(90, 90, 90)));
+    }
+
     // The path, one segment per pair of rows, coloured by the mode of the earlier row.
     for mode in Mode::ALL {
         let segments: Vec<_> = rows
@@ -88,33 +114,105 @@ fn draw(
         if segments.is_empty() {
             continue;
         }
-        chart.draw_series(segments)?.label(mode.name()).legend(move |(x, y)| {
-            PathElement::new(vec![(x, y), (x + 20, y)], mode_colour(mode).stroke_width(3))
-        });
+        chart.draw_series(segments)?;
+        legend.push((format!("path: {}", mode.name()), mode_colour(mode)));
+    }
+
+    // The body every BODY_INTERVAL_S, faint, and at the end, solid: a disc and its heading.
+    let radius = robot.body_radius_m;
+    let mut next_body_s = 0.0;
+    for row in rows {
+        if row.time_s >= next_body_s {
+            draw_body(&mut chart, row, radius, BODY_COLOUR.mix(0.25))?;
+            next_body_s += BODY_INTERVAL_S;
+        }
+    }
+    if let Some(last) = rows.last() {
+        draw_body(&mut chart, last, radius, BODY_COLOUR.mix(0.9))?;
+        legend.push((format!("body, every {BODY_INTERVAL_S} s and at the end"), BODY_COLOUR));
+        if report.outcome == crate::simulation::Outcome::Collision {
+            draw_rays(&mut chart, last, robot.sensor_ring_radius_m)?;
+            legend.push(("IR rays at the collision".into(), RAY_COLOUR));
+        }
     }
 
     let (sx, sy) = (scenario.start.x, scenario.start.y);
-    chart
-        .draw_series(std::iter::once(Circle::new((sx, sy), 5, BLACK.filled())))?
-        .label("start")
-        .legend(|(x, y)| Circle::new((x + 10, y), 4, BLACK.filled()));
+    chart.draw_series(std::iter::once(Circle::new((sx, sy), 5, START_COLOUR.filled())))?;
+    legend.push(("start".into(), START_COLOUR));
     let (gx, gy) = (scenario.goal.x, scenario.goal.y);
-    chart
-        .draw_series(std::iter::once(Cross::new((gx, gy), 6, RGBColor(44, 160, 44).stroke_width(2))))?
-        .label("goal, ±1 cm box")
-        .legend(|(x, y)| Cross::new((x + 10, y), 5, RGBColor(44, 160, 44).stroke_width(2)));
+    chart.draw_series(std::iter::once(Cross::new((gx, gy), 6, GOAL_COLOUR.stroke_width(2))))?;
     let b = GOAL_BOX_M;
     chart.draw_series(std::iter::once(Rectangle::new(
         [(gx - b, gy - b), (gx + b, gy + b)],
-        RGBColor(44, 160, 44).stroke_width(1),
+        GOAL_COLOUR.stroke_width(1),
     )))?;
-    chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+    legend.push(("goal, ±1 cm box".into(), GOAL_COLOUR));
+    draw_legend(&legend_panel, &legend)?;
     root.present()?;
     Ok(())
 }
 
+type Chart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// The robot's body at `row`: its outline and a line from the centre along x_R.
+fn draw_body(
+    chart: &mut Chart,
+    row: &Row,
+    radius: f64,
+    colour: RGBAColor,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let (x, y, theta) = (row.pose.x, row.pose.y, row.pose.theta);
+    let outline: Vec<_> = (0..=48)
+        .map(|i| {
+            let a = i as f64 / 48.0 * std::f64::consts::TAU;
+            (x + radius * a.cos(), y + radius * a.sin())
+        })
+        .collect();
+    chart.draw_series(std::iter::once(PathElement::new(outline, colour.stroke_width(1))))?;
+    let nose = (x + radius * theta.cos(), y + radius * theta.sin());
+    chart.draw_series(std::iter::once(PathElement::new(vec![(x, y), nose], colour.stroke_width(2))))?;
+    Ok(())
+}
+
+/// The six IR rays at `row`: from each sensor's origin along its axis, as far as it read.
+fn draw_rays(chart: &mut Chart, row: &Row, ring_radius_m: f64) -> Result<(), Box<dyn std::error::Error>> {
+    let frames = SensorFrames::new(ring_radius_m);
+    let to_base = row.pose.isometry();
+    for i in 0..SENSOR_COUNT {
+        let d = row.distances[i];
+        if !d.is_finite() {
+            continue;
+        }
+        let (from, to) = (to_base * frames.origin(i), to_base * frames.measurement_point(i, d));
+        chart.draw_series(std::iter::once(PathElement::new(
+            vec![(from.x, from.y), (to.x, to.y)],
+            RAY_COLOUR.stroke_width(2),
+        )))?;
+        chart.draw_series(std::iter::once(Circle::new((to.x, to.y), 3, RAY_COLOUR.filled())))?;
+    }
+    Ok(())
+}
+
+/// The legend, in its own panel beside the map: a swatch and a label per entry.
+fn draw_legend(
+    panel: &DrawingArea<SVGBackend, Shift>,
+    entries: &[(String, RGBColor)],
+) -> Result<(), Box<dyn std::error::Error>> {
+    let font = ("sans-serif", 14).into_font();
+    for (i, (label, colour)) in entries.iter().enumerate() {
+        let y = 70 + 24 * i as i32;
+        panel.draw(&PathElement::new(vec![(8, y), (28, y)], colour.stroke_width(3)))?;
+        panel.draw(&Text::new(label.as_str(), (34, y - 7), font.clone()))?;
+    }
+    Ok(())
+}
+
 /// A square view around everything drawn, so metres look the same in x and y.
-fn bounds(scenario: &Scenario, rows: &[Row]) -> (std::ops::Range<f64>, std::ops::Range<f64>) {
+fn bounds(
+    scenario: &Scenario,
+    rows: &[Row],
+    body_radius_m: f64,
+) -> (std::ops::Range<f64>, std::ops::Range<f64>) {
     let mut points = vec![(scenario.start.x, scenario.start.y), (scenario.goal.x, scenario.goal.y)];
     points.extend(rows.iter().map(|r| (r.pose.x, r.pose.y)));
     for o in &scenario.obstacles {
@@ -130,7 +228,7 @@ fn bounds(scenario: &Scenario, rows: &[Row]) -> (std::ops::Range<f64>, std::ops:
     for (x, y) in points {
         (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(y), y1.max(y));
     }
-    let half = 0.5 * (x1 - x0).max(y1 - y0) + 0.15;
+    let half = 0.5 * (x1 - x0).max(y1 - y0) + body_radius_m + 0.05;
     let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
     (cx - half..cx + half, cy - half..cy + half)
 }
