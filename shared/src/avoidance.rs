@@ -14,14 +14,40 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::{ConfigError, require_positive};
 use crate::frames::{Pose, SENSOR_COUNT, SensorFrames, wrap_angle};
+use crate::guarded::GuardedConfig;
+use crate::obstacle_memory::MemoryConfig;
+use crate::safety::SafetyConfig;
 
 /// Distances of the six sensors S_0 … S_5, metres.
 pub type Distances = [f64; SENSOR_COUNT];
 
-/// The two thresholds of Eq. (4.4) and (4.5).
+/// Which avoidance strategy the cycle runs.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Strategy {
+    /// Obstacle memory, boundary following and a safety layer ([`crate::guarded`]); the default.
+    #[default]
+    Guarded,
+    /// The handout's Section 4.1 exactly (temporary goal, Eq. 4.4–4.13), to reproduce the lab.
+    Handout,
+}
+
+impl Strategy {
+    pub fn name(self) -> &'static str {
+        match self {
+            Strategy::Guarded => "guarded",
+            Strategy::Handout => "handout",
+        }
+    }
+}
+
+/// `[avoidance]`: the strategy, the two thresholds of Eq. (4.4) and (4.5) that the handout's
+/// strategy uses, and the guarded strategy's sub-sections.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AvoidanceConfig {
+    /// `"guarded"` (default) or `"handout"`.
+    pub strategy: Strategy,
     /// d_min: at or below this distance a sensor direction is blocked, metres (default 0.08).
     pub d_min_m: f64,
     /// d_free: at or above this distance a sensor direction is collision-free, metres
@@ -30,11 +56,25 @@ pub struct AvoidanceConfig {
     /// A temporary goal counts as reached, and the final goal is restored, within this
     /// distance, metres (default 0.10).
     pub temporary_goal_reached_m: f64,
+    /// `[avoidance.guarded]`: the guarded strategy's motion.
+    pub guarded: GuardedConfig,
+    /// `[avoidance.memory]`: the guarded strategy's obstacle memory.
+    pub memory: MemoryConfig,
+    /// `[avoidance.safety]`: the guarded strategy's safety layer.
+    pub safety: SafetyConfig,
 }
 
 impl Default for AvoidanceConfig {
     fn default() -> Self {
-        Self { d_min_m: 0.08, d_free_m: 1.25 * 0.08, temporary_goal_reached_m: 0.10 }
+        Self {
+            strategy: Strategy::default(),
+            d_min_m: 0.08,
+            d_free_m: 1.25 * 0.08,
+            temporary_goal_reached_m: 0.10,
+            guarded: GuardedConfig::default(),
+            memory: MemoryConfig::default(),
+            safety: SafetyConfig::default(),
+        }
     }
 }
 
@@ -51,7 +91,9 @@ impl AvoidanceConfig {
                 ),
             ));
         }
-        Ok(())
+        self.guarded.validate()?;
+        self.memory.validate()?;
+        self.safety.validate()
     }
 }
 
@@ -162,6 +204,27 @@ mod tests {
     fn d_free_must_exceed_d_min() {
         let cfg = AvoidanceConfig { d_min_m: 0.1, d_free_m: 0.1, ..Default::default() };
         assert_eq!(cfg.validate().unwrap_err().key, "avoidance.d_free_m");
+    }
+
+    #[test]
+    fn the_strategy_is_guarded_by_default_and_named_in_lower_case() {
+        use serde::de::{IntoDeserializer, value::Error};
+        assert_eq!(AvoidanceConfig::default().strategy, Strategy::Guarded);
+        let parse = |name: &str| -> Result<Strategy, Error> { Strategy::deserialize(name.into_deserializer()) };
+        assert_eq!(parse("handout").unwrap(), Strategy::Handout);
+        assert_eq!(parse("guarded").unwrap(), Strategy::Guarded);
+        assert!(parse("Guarded").is_err());
+        assert_eq!(Strategy::Handout.name(), "handout");
+    }
+
+    #[test]
+    fn a_bad_guarded_value_names_its_key() {
+        let mut cfg = AvoidanceConfig::default();
+        cfg.memory.max_age_s = 0.0;
+        assert_eq!(cfg.validate().unwrap_err().key, "avoidance.memory.max_age_s");
+        let mut cfg = AvoidanceConfig::default();
+        cfg.guarded.max_deflection_rad = 2.0;
+        assert_eq!(cfg.validate().unwrap_err().key, "avoidance.guarded.max_deflection_rad");
     }
 
     #[test]

@@ -9,7 +9,8 @@
 //! use nalgebra::Point2;
 //! let controller = Controller::new(CoreConfig::default()).unwrap();
 //! let out = step(&controller, &ControllerState::default(), &[0; 6], &Pose::default(), Some(&Point2::new(0.7, 1.0)));
-//! assert_eq!(out.diagnostics.mode, Mode::GoToGoal);
+//! // A cold start with the default (guarded) strategy: it first turns in place to look around.
+//! assert_eq!(out.diagnostics.mode, Mode::Scan);
 //! assert!(out.wheels.iter().any(|w| *w != 0.0));
 //! ```
 
@@ -17,11 +18,13 @@ use std::f64::consts::FRAC_PI_3;
 
 use nalgebra::Point2;
 
-use crate::avoidance::{Distances, Risk, temporary_goal};
+use crate::avoidance::{Distances, Risk, Strategy, temporary_goal};
 use crate::config::{ConfigError, CoreConfig};
 use crate::controller::{Direction, PolarError};
 use crate::frames::{Pose, SENSOR_ANGLES_RAD, SENSOR_COUNT, SensorFrames, wrap_angle};
+use crate::guarded::GuardedState;
 use crate::kinematics::{Kinematics, WheelSpeeds};
+use crate::obstacle_memory::ObstacleMemory;
 
 /// What the controller is doing this cycle. The discriminants are part of the IPC contract
 /// (`docs/interface.md`).
@@ -45,10 +48,16 @@ pub enum Mode {
     InvalidInput = 6,
     /// (Daemon) the controller is shutting down: the final zero command.
     Shutdown = 7,
+    /// (Guarded) keeping a boundary on one side until the progress condition lets it go.
+    FollowBoundary = 8,
+    /// (Guarded) cold start: rotating in place to look around before translating.
+    Scan = 9,
+    /// (Guarded) near the goal: holonomic position control, heading held.
+    Arrive = 10,
 }
 
 impl Mode {
-    pub const ALL: [Mode; 8] = [
+    pub const ALL: [Mode; 11] = [
         Mode::Waiting,
         Mode::GoToGoal,
         Mode::Avoid,
@@ -57,6 +66,9 @@ impl Mode {
         Mode::Stale,
         Mode::InvalidInput,
         Mode::Shutdown,
+        Mode::FollowBoundary,
+        Mode::Scan,
+        Mode::Arrive,
     ];
 
     /// The mode of a wire value, or `None` for a value this version does not know.
@@ -75,12 +87,18 @@ impl Mode {
             Mode::Stale => "stale",
             Mode::InvalidInput => "invalid-input",
             Mode::Shutdown => "shutdown",
+            Mode::FollowBoundary => "follow-boundary",
+            Mode::Scan => "scan",
+            Mode::Arrive => "arrive",
         }
     }
 
     /// Whether the wheels may turn in this mode.
     pub fn moves(self) -> bool {
-        matches!(self, Mode::GoToGoal | Mode::Avoid | Mode::Escape)
+        matches!(
+            self,
+            Mode::GoToGoal | Mode::Avoid | Mode::Escape | Mode::FollowBoundary | Mode::Scan | Mode::Arrive
+        )
     }
 }
 
@@ -95,6 +113,10 @@ pub struct ControllerState {
     pub direction: Direction,
     /// Whether the goal was reached (held until ρ exceeds the release distance).
     pub goal_reached: bool,
+    /// (Guarded) the remembered obstacle points; empty after a cold start.
+    pub memory: ObstacleMemory,
+    /// (Guarded) phase, estimates and the boundary being followed.
+    pub guarded: GuardedState,
 }
 
 /// What the cycle computed, for status messages, logs and recordings. Always finite.
@@ -116,6 +138,12 @@ pub struct Diagnostics {
     pub omega: f64,
     /// How many sensors read collision-free.
     pub free_sensors: u8,
+    /// (Guarded) the body's clearance to the nearest seen or remembered point, metres (`None`
+    /// without one nearby, and always with the handout's strategy).
+    pub clearance_m: Option<f64>,
+    /// (Guarded) the factor in [0, 1] the safety layer applied to the requested velocity (1 when
+    /// it did not act, and always with the handout's strategy).
+    pub speed_scale: f64,
 }
 
 /// One cycle's result.
@@ -143,6 +171,8 @@ impl Step {
                 v: 0.0,
                 omega: 0.0,
                 free_sensors: 0,
+                clearance_m: None,
+                speed_scale: 1.0,
             },
         }
     }
@@ -199,15 +229,10 @@ impl Controller {
     }
 }
 
-/// One control cycle: the algorithm of Section 4.1.
-///
-/// 1. d_i from the raw readings (Eq. 4.15);
-/// 2. collision risk (Eq. 4.4–4.5);
-/// 3. the target: the goal, or the temporary goal (Eq. 4.7–4.11) while at risk;
-/// 4. (v, ω) from Eq. (4.12)–(4.13);
-/// 5. wheel speeds by inverse kinematics of ṗ = [v cos θ, v sin θ, ω]^T, saturated.
-///
-/// Invalid input, a missing goal or a reached goal give a zero command.
+/// One control cycle: readings, pose and goal in; wheel speeds, the next state and diagnostics
+/// out. Invalid input, a missing goal or a reached goal give a zero command. The configured
+/// [`Strategy`] decides the rest: the handout's Section 4.1 or the guarded strategy
+/// ([`crate::guarded::step`]).
 pub fn step(
     controller: &Controller,
     state: &ControllerState,
@@ -229,14 +254,8 @@ pub fn step(
         None => return Step::hold(Mode::Waiting, *state, pose),
     };
     let min_distance_m = distances.iter().copied().fold(f64::INFINITY, f64::min);
-    let risk = state.risk.update(min_distance_m, &cfg.avoidance);
     let goal_error = PolarError::toward(pose, goal);
-
-    let release =
-        if state.goal_reached { cfg.controller.goal_release_m } else { cfg.controller.goal_tolerance_m };
-    let goal_reached = goal_error.rho <= release;
-    let mut next = ControllerState { risk, goal_reached, ..*state };
-    let mut diagnostics = Diagnostics {
+    let diagnostics = Diagnostics {
         mode: Mode::GoToGoal,
         distances,
         min_distance_m,
@@ -246,14 +265,44 @@ pub fn step(
         v: 0.0,
         omega: 0.0,
         free_sensors: distances.iter().filter(|&&d| d >= cfg.avoidance.d_free_m).count() as u8,
+        clearance_m: None,
+        speed_scale: 1.0,
     };
+    match cfg.avoidance.strategy {
+        Strategy::Handout => handout_step(controller, state, &distances, diagnostics, pose),
+        Strategy::Guarded => crate::guarded::step(controller, state, &distances, diagnostics, pose, goal),
+    }
+}
+
+/// The algorithm of Section 4.1, from valid distances, pose and goal.
+///
+/// 1. collision risk (Eq. 4.4–4.5);
+/// 2. the target: the goal, or the temporary goal (Eq. 4.7–4.11) while at risk;
+/// 3. (v, ω) from Eq. (4.12)–(4.13);
+/// 4. wheel speeds by inverse kinematics of ṗ = [v cos θ, v sin θ, ω]^T, saturated.
+fn handout_step(
+    controller: &Controller,
+    state: &ControllerState,
+    distances: &Distances,
+    mut diagnostics: Diagnostics,
+    pose: &Pose,
+) -> Step {
+    let cfg = &controller.config;
+    let min_distance_m = diagnostics.min_distance_m;
+    let risk = state.risk.update(min_distance_m, &cfg.avoidance);
+    let goal_error = diagnostics.error;
+
+    let release =
+        if state.goal_reached { cfg.controller.goal_release_m } else { cfg.controller.goal_tolerance_m };
+    let goal_reached = goal_error.rho <= release;
+    let mut next = ControllerState { risk, goal_reached, ..*state };
     if goal_reached {
         diagnostics.mode = Mode::GoalReached;
         next.direction = Direction::Forward;
         return Step { wheels: [0.0; 3], state: next, diagnostics };
     }
 
-    next.temporary_goal = avoidance_target(controller, state, risk, &distances, min_distance_m, pose);
+    next.temporary_goal = avoidance_target(controller, state, risk, distances, min_distance_m, pose);
     let (v, omega) = match (next.temporary_goal, risk) {
         (Some(target), _) => {
             let error = PolarError::toward(pose, &target);
@@ -265,14 +314,14 @@ pub fn step(
         }
         (None, Risk::AtRisk) => {
             diagnostics.mode = Mode::Escape;
-            (0.0, cfg.controller.k_alpha * widest_gap_angle(&distances))
+            (0.0, cfg.controller.k_alpha * widest_gap_angle(distances))
         }
         (None, Risk::Clear) => {
             next.direction = state.direction.update(&goal_error);
             cfg.controller.gains().control(&goal_error, next.direction)
         }
     };
-    let v = if travel_is_blocked(&distances, v, cfg.avoidance.d_min_m) { 0.0 } else { v };
+    let v = if travel_is_blocked(distances, v, cfg.avoidance.d_min_m) { 0.0 } else { v };
     diagnostics.v = v;
     diagnostics.omega = omega;
     let wheels = controller.kinematics.saturate(controller.kinematics.unicycle_wheels(v, omega));

@@ -105,7 +105,13 @@ impl Kinematics {
     /// rate is (v, 0, ω) whatever θ, so this is `inverse(unicycle_rate(v, ω, θ), θ)` without
     /// the rotation there and back.
     pub fn unicycle_wheels(&self, v: f64, omega: f64) -> WheelSpeeds {
-        let phi = self.wheel_from_robot * Vector3::new(v, 0.0, omega);
+        self.robot_wheels(v, 0.0, omega)
+    }
+
+    /// Wheel speeds for a robot-frame velocity (v_x, v_y) and turn rate ω: the platform is
+    /// omnidirectional, it may translate in any direction while it turns.
+    pub fn robot_wheels(&self, vx: f64, vy: f64, omega: f64) -> WheelSpeeds {
+        let phi = self.wheel_from_robot * Vector3::new(vx, vy, omega);
         [phi.x, phi.y, phi.z]
     }
 
@@ -200,6 +206,13 @@ mod tests {
             prop_assert!(direct.iter().zip(via_base).all(|(a, b)| (a - b).abs() < 1e-9));
         }
 
+        #[test]
+        fn robot_wheels_equal_the_inverse_kinematics_of_the_rotated_velocity(vx in -2.0..2.0f64, vy in -2.0..2.0f64, w in -5.0..5.0f64, t in -7.0..7.0f64) {
+            let k = kinematics();
+            let base = Rotation2::new(t) * Vector2::new(vx, vy);
+            let via_base = k.inverse(&Vector3::new(base.x, base.y, w), t);
+            prop_assert!(k.robot_wheels(vx, vy, w).iter().zip(via_base).all(|(a, b)| (a - b).abs() < 1e-9));
+        }
         #[test]
         fn inverse_undoes_forward(a in -20.0..20.0f64, b in -20.0..20.0f64, c in -20.0..20.0f64, t in -7.0..7.0f64) {
             let k = kinematics();

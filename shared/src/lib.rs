@@ -5,7 +5,11 @@
 //! # Layout
 //! - [`frames`]: the H-matrix (Eq. 4.14), H_R^0 (Eq. 4.9), the sensor frames (Table 4.1).
 //! - [`ir_calibration`]: Eq. (4.15) fitted to Table 4.2 by least squares; `Vraw_to_distance`.
-//! - [`avoidance`]: collision risk with hysteresis (Eq. 4.4–4.5), temporary goal (Eq. 4.6–4.11).
+//! - [`avoidance`]: collision risk with hysteresis (Eq. 4.4–4.5), temporary goal (Eq. 4.6–4.11),
+//!   and the choice of strategy (`[avoidance] strategy = "guarded" | "handout"`).
+//! - [`guarded`]: the default strategy, beyond the handout: scan, go to goal, follow boundary,
+//!   arrive, over [`obstacle_memory`] (remembered hit points), [`boundary_following`] (free
+//!   directions for the body's width) and [`safety`] (speed limited by clearance).
 //! - [`controller`]: the exponentially stabilising controller (Eq. 4.1–4.3, 4.12–4.13).
 //! - [`kinematics`]: 3WD inverse and forward kinematics, wheel-speed saturation.
 //! - [`cycle`]: the whole control cycle, `step`, and its modes and diagnostics.
@@ -19,11 +23,15 @@
 #![deny(unsafe_code)]
 
 pub mod avoidance;
+pub mod boundary_following;
 pub mod config;
 pub mod controller;
 pub mod cycle;
 pub mod frames;
+pub mod guarded;
 pub mod ir_calibration;
 pub mod kinematics;
 pub mod messages;
+pub mod obstacle_memory;
+pub mod safety;
 pub mod validation;

@@ -1,7 +1,9 @@
-//! Behaviour of the whole cycle, closed around a kinematic model of the robot.
+//! Behaviour of the whole cycle with the handout's strategy, closed around a kinematic model of
+//! the robot.
 
 use std::f64::consts::PI;
 
+use detour_core::avoidance::Strategy;
 use detour_core::config::CoreConfig;
 use detour_core::cycle::{Controller, ControllerState, Mode, Step, step};
 use detour_core::frames::{Pose, SENSOR_ANGLES_RAD};
@@ -12,7 +14,9 @@ const NOTHING_IN_RANGE: [u16; 6] = [0; 6];
 const BLOCKED: u16 = 2727; // Table 4.2: 4 cm
 
 fn controller() -> Controller {
-    Controller::new(CoreConfig::default()).unwrap()
+    let mut config = CoreConfig::default();
+    config.avoidance.strategy = Strategy::Handout;
+    Controller::new(config).unwrap()
 }
 
 /// Drives the robot with the commanded wheel speeds, integrated by forward kinematics at
@@ -162,6 +166,7 @@ proptest! {
             direction: if reverse { detour_core::controller::Direction::Reverse } else { Default::default() },
             goal_reached: reached,
             temporary_goal: at_risk.then(|| Point2::new(gx * 0.5, gy * 0.5)),
+            ..Default::default()
         };
         let out = step(&c, &state, &raw, &Pose::new(x, y, theta), Some(&Point2::new(gx, gy)));
         prop_assert!(finite_step(&out), "{out:?}");

@@ -5,7 +5,7 @@
 //! poses that follow the commanded wheel speeds (with occasional jumps), goals that change now
 //! and then. Every output bit (wheels, next state, diagnostics) enters an FNV-1a hash.
 
-use detour_core::avoidance::Risk;
+use detour_core::avoidance::{Risk, Strategy};
 use detour_core::config::CoreConfig;
 use detour_core::controller::Direction;
 use detour_core::cycle::{Controller, ControllerState, Mode, Step, step};
@@ -118,7 +118,9 @@ fn pinned_hash(config: CoreConfig) -> (u64, Vec<Mode>) {
 
 #[test]
 fn the_handout_strategy_reproduces_the_recorded_cycles_bit_for_bit() {
-    let (hash, modes) = pinned_hash(CoreConfig::default());
+    let mut config = CoreConfig::default();
+    config.avoidance.strategy = Strategy::Handout;
+    let (hash, modes) = pinned_hash(config);
     for mode in [Mode::Waiting, Mode::GoToGoal, Mode::Avoid, Mode::Escape, Mode::GoalReached] {
         assert!(modes.contains(&mode), "the inputs never reach {mode:?}: {modes:?}");
     }

@@ -1,0 +1,155 @@
+//! Geometry of moving a disc among remembered points: how far the body can travel in a
+//! direction, and the first free direction met while sweeping away from a boundary.
+//!
+//! Beyond the handout, whose temporary goal (Eq. 4.7–4.8) is a sum of free sensor directions:
+//! a sum can point between two free beams at a blocked one, and it forgets the obstacle as soon
+//! as the beams leave it. Here every candidate direction is checked against every remembered
+//! point for the whole width of the body, the way Egerstedt's follow-wall behaviour (the
+//! handout's reference [1]) keeps a boundary on one side.
+//!
+//! ```
+//! use detour_core::boundary_following::{Side, first_free_direction, free_distance};
+//! use nalgebra::Vector2;
+//! // A wall 0.2 m ahead, across the way.
+//! let wall: Vec<_> = (-10..=10).map(|i| Vector2::new(0.2, 0.02 * i as f64)).collect();
+//! assert!((free_distance(&wall, &Vector2::x(), 0.1, 1.0) - 0.1).abs() < 1e-3);
+//! // Sweeping left from straight ahead, the first direction free for 0.15 m.
+//! let angle = first_free_direction(&wall, 0.0, Side::Right, std::f64::consts::PI, 0.1, 0.15).unwrap();
+//! assert!(angle > 0.5 && angle < 1.6, "{angle}");
+//! ```
+
+use std::f64::consts::PI;
+
+use nalgebra::Vector2;
+
+/// Which side of the robot the boundary is kept on.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum Side {
+    /// The boundary on the left: directions are swept clockwise, away from it.
+    Left,
+    /// The boundary on the right: directions are swept counter-clockwise.
+    #[default]
+    Right,
+}
+
+impl Side {
+    /// +1 when sweeping counter-clockwise (boundary on the right), −1 otherwise.
+    pub fn sweep_sign(self) -> f64 {
+        match self {
+            Side::Right => 1.0,
+            Side::Left => -1.0,
+        }
+    }
+
+    pub fn other(self) -> Side {
+        match self {
+            Side::Right => Side::Left,
+            Side::Left => Side::Right,
+        }
+    }
+}
+
+/// Coarse step of the direction sweep, radians (15°); each step that finds a free direction is
+/// refined by [`REFINEMENTS`] bisections, to under 2°.
+pub const SWEEP_STEP_RAD: f64 = PI / 12.0;
+/// Bisections of the step that crossed from blocked to free.
+pub const REFINEMENTS: usize = 3;
+
+/// How far a disc of radius `half_width_m` can move from the origin along the unit `direction`
+/// before it touches one of `offsets` (points relative to its centre), capped at `horizon_m`.
+/// Zero if it already overlaps a point ahead of it.
+pub fn free_distance(offsets: &[Vector2<f64>], direction: &Vector2<f64>, half_width_m: f64, horizon_m: f64) -> f64 {
+    let mut free = horizon_m;
+    for q in offsets {
+        let along = q.dot(direction);
+        let lateral = q.perp(direction);
+        let inside = half_width_m * half_width_m - lateral * lateral;
+        if along > 0.0 && inside > 0.0 {
+            free = free.min((along - inside.sqrt()).max(0.0));
+        }
+    }
+    free
+}
+
+fn unit(angle: f64) -> Vector2<f64> {
+    Vector2::new(angle.cos(), angle.sin())
+}
+
+/// Sweeps from `start_rad` away from the boundary on `side` (counter-clockwise for a boundary on
+/// the right) through at most `max_sweep_rad`, and returns the first direction along which the
+/// body, widened to `half_width_m`, can travel `needed_m`. `None` if every direction swept is
+/// blocked.
+pub fn first_free_direction(
+    offsets: &[Vector2<f64>],
+    start_rad: f64,
+    side: Side,
+    max_sweep_rad: f64,
+    half_width_m: f64,
+    needed_m: f64,
+) -> Option<f64> {
+    let sign = side.sweep_sign();
+    let is_free = |angle: f64| free_distance(offsets, &unit(angle), half_width_m, needed_m) >= needed_m;
+    if is_free(start_rad) {
+        return Some(start_rad);
+    }
+    let steps = (max_sweep_rad / SWEEP_STEP_RAD).ceil() as usize;
+    let (mut blocked, mut free) = (0.0, None);
+    for k in 1..=steps {
+        let sweep = (k as f64 * SWEEP_STEP_RAD).min(max_sweep_rad);
+        if is_free(start_rad + sign * sweep) {
+            free = Some(sweep);
+            break;
+        }
+        blocked = sweep;
+    }
+    let mut free = free?;
+    for _ in 0..REFINEMENTS {
+        let mid = 0.5 * (blocked + free);
+        if is_free(start_rad + sign * mid) {
+            free = mid;
+        } else {
+            blocked = mid;
+        }
+    }
+    Some(start_rad + sign * free)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::FRAC_PI_2;
+
+    fn wall_ahead(distance: f64) -> Vec<Vector2<f64>> {
+        (-20..=20).map(|i| Vector2::new(distance, 0.01 * i as f64)).collect()
+    }
+
+    #[test]
+    fn free_distance_is_where_the_disc_first_touches_a_point() {
+        // One point straight ahead at 0.3 m, one beside the path at 5 cm: √(0.1² − 0.05²) back.
+        assert!((free_distance(&[Vector2::new(0.3, 0.0)], &Vector2::x(), 0.1, 1.0) - 0.2).abs() < 1e-12);
+        let beside = free_distance(&[Vector2::new(0.3, 0.05)], &Vector2::x(), 0.1, 1.0);
+        assert!((beside - (0.3 - 0.0075f64.sqrt())).abs() < 1e-12);
+        // Behind, or wider than the body: free up to the horizon.
+        assert_eq!(free_distance(&[Vector2::new(-0.3, 0.0), Vector2::new(0.3, 0.11)], &Vector2::x(), 0.1, 1.0), 1.0);
+    }
+
+    #[test]
+    fn an_open_start_direction_is_taken_as_it_is() {
+        assert_eq!(first_free_direction(&wall_ahead(0.5), 0.0, Side::Right, PI, 0.1, 0.2), Some(0.0));
+    }
+
+    #[test]
+    fn the_sweep_turns_away_from_the_boundary_side() {
+        let wall = wall_ahead(0.15);
+        let left = first_free_direction(&wall, 0.0, Side::Right, PI, 0.1, 0.2).unwrap();
+        let right = first_free_direction(&wall, 0.0, Side::Left, PI, 0.1, 0.2).unwrap();
+        assert!(left > 0.0 && left <= FRAC_PI_2 + 1e-9, "{left}");
+        assert!((left + right).abs() < 1e-9, "a symmetric wall gives mirrored answers: {left} {right}");
+    }
+
+    #[test]
+    fn surrounded_no_direction_is_free() {
+        let ring: Vec<_> = (0..36).map(|i| unit(i as f64 * PI / 18.0) * 0.12).collect();
+        assert_eq!(first_free_direction(&ring, 0.0, Side::Right, 2.0 * PI, 0.1, 0.05), None);
+    }
+}

@@ -1,0 +1,390 @@
+//! The guarded strategy: the default, beyond the handout. It remembers what the beams saw
+//! ([`obstacle_memory`](crate::obstacle_memory)), drives the omnidirectional base in any
+//! direction while turning its densest sensor fan toward the direction of travel, follows
+//! boundaries with a progress condition to leave traps, and runs every command through the
+//! [`safety`](crate::safety) layer.
+//!
+//! # Phases
+//! - **Scan** (cold start, empty memory): rotate in place through `cold_start_scan_rad` before
+//!   translating, so a restart next to an obstacle sees it first. The six beams are at most 90°
+//!   apart, so a quarter turn sweeps every direction.
+//! - **Go to goal**: translate toward the goal, or the free direction nearest to it (within
+//!   `max_deflection_rad`). Every such direction has a positive component toward the goal, so
+//!   the distance to the goal ρ (Eq. 4.1) only decreases in this phase. Within `arrive_radius_m`
+//!   the heading is held and the position controller v = k·(goal − position) is holonomic.
+//! - **Follow boundary**: when no direction within `max_deflection_rad` of the goal is free (a
+//!   wall across the way, the bottom of a U), keep the boundary on the side the free direction
+//!   was nearest, at `follow_clearance_m`. Leave only once ρ is `progress_margin_m` below its
+//!   value where following began and a direction toward the goal is free again (the progress
+//!   condition of Bug2 / TangentBug). Each following episode therefore ends closer to the goal
+//!   than the previous one began: no limit cycle between the phases.
+//! - **Reached**: within `controller.goal_tolerance_m`, held until `controller.goal_release_m`.
+//!
+//! The robot keeps sensor S_3 (60°) on the direction of travel: its neighbours S_2 and S_4 then
+//! look 30° to either side, S_1 and S_5 abeam and S_0 behind, so the 60° blind cone between S_4
+//! and S_5 of the handout's forward driving is never where the robot goes.
+//!
+//! Positions are an α-filter of the measured pose predicted with the commanded velocity through
+//! the motor lag: with pose noise the goal tolerance is judged on the estimate, not on one noisy
+//! sample.
+
+use std::f64::consts::{FRAC_PI_2, FRAC_PI_6, PI};
+
+use nalgebra::{Point2, Rotation2, Vector2};
+use serde::{Deserialize, Serialize};
+
+use crate::avoidance::Distances;
+use crate::boundary_following::{Side, first_free_direction, free_distance};
+use crate::config::{ConfigError, require_positive};
+use crate::controller::PolarError;
+use crate::cycle::{Controller, ControllerState, Diagnostics, Mode, Step};
+use crate::frames::{Pose, SENSOR_ANGLES_RAD, wrap_angle};
+use crate::obstacle_memory::Neighbourhood;
+use crate::safety::limit;
+
+/// The sensor kept on the direction of travel: S_3, the middle of the three 30°-spaced beams.
+pub const LEAD_SENSOR: usize = 3;
+/// A measured position this far from the prediction resets the estimate, metres: a jump of the
+/// pose source (re-localisation), not noise.
+pub const POSE_JUMP_M: f64 = 0.05;
+/// Up to this heading error from the lead sensor's ideal, the robot translates at full speed;
+/// beyond, it slows linearly to [`MIN_TURNING_SPEED_FRACTION`] at 90°.
+pub const FULL_SPEED_HEADING_ERROR_RAD: f64 = FRAC_PI_6;
+pub const MIN_TURNING_SPEED_FRACTION: f64 = 0.2;
+/// While following, each cycle's sweep starts this far toward the boundary from the previous
+/// direction of travel, so the robot wraps around convex corners.
+pub const FOLLOW_TURN_IN_RAD: f64 = PI / 3.0;
+/// The deflection side changes only when the other side is better by this much, radians.
+pub const SIDE_HYSTERESIS_RAD: f64 = PI / 9.0;
+/// A following episode may leave only for a deflection this much smaller than the largest.
+pub const LEAVE_HYSTERESIS_RAD: f64 = PI / 12.0;
+
+/// `[avoidance.guarded]`: the guarded strategy's motion.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GuardedConfig {
+    /// The control loop's period, seconds (default 0.01, `loop.rate_hz = 100`): the core has no
+    /// clock, it counts cycles. Must equal 1 / `loop.rate_hz`.
+    pub cycle_period_s: f64,
+    /// Translation speed limit, m/s (default 0.35, near the wheel limit of 0.36 m/s).
+    pub max_speed_m_s: f64,
+    /// Gain of the holonomic position controller v = k·(goal − position), 1/s (default 3).
+    pub arrive_gain_per_s: f64,
+    /// Within this distance of the goal the heading is held (Mode `arrive`), metres
+    /// (default 0.05).
+    pub arrive_radius_m: f64,
+    /// Heading gain ω = k·(θ_desired − θ), 1/s (default 6).
+    pub turn_gain_per_s: f64,
+    /// Largest commanded turn rate, rad/s (default 4).
+    pub max_turn_rate_rad_s: f64,
+    /// Rotation in place after a cold start, before the first translation, radians
+    /// (default π/2: the largest angle between two beams).
+    pub cold_start_scan_rad: f64,
+    /// How far ahead the way to the goal must be free, metres (default 0.20).
+    pub look_ahead_m: f64,
+    /// Clearance each side of the body the way to the goal must leave, metres (default 0.015):
+    /// a gap 3 cm wider than the body is taken.
+    pub pass_margin_m: f64,
+    /// Clearance kept to a followed boundary, metres (default 0.04).
+    pub follow_clearance_m: f64,
+    /// How far ahead the way along a boundary must be free, metres (default 0.12).
+    pub follow_look_ahead_m: f64,
+    /// Largest angle between the direction of travel and the goal before the robot follows the
+    /// boundary instead, radians (default 5π/12 = 75°).
+    pub max_deflection_rad: f64,
+    /// How much closer to the goal than where following began the robot must be to leave the
+    /// boundary, metres (default 0.01).
+    pub progress_margin_m: f64,
+    /// Weight of a new pose measurement in the position estimate, in (0, 1] (default 0.05; 1
+    /// uses the measured pose as it is).
+    pub pose_filter_gain: f64,
+}
+
+impl Default for GuardedConfig {
+    fn default() -> Self {
+        Self {
+            cycle_period_s: 0.01,
+            max_speed_m_s: 0.35,
+            arrive_gain_per_s: 3.0,
+            arrive_radius_m: 0.05,
+            turn_gain_per_s: 6.0,
+            max_turn_rate_rad_s: 4.0,
+            cold_start_scan_rad: FRAC_PI_2,
+            look_ahead_m: 0.20,
+            pass_margin_m: 0.035,
+            follow_clearance_m: 0.05,
+            follow_look_ahead_m: 0.12,
+            max_deflection_rad: 5.0 * PI / 12.0,
+            progress_margin_m: 0.01,
+            pose_filter_gain: 0.05,
+        }
+    }
+}
+
+impl GuardedConfig {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let key = |name: &str| format!("avoidance.guarded.{name}");
+        for (name, value) in [
+            ("cycle_period_s", self.cycle_period_s),
+            ("max_speed_m_s", self.max_speed_m_s),
+            ("arrive_gain_per_s", self.arrive_gain_per_s),
+            ("arrive_radius_m", self.arrive_radius_m),
+            ("turn_gain_per_s", self.turn_gain_per_s),
+            ("max_turn_rate_rad_s", self.max_turn_rate_rad_s),
+            ("look_ahead_m", self.look_ahead_m),
+            ("pass_margin_m", self.pass_margin_m),
+            ("follow_clearance_m", self.follow_clearance_m),
+            ("follow_look_ahead_m", self.follow_look_ahead_m),
+            ("progress_margin_m", self.progress_margin_m),
+        ] {
+            require_positive(&key(name), value)?;
+        }
+        if !(self.cold_start_scan_rad >= 0.0 && self.cold_start_scan_rad <= 2.0 * PI) {
+            return Err(ConfigError::new(key("cold_start_scan_rad"), "must be in [0, 2π] radians"));
+        }
+        if !(self.max_deflection_rad > LEAVE_HYSTERESIS_RAD && self.max_deflection_rad < FRAC_PI_2) {
+            return Err(ConfigError::new(
+                key("max_deflection_rad"),
+                format!(
+                    "must be in ({LEAVE_HYSTERESIS_RAD:.3}, π/2): beyond π/2 the robot could move away from the goal without following a boundary, got {}",
+                    self.max_deflection_rad
+                ),
+            ));
+        }
+        if !(self.pose_filter_gain > 0.0 && self.pose_filter_gain <= 1.0) {
+            return Err(ConfigError::new(key("pose_filter_gain"), "must be in (0, 1]"));
+        }
+        Ok(())
+    }
+}
+
+/// The strategy's phase, kept from cycle to cycle.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub enum Phase {
+    /// Cold start: rotating in place before the first translation.
+    #[default]
+    Scan,
+    GoToGoal,
+    /// Keeping the boundary on `side`; began `hit_distance_m` from the goal.
+    FollowBoundary { side: Side, hit_distance_m: f64 },
+    Reached,
+}
+
+/// What the guarded strategy remembers besides the obstacle points.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct GuardedState {
+    pub phase: Phase,
+    /// Rotation accumulated by the cold-start scan, radians.
+    pub scan_turned_rad: f64,
+    /// Direction of the scan's rotation (+1 counter-clockwise), 0 before it starts.
+    pub scan_sign: f64,
+    /// Heading at the previous cycle, radians.
+    pub last_theta: Option<f64>,
+    /// Estimated position, base frame.
+    pub position_estimate: Option<Point2<f64>>,
+    /// Estimated velocity, base frame (the commanded one through the motor lag), m/s.
+    pub velocity_estimate: Vector2<f64>,
+    /// Direction of travel at the last cycle, base frame, radians.
+    pub travel_rad: f64,
+    /// The side last passed an obstacle on while going to the goal.
+    pub deflection_side: Side,
+}
+
+/// This cycle's intent before the safety layer.
+struct Intent {
+    mode: Mode,
+    /// Requested velocity, base frame, m/s.
+    velocity: Vector2<f64>,
+    /// Requested turn rate, rad/s.
+    omega: f64,
+    target: Point2<f64>,
+}
+
+/// One cycle of the guarded strategy from valid distances, pose and goal.
+pub fn step(
+    controller: &Controller,
+    state: &ControllerState,
+    distances: &Distances,
+    diagnostics: Diagnostics,
+    pose: &Pose,
+    goal: &Point2<f64>,
+) -> Step {
+    let cfg = controller.config();
+    let g = &cfg.avoidance.guarded;
+    let body = cfg.robot.body_radius_m;
+    let mut next = *state;
+    let dt = g.cycle_period_s;
+    let s = &mut next.guarded;
+
+    let measured = pose.position();
+    let position = match s.position_estimate {
+        Some(previous) => {
+            let predicted = previous + s.velocity_estimate * dt;
+            let innovation = measured - predicted;
+            if innovation.norm() > POSE_JUMP_M { measured } else { predicted + innovation * g.pose_filter_gain }
+        }
+        None => measured,
+    };
+    s.position_estimate = Some(position);
+    let here = Pose::new(position.x, position.y, pose.theta);
+    next.memory.advance(s.velocity_estimate.norm() * dt);
+    next.memory.observe(distances, controller.frames(), &here, &cfg.avoidance.memory, cfg.ir.min_distance_m, dt);
+    let radius = body + g.look_ahead_m.max(cfg.avoidance.safety.reach_m(g.max_speed_m_s)) + g.follow_clearance_m;
+    let near = Neighbourhood::around(&next.memory, &position, radius);
+
+    let intent = plan(controller, s, near.offsets(), &here, goal);
+    s.last_theta = Some(pose.theta);
+
+    let guard = limit(near.offsets(), &intent.velocity, body, &cfg.avoidance.safety);
+    let velocity = intent.velocity * guard.scale;
+    let robot_frame = Rotation2::new(-pose.theta) * velocity;
+    let kinematics = controller.kinematics();
+    let wheels = kinematics.saturate(kinematics.robot_wheels(robot_frame.x, robot_frame.y, intent.omega));
+    let commanded = kinematics.forward(&wheels, pose.theta).xy();
+    let blend = 1.0 - (-dt / cfg.avoidance.safety.motor_lag_s).exp();
+    s.velocity_estimate += (commanded - s.velocity_estimate) * blend;
+
+    let error = PolarError::toward(&here, &intent.target);
+    let diagnostics = Diagnostics {
+        mode: intent.mode,
+        error,
+        target: intent.target,
+        v: velocity.norm(),
+        omega: intent.omega,
+        clearance_m: guard.clearance_m,
+        speed_scale: guard.scale,
+        ..diagnostics
+    };
+    Step { wheels, state: next, diagnostics }
+}
+
+/// The phase machine: what to do this cycle, and the next phase.
+fn plan(
+    controller: &Controller,
+    s: &mut GuardedState,
+    near: &[Vector2<f64>],
+    pose: &Pose,
+    goal: &Point2<f64>,
+) -> Intent {
+    let cfg = controller.config();
+    let g = &cfg.avoidance.guarded;
+    let to_goal = goal - pose.position();
+    let rho = to_goal.norm();
+    let goal_rad = to_goal.y.atan2(to_goal.x);
+    let release = if s.phase == Phase::Reached {
+        cfg.controller.goal_release_m
+    } else {
+        cfg.controller.goal_tolerance_m
+    };
+    let still = Intent { mode: Mode::GoalReached, velocity: Vector2::zeros(), omega: 0.0, target: *goal };
+    if rho <= release {
+        s.phase = Phase::Reached;
+        return still;
+    }
+    if s.phase == Phase::Scan {
+        if let Some(last) = s.last_theta {
+            s.scan_turned_rad += wrap_angle(pose.theta - last).abs();
+        }
+        if s.scan_turned_rad < g.cold_start_scan_rad {
+            if s.scan_sign == 0.0 {
+                let toward = wrap_angle(goal_rad - SENSOR_ANGLES_RAD[LEAD_SENSOR] - pose.theta);
+                s.scan_sign = if toward < 0.0 { -1.0 } else { 1.0 };
+            }
+            return Intent { mode: Mode::Scan, velocity: Vector2::zeros(), omega: s.scan_sign * g.max_turn_rate_rad_s, target: *goal };
+        }
+    }
+    if matches!(s.phase, Phase::Scan | Phase::Reached) {
+        s.phase = Phase::GoToGoal;
+    }
+
+    let pass = body_half_width(controller, g.pass_margin_m);
+    let horizon = rho.min(g.look_ahead_m);
+    let preferred_side = s.deflection_side;
+    let deflection = |side: Side| {
+        first_free_direction(near, goal_rad, side, PI, pass, horizon).map(|a| (side, wrap_angle(a - goal_rad).abs(), a))
+    };
+    let towards_goal = || {
+        let preferred = deflection(preferred_side);
+        let other = deflection(preferred_side.other());
+        match (preferred, other) {
+            (Some(p), Some(o)) if o.1 + SIDE_HYSTERESIS_RAD < p.1 => Some(o),
+            (Some(p), _) => Some(p),
+            (None, o) => o,
+        }
+    };
+
+    if let Phase::FollowBoundary { side, hit_distance_m } = s.phase {
+        let progressed = rho < hit_distance_m - g.progress_margin_m;
+        let open = towards_goal().filter(|d| d.1 <= g.max_deflection_rad - LEAVE_HYSTERESIS_RAD);
+        if near.is_empty() || (progressed && open.is_some()) {
+            s.phase = Phase::GoToGoal;
+        } else {
+            let follow = body_half_width(controller, g.follow_clearance_m);
+            let start = s.travel_rad - side.sweep_sign() * FOLLOW_TURN_IN_RAD;
+            return match first_free_direction(near, start, side, 1.9 * PI, follow, g.follow_look_ahead_m) {
+                Some(angle) => travel(controller, s, Mode::FollowBoundary, angle, g.max_speed_m_s, pose, goal),
+                None => escape(controller, near, goal),
+            };
+        }
+    }
+
+    match towards_goal() {
+        Some((side, deviation, angle)) if deviation <= g.max_deflection_rad => {
+            if deviation > 0.0 {
+                s.deflection_side = side;
+            }
+            let speed = g.max_speed_m_s.min(g.arrive_gain_per_s * rho);
+            if rho <= g.arrive_radius_m {
+                s.travel_rad = angle;
+                return Intent { mode: Mode::Arrive, velocity: unit(angle) * speed, omega: 0.0, target: *goal };
+            }
+            travel(controller, s, Mode::GoToGoal, angle, speed, pose, goal)
+        }
+        Some((side, _, _)) => {
+            // The boundary is on the side away from the sweep that found the way round.
+            s.phase = Phase::FollowBoundary { side, hit_distance_m: rho };
+            s.deflection_side = side;
+            plan(controller, s, near, pose, goal)
+        }
+        None => escape(controller, near, goal),
+    }
+}
+
+fn unit(angle: f64) -> Vector2<f64> {
+    Vector2::new(angle.cos(), angle.sin())
+}
+
+fn body_half_width(controller: &Controller, margin_m: f64) -> f64 {
+    controller.config().robot.body_radius_m + margin_m
+}
+
+/// Translate along `angle` at up to `speed`, turning the lead sensor onto the direction of
+/// travel, slower while the heading is far from it.
+fn travel(
+    controller: &Controller,
+    s: &mut GuardedState,
+    mode: Mode,
+    angle: f64,
+    speed: f64,
+    pose: &Pose,
+    goal: &Point2<f64>,
+) -> Intent {
+    let g = &controller.config().avoidance.guarded;
+    s.travel_rad = angle;
+    let heading_error = wrap_angle(angle - SENSOR_ANGLES_RAD[LEAD_SENSOR] - pose.theta);
+    let omega = (g.turn_gain_per_s * heading_error).clamp(-g.max_turn_rate_rad_s, g.max_turn_rate_rad_s);
+    let slow = (FRAC_PI_2 - heading_error.abs()) / (FRAC_PI_2 - FULL_SPEED_HEADING_ERROR_RAD);
+    let speed = speed * slow.clamp(MIN_TURNING_SPEED_FRACTION, 1.0);
+    let target = if mode == Mode::GoToGoal { *goal } else { pose.position() + unit(angle) * g.follow_look_ahead_m };
+    Intent { mode, velocity: unit(angle) * speed, omega, target }
+}
+
+/// No direction is free: back away from the nearest point, slowly, turning to look around.
+fn escape(controller: &Controller, near: &[Vector2<f64>], goal: &Point2<f64>) -> Intent {
+    let g = &controller.config().avoidance.guarded;
+    let nearest = near.iter().min_by(|a, b| a.norm_squared().total_cmp(&b.norm_squared()));
+    let away = nearest.map_or(Vector2::zeros(), |q| -q.normalize());
+    let probe = free_distance(near, &away, controller.config().robot.body_radius_m, g.follow_look_ahead_m);
+    let velocity = if probe > 0.0 { away * (0.25 * g.max_speed_m_s) } else { Vector2::zeros() };
+    Intent { mode: Mode::Escape, velocity, omega: g.max_turn_rate_rad_s, target: *goal }
+}

@@ -1,0 +1,366 @@
+//! Remembered IR hit points in the base frame: what the beams saw, kept after they turned away.
+//!
+//! Beyond the handout, which reacts only to the six readings of the current cycle (and so drives
+//! into anything between the beams, docs/robustness.md). A hit of sensor S_i at d_i is the point
+//! δ_i of Eq. (4.6) mapped to the base frame by H_R^0 H_{S_i}^R (Eq. 4.9, 4.8), widened to an arc
+//! across the beam (the nearest surface may be anywhere in the cone), stored in a fixed array:
+//! no allocation, a bounded cost per cycle.
+//!
+//! Points are forgotten by age (the core has no clock: it counts cycles, and the period comes
+//! from the configuration) and by distance travelled since they were seen (odometry drifts, so
+//! an old point's position is no longer trusted). A reading also *clears* the points its beam
+//! passes through: a far reading erases what lies inside the beam's cone short of it, so a noisy
+//! reading or an earlier, smeared hit does not leave a phantom wall.
+//!
+//! ```
+//! use detour_core::frames::{Pose, SensorFrames};
+//! use detour_core::obstacle_memory::{MemoryConfig, ObstacleMemory};
+//! let mut memory = ObstacleMemory::default();
+//! let frames = SensorFrames::new(0.1);
+//! let cfg = MemoryConfig::default();
+//! // S_3 sees something 0.2 m away, the others see nothing.
+//! memory.observe(&[0.4, 0.4, 0.4, 0.2, 0.4, 0.4], &frames, &Pose::default(), &cfg, 0.03, 0.01);
+//! assert_eq!(memory.points().len(), 1);
+//! ```
+
+use nalgebra::{Point2, Rotation2, Vector2};
+use serde::{Deserialize, Serialize};
+
+use crate::avoidance::Distances;
+use crate::config::{ConfigError, require_positive};
+use crate::frames::{Pose, SENSOR_ANGLES_RAD, SENSOR_COUNT, SensorFrames};
+
+/// How many points the memory holds. When full, a new hit replaces the oldest point.
+pub const MEMORY_CAPACITY: usize = 256;
+/// A reading says "something at d_i somewhere in the cone", not where: it is stored as this many
+/// points spread across the beam's arc at d_i. Later readings whose cones pass through some of
+/// them clear those, so the arc shrinks to where the surface really is.
+pub const ARC_POINTS: usize = 3;
+/// A reading clears points only inside this fraction of its cone: a point on the edge of one
+/// beam's arc stays until a beam passes clearly through it.
+pub const CLEAR_CONE_FRACTION: f64 = 0.8;
+/// A single-ray sensor (half-angle 0) still clears a corridor this wide each side, metres.
+pub const MIN_CLEAR_HALF_WIDTH_M: f64 = 0.005;
+
+/// `[avoidance.memory]`: what is stored, and for how long.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MemoryConfig {
+    /// A point not seen again for this long is forgotten, seconds (default 5).
+    pub max_age_s: f64,
+    /// A point is forgotten once the robot has travelled this far since it was seen, metres
+    /// (default 1.5): odometry drift makes an old point's position untrustworthy.
+    pub max_travel_m: f64,
+    /// Only readings below this distance are stored, metres (default 0.30). Far-range readings
+    /// (0.40 m) carry IR noise of several centimetres; below 0.30 m it is under a millimetre.
+    pub max_hit_distance_m: f64,
+    /// A hit within this distance of a stored point refreshes it instead of adding one, metres
+    /// (default 0.015).
+    pub merge_radius_m: f64,
+    /// Half-angle of each IR beam, degrees (default 10, as the simulator's sensors): a reading
+    /// clears the stored points inside this cone that lie short of it.
+    pub beam_half_angle_deg: f64,
+    /// Points within this distance of a reading are not cleared by it, metres (default 0.02):
+    /// the surface that produced the reading, seen again with pose noise.
+    pub clear_tolerance_m: f64,
+}
+
+impl Default for MemoryConfig {
+    fn default() -> Self {
+        Self {
+            max_age_s: 5.0,
+            max_travel_m: 1.5,
+            max_hit_distance_m: 0.30,
+            merge_radius_m: 0.015,
+            beam_half_angle_deg: 10.0,
+            clear_tolerance_m: 0.02,
+        }
+    }
+}
+
+impl MemoryConfig {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        require_positive("avoidance.memory.max_age_s", self.max_age_s)?;
+        require_positive("avoidance.memory.max_travel_m", self.max_travel_m)?;
+        require_positive("avoidance.memory.max_hit_distance_m", self.max_hit_distance_m)?;
+        require_positive("avoidance.memory.merge_radius_m", self.merge_radius_m)?;
+        require_positive("avoidance.memory.clear_tolerance_m", self.clear_tolerance_m)?;
+        if !(0.0..45.0).contains(&self.beam_half_angle_deg) {
+            return Err(ConfigError::new(
+                "avoidance.memory.beam_half_angle_deg",
+                format!("must be in [0, 45) degrees, got {}", self.beam_half_angle_deg),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// One remembered hit.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct RememberedPoint {
+    /// Where the hit was, base frame, metres.
+    pub position: Point2<f64>,
+    /// The memory's cycle count when it was last seen.
+    pub seen_cycle: u64,
+    /// The memory's odometer when it was last seen, metres.
+    pub seen_odometer_m: f64,
+}
+
+/// The fixed-capacity store. Live points are `points[..len]`, in no particular order.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObstacleMemory {
+    points: [RememberedPoint; MEMORY_CAPACITY],
+    len: usize,
+    /// Cycles since the memory was created (a cold start resets it).
+    cycle: u64,
+    /// Distance travelled since the memory was created, metres.
+    odometer_m: f64,
+}
+
+impl Default for ObstacleMemory {
+    fn default() -> Self {
+        Self { points: [RememberedPoint::default(); MEMORY_CAPACITY], len: 0, cycle: 0, odometer_m: 0.0 }
+    }
+}
+
+impl ObstacleMemory {
+    /// The remembered points (for the strategy, the safety layer and plots).
+    pub fn points(&self) -> &[RememberedPoint] {
+        &self.points[..self.len]
+    }
+
+    /// Whether nothing is remembered.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Cycles counted since the memory was created.
+    pub fn cycle(&self) -> u64 {
+        self.cycle
+    }
+
+    /// Distance travelled since the memory was created, metres.
+    pub fn odometer_m(&self) -> f64 {
+        self.odometer_m
+    }
+
+    /// Counts one cycle during which the robot travelled `travelled_m`.
+    pub fn advance(&mut self, travelled_m: f64) {
+        self.cycle += 1;
+        if travelled_m.is_finite() && travelled_m > 0.0 {
+            self.odometer_m += travelled_m;
+        }
+    }
+
+    /// One cycle of readings seen from `pose`: forgets old points, clears the ones the beams
+    /// pass through, refreshes or adds the hits. `nearest_reading_m` is the sensor's shortest
+    /// range (`ir.min_distance_m`), `cycle_period_s` turns the age limit into cycles.
+    pub fn observe(
+        &mut self,
+        distances: &Distances,
+        frames: &SensorFrames,
+        pose: &Pose,
+        cfg: &MemoryConfig,
+        nearest_reading_m: f64,
+        cycle_period_s: f64,
+    ) {
+        let max_age_cycles = (cfg.max_age_s / cycle_period_s).ceil() as u64;
+        let iso = pose.isometry();
+        let tan_clear = (CLEAR_CONE_FRACTION * cfg.beam_half_angle_deg.to_radians()).tan();
+        let beams: [(Point2<f64>, Vector2<f64>); SENSOR_COUNT] = std::array::from_fn(|i| {
+            let angle = pose.theta + SENSOR_ANGLES_RAD[i];
+            (iso * frames.origin(i), Vector2::new(angle.cos(), angle.sin()))
+        });
+        let half = cfg.beam_half_angle_deg.to_radians();
+        let mut hits = [None; SENSOR_COUNT * ARC_POINTS];
+        for (i, &(origin, axis)) in beams.iter().enumerate() {
+            if distances[i] < cfg.max_hit_distance_m {
+                // At or below the sensor's shortest range the surface may be anywhere closer:
+                // it is stored on the sensor ring itself.
+                let d = if distances[i] <= nearest_reading_m { 0.0 } else { distances[i] };
+                for k in 0..ARC_POINTS {
+                    let spread = if ARC_POINTS > 1 { 2.0 * k as f64 / (ARC_POINTS - 1) as f64 - 1.0 } else { 0.0 };
+                    let direction = Rotation2::new(spread * half) * axis;
+                    hits[i * ARC_POINTS + k] = Some(origin + direction * d);
+                }
+            }
+        }
+        let mut merged = [false; SENSOR_COUNT * ARC_POINTS];
+        let mut i = 0;
+        while i < self.len {
+            let p = self.points[i];
+            let stale = self.cycle.saturating_sub(p.seen_cycle) > max_age_cycles
+                || self.odometer_m - p.seen_odometer_m > cfg.max_travel_m;
+            let cleared = beams.iter().zip(distances).any(|((origin, axis), &d)| {
+                let w = p.position - origin;
+                let along = w.dot(axis);
+                let lateral = w.perp(axis).abs();
+                along > 0.0 && along < d - cfg.clear_tolerance_m && lateral <= (along * tan_clear).max(MIN_CLEAR_HALF_WIDTH_M)
+            });
+            if stale || cleared {
+                self.len -= 1;
+                self.points[i] = self.points[self.len];
+                continue;
+            }
+            for (k, hit) in hits.iter().enumerate() {
+                if let Some(h) = hit
+                    && !merged[k]
+                    && (h - p.position).norm_squared() <= cfg.merge_radius_m * cfg.merge_radius_m
+                {
+                    merged[k] = true;
+                    self.points[i] = self.stamp(*h);
+                }
+            }
+            i += 1;
+        }
+        for (hit, _) in hits.iter().zip(merged).filter(|(_, m)| !m) {
+            if let Some(h) = hit {
+                self.insert(*h);
+            }
+        }
+    }
+
+    fn stamp(&self, position: Point2<f64>) -> RememberedPoint {
+        RememberedPoint { position, seen_cycle: self.cycle, seen_odometer_m: self.odometer_m }
+    }
+
+    /// Adds a point; when full, it replaces the one seen longest ago.
+    pub fn insert(&mut self, position: Point2<f64>) {
+        let point = self.stamp(position);
+        if self.len < MEMORY_CAPACITY {
+            self.points[self.len] = point;
+            self.len += 1;
+        } else {
+            let oldest = (0..MEMORY_CAPACITY)
+                .min_by_key(|&i| self.points[i].seen_cycle)
+                .expect("the memory has capacity");
+            self.points[oldest] = point;
+        }
+    }
+}
+
+/// The remembered points near the robot, as offsets from its centre: computed once a cycle,
+/// then used by the strategy and the safety layer.
+#[derive(Debug, Clone, Copy)]
+pub struct Neighbourhood {
+    offsets: [Vector2<f64>; MEMORY_CAPACITY],
+    len: usize,
+}
+
+impl Neighbourhood {
+    /// The points of `memory` within `radius_m` of `centre`.
+    pub fn around(memory: &ObstacleMemory, centre: &Point2<f64>, radius_m: f64) -> Self {
+        let mut near = Self { offsets: [Vector2::zeros(); MEMORY_CAPACITY], len: 0 };
+        for p in memory.points() {
+            let q = p.position - centre;
+            if q.norm_squared() <= radius_m * radius_m {
+                near.offsets[near.len] = q;
+                near.len += 1;
+            }
+        }
+        near
+    }
+
+    pub fn offsets(&self) -> &[Vector2<f64>] {
+        &self.offsets[..self.len]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const FAR: f64 = 0.4;
+
+    fn seen(memory: &mut ObstacleMemory, distances: Distances, pose: &Pose) {
+        memory.observe(&distances, &SensorFrames::new(0.1), pose, &MemoryConfig::default(), 0.03, 0.01);
+    }
+
+    #[test]
+    fn a_hit_is_stored_where_eq_4_6_and_4_9_put_it_in_the_base_frame() {
+        let mut memory = ObstacleMemory::default();
+        // S_2 looks along +y_R from (0, R); the robot at (1, 1) faces +y_0, so S_2 looks along −x_0.
+        let pose = Pose::new(1.0, 1.0, std::f64::consts::FRAC_PI_2);
+        seen(&mut memory, [FAR, FAR, 0.2, FAR, FAR, FAR], &pose);
+        let p = memory.points()[0].position;
+        assert!((p - Point2::new(1.0 - 0.3, 1.0)).norm() < 1e-12, "{p}");
+    }
+
+    #[test]
+    fn far_readings_are_not_stored() {
+        let mut memory = ObstacleMemory::default();
+        seen(&mut memory, [0.35; 6], &Pose::default());
+        assert!(memory.is_empty());
+    }
+
+    #[test]
+    fn the_same_surface_seen_again_is_refreshed_not_duplicated() {
+        let mut memory = ObstacleMemory::default();
+        for _ in 0..100 {
+            memory.advance(0.0);
+            seen(&mut memory, [FAR, FAR, FAR, 0.2, FAR, FAR], &Pose::default());
+        }
+        assert_eq!(memory.points().len(), 1);
+        assert_eq!(memory.points()[0].seen_cycle, 100);
+    }
+
+    #[test]
+    fn points_are_forgotten_by_age_and_by_distance_travelled() {
+        let cfg = MemoryConfig::default();
+        let mut memory = ObstacleMemory::default();
+        memory.insert(Point2::new(5.0, 5.0));
+        for _ in 0..500 {
+            memory.advance(0.0);
+        }
+        seen(&mut memory, [FAR; 6], &Pose::default());
+        assert_eq!(memory.points().len(), 1, "5 s at 100 Hz is not yet too old");
+        memory.advance(0.0);
+        seen(&mut memory, [FAR; 6], &Pose::default());
+        assert!(memory.is_empty(), "older than max_age_s");
+
+        memory.insert(Point2::new(5.0, 5.0));
+        memory.advance(cfg.max_travel_m + 0.01);
+        seen(&mut memory, [FAR; 6], &Pose::default());
+        assert!(memory.is_empty(), "travelled more than max_travel_m since seen");
+    }
+
+    #[test]
+    fn a_far_reading_clears_the_points_its_beam_passes_through() {
+        let mut memory = ObstacleMemory::default();
+        // A phantom 0.15 m ahead of S_3, and a point beside the beam's cone.
+        let axis = Vector2::new(SENSOR_ANGLES_RAD[3].cos(), SENSOR_ANGLES_RAD[3].sin());
+        let origin = SensorFrames::new(0.1).origin(3);
+        memory.insert(origin + axis * 0.15);
+        memory.insert(origin + axis * 0.15 + Vector2::new(-axis.y, axis.x) * 0.05);
+        seen(&mut memory, [FAR; 6], &Pose::default());
+        assert_eq!(memory.points().len(), 1, "only the point inside the cone is cleared");
+        // A reading that ends at the point does not clear it.
+        let mut memory = ObstacleMemory::default();
+        memory.insert(origin + axis * 0.15);
+        seen(&mut memory, [FAR, FAR, FAR, 0.155, FAR, FAR], &Pose::default());
+        assert_eq!(memory.points().len(), 1);
+    }
+
+    #[test]
+    fn the_neighbourhood_holds_only_the_points_within_its_radius_relative_to_the_centre() {
+        let mut memory = ObstacleMemory::default();
+        memory.insert(Point2::new(1.2, 1.0));
+        memory.insert(Point2::new(2.0, 1.0));
+        let near = Neighbourhood::around(&memory, &Point2::new(1.0, 1.0), 0.5);
+        assert_eq!(near.offsets().len(), 1);
+        assert!((near.offsets()[0] - Vector2::new(0.2, 0.0)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn a_full_memory_replaces_its_oldest_point() {
+        let mut memory = ObstacleMemory::default();
+        for i in 0..MEMORY_CAPACITY {
+            memory.insert(Point2::new(i as f64, 10.0));
+            memory.advance(0.0);
+        }
+        memory.insert(Point2::new(-1.0, -1.0));
+        assert_eq!(memory.points().len(), MEMORY_CAPACITY);
+        assert!(memory.points().iter().all(|p| p.position != Point2::new(0.0, 10.0)));
+        assert!(memory.points().iter().any(|p| p.position == Point2::new(-1.0, -1.0)));
+    }
+}

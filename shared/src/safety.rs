@@ -1,0 +1,158 @@
+//! The safety layer under the guarded strategy: whatever the strategy asks for, the speed toward
+//! every seen or remembered obstacle point is limited by the body's clearance to it, so that the
+//! robot stops before its body touches anything it has seen.
+//!
+//! Beyond the handout (whose speed v = k_ρ·ρ does not depend on obstacles at all), in the spirit
+//! of nav2's collision_monitor, with its slow-down and stop zones made continuous: for each point
+//! at clearance c from the body (distance to the centre minus the body radius), the closing speed
+//! toward it may be at most
+//!
+//! v_close ≤ k · (c − c_stop),   k = 1 / (4 · (τ + T_L)),
+//!
+//! and the commanded velocity is scaled down (its direction kept) until every point satisfies
+//! it. Points the robot moves away from do not constrain it, so it can always back off.
+//!
+//! Why that k: with a first-order motor lag τ, holding v_close = k·(c − c_stop) gives the
+//! closed loop τ·c̈ + ċ + k·(c − c_stop) = 0, which is critically damped at k = 1/(4τ) and
+//! overdamped below: c approaches c_stop without ever crossing it. The latency T_L (one loop
+//! period plus the age of the samples) acts like extra lag, so it is added to τ. The slow-down
+//! zone is then c < c_stop + v_max/k (about 8 cm at 0.35 m/s with the defaults), the stop zone
+//! c ≤ c_stop.
+//!
+//! ```
+//! use detour_core::safety::{SafetyConfig, limit};
+//! use nalgebra::Vector2;
+//! let cfg = SafetyConfig::default();
+//! // A point 0.15 m ahead of the centre: 5 cm of clearance for a 10 cm body.
+//! let points = [Vector2::new(0.15, 0.0)];
+//! let guard = limit(&points, &Vector2::new(0.3, 0.0), 0.10, &cfg);
+//! let allowed = cfg.approach_gain_per_s() * (0.05 - cfg.stop_margin_m);
+//! assert!((guard.scale * 0.3 - allowed).abs() < 1e-12);
+//! // Moving away is never limited.
+//! assert_eq!(limit(&points, &Vector2::new(-0.3, 0.0), 0.10, &cfg).scale, 1.0);
+//! ```
+
+use nalgebra::Vector2;
+use serde::{Deserialize, Serialize};
+
+use crate::config::{ConfigError, require_positive};
+
+/// `[avoidance.safety]`: what the safety layer assumes about the robot's reaction.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SafetyConfig {
+    /// Time constant τ of the first-order lag from commanded to actual wheel speed, seconds
+    /// (default 0.03, the simulator's motors). Measure it on the robot: a step in the command,
+    /// the time to 63 % of the new speed.
+    pub motor_lag_s: f64,
+    /// Latency T_L from a reading to its command taking effect, seconds (default 0.02: one loop
+    /// period at 100 Hz plus a sample up to one period old).
+    pub latency_s: f64,
+    /// Clearance at which the robot must have stopped moving toward a point, metres (default
+    /// 0.01): the stop zone.
+    pub stop_margin_m: f64,
+}
+
+impl Default for SafetyConfig {
+    fn default() -> Self {
+        Self { motor_lag_s: 0.03, latency_s: 0.02, stop_margin_m: 0.01 }
+    }
+}
+
+impl SafetyConfig {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        require_positive("avoidance.safety.motor_lag_s", self.motor_lag_s)?;
+        require_positive("avoidance.safety.stop_margin_m", self.stop_margin_m)?;
+        if !(self.latency_s >= 0.0 && self.latency_s.is_finite()) {
+            return Err(ConfigError::new(
+                "avoidance.safety.latency_s",
+                format!("must be zero or a positive, finite number, got {}", self.latency_s),
+            ));
+        }
+        Ok(())
+    }
+
+    /// k = 1 / (4·(τ + T_L)): closing speed allowed per metre of clearance beyond the stop zone,
+    /// 1/s.
+    pub fn approach_gain_per_s(&self) -> f64 {
+        1.0 / (4.0 * (self.motor_lag_s + self.latency_s))
+    }
+
+    /// Clearance beyond which a point cannot limit a speed of `max_speed_m_s`, metres.
+    pub fn reach_m(&self, max_speed_m_s: f64) -> f64 {
+        self.stop_margin_m + max_speed_m_s / self.approach_gain_per_s()
+    }
+}
+
+/// What the safety layer decided.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Guard {
+    /// The factor in [0, 1] applied to the requested velocity.
+    pub scale: f64,
+    /// The body's clearance to the nearest point, metres (`None` without points).
+    pub clearance_m: Option<f64>,
+}
+
+/// Scales `velocity` so that its closing speed toward every point of `offsets` (obstacle points
+/// relative to the robot's centre) is at most k·(clearance − stop margin).
+pub fn limit(offsets: &[Vector2<f64>], velocity: &Vector2<f64>, body_radius_m: f64, cfg: &SafetyConfig) -> Guard {
+    let k = cfg.approach_gain_per_s();
+    let mut scale = 1.0f64;
+    let mut nearest = f64::INFINITY;
+    for q in offsets {
+        let r = q.norm();
+        let clearance = r - body_radius_m;
+        nearest = nearest.min(clearance);
+        if r <= 0.0 {
+            continue;
+        }
+        let closing = velocity.dot(q) / r;
+        if closing > 0.0 {
+            let allowed = k * (clearance - cfg.stop_margin_m);
+            scale = scale.min((allowed / closing).max(0.0));
+        }
+    }
+    Guard { scale, clearance_m: nearest.is_finite().then_some(nearest) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_gain_is_critically_damped_for_the_lag_plus_latency() {
+        let cfg = SafetyConfig::default();
+        assert!((cfg.approach_gain_per_s() - 5.0).abs() < 1e-12);
+        assert!((cfg.reach_m(0.35) - (0.01 + 0.07)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn inside_the_stop_zone_nothing_moves_toward_the_point() {
+        let cfg = SafetyConfig::default();
+        let points = [Vector2::new(0.105, 0.0)];
+        assert_eq!(limit(&points, &Vector2::new(0.2, 0.05), 0.1, &cfg).scale, 0.0);
+        // Sliding past it, perpendicular to the point, is allowed.
+        assert_eq!(limit(&points, &Vector2::new(0.0, 0.2), 0.1, &cfg).scale, 1.0);
+    }
+
+    #[test]
+    fn far_points_do_not_slow_the_robot() {
+        let cfg = SafetyConfig::default();
+        let points = [Vector2::new(0.1 + cfg.reach_m(0.3) + 1e-6, 0.0)];
+        let guard = limit(&points, &Vector2::new(0.3, 0.0), 0.1, &cfg);
+        assert_eq!(guard.scale, 1.0);
+        assert!((guard.clearance_m.unwrap() - cfg.reach_m(0.3) - 1e-6).abs() < 1e-12);
+        assert_eq!(limit(&[], &Vector2::new(0.3, 0.0), 0.1, &cfg).clearance_m, None);
+    }
+
+    #[test]
+    fn each_bad_value_names_its_key() {
+        let key = |cfg: SafetyConfig| cfg.validate().unwrap_err().key;
+        assert_eq!(key(SafetyConfig { motor_lag_s: 0.0, ..Default::default() }), "avoidance.safety.motor_lag_s");
+        assert_eq!(key(SafetyConfig { latency_s: f64::NAN, ..Default::default() }), "avoidance.safety.latency_s");
+        assert_eq!(
+            key(SafetyConfig { stop_margin_m: -0.01, ..Default::default() }),
+            "avoidance.safety.stop_margin_m"
+        );
+    }
+}
