@@ -20,7 +20,7 @@
 //! let cfg = MemoryConfig::default();
 //! // S_3 sees something 0.2 m away, the others see nothing.
 //! memory.observe(&[0.4, 0.4, 0.4, 0.2, 0.4, 0.4], &frames, &Pose::default(), &cfg, 0.03, 0.01);
-//! assert_eq!(memory.points().len(), 1);
+//! assert_eq!(memory.points().len(), detour_core::obstacle_memory::ARC_POINTS);
 //! ```
 
 use nalgebra::{Point2, Rotation2, Vector2};
@@ -213,8 +213,14 @@ impl ObstacleMemory {
             }
             i += 1;
         }
+        let first_new = self.len;
         for (hit, _) in hits.iter().zip(merged).filter(|(_, m)| !m) {
-            if let Some(h) = hit {
+            let merge = cfg.merge_radius_m * cfg.merge_radius_m;
+            if let Some(h) = hit
+                && self.points[first_new.min(self.len)..self.len]
+                    .iter()
+                    .all(|p| (h - p.position).norm_squared() > merge)
+            {
                 self.insert(*h);
             }
         }
@@ -282,8 +288,23 @@ mod tests {
         // S_2 looks along +y_R from (0, R); the robot at (1, 1) faces +y_0, so S_2 looks along −x_0.
         let pose = Pose::new(1.0, 1.0, std::f64::consts::FRAC_PI_2);
         seen(&mut memory, [FAR, FAR, 0.2, FAR, FAR, FAR], &pose);
-        let p = memory.points()[0].position;
-        assert!((p - Point2::new(1.0 - 0.3, 1.0)).norm() < 1e-12, "{p}");
+        assert_eq!(memory.points().len(), ARC_POINTS);
+        let on_axis = Point2::new(1.0 - 0.3, 1.0);
+        assert!(memory.points().iter().any(|p| (p.position - on_axis).norm() < 1e-12));
+        // The arc spans the beam: ±10° seen from the sensor at (1 − R, 1), 0.2 m away.
+        let spread = 0.2 * 10f64.to_radians().sin();
+        for p in memory.points() {
+            assert!(((p.position - Point2::new(0.9, 1.0)).norm() - 0.2).abs() < 1e-12);
+            assert!((p.position.y - 1.0).abs() <= spread + 1e-12);
+        }
+    }
+
+    #[test]
+    fn a_reading_at_the_shortest_range_is_stored_on_the_sensor_ring() {
+        let mut memory = ObstacleMemory::default();
+        seen(&mut memory, [FAR, FAR, 0.03, FAR, FAR, FAR], &Pose::default());
+        assert_eq!(memory.points().len(), 1, "the arc collapses onto the sensor's origin");
+        assert!((memory.points()[0].position - Point2::new(0.0, 0.1)).norm() < 1e-12);
     }
 
     #[test]
@@ -300,8 +321,8 @@ mod tests {
             memory.advance(0.0);
             seen(&mut memory, [FAR, FAR, FAR, 0.2, FAR, FAR], &Pose::default());
         }
-        assert_eq!(memory.points().len(), 1);
-        assert_eq!(memory.points()[0].seen_cycle, 100);
+        assert_eq!(memory.points().len(), ARC_POINTS);
+        assert!(memory.points().iter().all(|p| p.seen_cycle == 100));
     }
 
     #[test]
@@ -338,7 +359,9 @@ mod tests {
         let mut memory = ObstacleMemory::default();
         memory.insert(origin + axis * 0.15);
         seen(&mut memory, [FAR, FAR, FAR, 0.155, FAR, FAR], &Pose::default());
-        assert_eq!(memory.points().len(), 1);
+        let kept = origin + axis * 0.155;
+        assert!(memory.points().iter().any(|p| (p.position - kept).norm() < 1e-12), "refreshed by the new hit");
+        assert_eq!(memory.points().len(), ARC_POINTS);
     }
 
     #[test]
