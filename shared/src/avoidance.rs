@@ -210,7 +210,8 @@ mod tests {
     fn the_strategy_is_guarded_by_default_and_named_in_lower_case() {
         use serde::de::{IntoDeserializer, value::Error};
         assert_eq!(AvoidanceConfig::default().strategy, Strategy::Guarded);
-        let parse = |name: &str| -> Result<Strategy, Error> { Strategy::deserialize(name.into_deserializer()) };
+        let parse =
+            |name: &str| -> Result<Strategy, Error> { Strategy::deserialize(name.into_deserializer()) };
         assert_eq!(parse("handout").unwrap(), Strategy::Handout);
         assert_eq!(parse("guarded").unwrap(), Strategy::Guarded);
         assert!(parse("Guarded").is_err());

@@ -58,7 +58,12 @@ pub const REFINEMENTS: usize = 3;
 /// How far a disc of radius `half_width_m` can move from the origin along the unit `direction`
 /// before it touches one of `offsets` (points relative to its centre), capped at `horizon_m`.
 /// Zero if it already overlaps a point ahead of it.
-pub fn free_distance(offsets: &[Vector2<f64>], direction: &Vector2<f64>, half_width_m: f64, horizon_m: f64) -> f64 {
+pub fn free_distance(
+    offsets: &[Vector2<f64>],
+    direction: &Vector2<f64>,
+    half_width_m: f64,
+    horizon_m: f64,
+) -> f64 {
     let mut free = horizon_m;
     for q in offsets {
         let along = q.dot(direction);
@@ -130,7 +135,10 @@ mod tests {
         let beside = free_distance(&[Vector2::new(0.3, 0.05)], &Vector2::x(), 0.1, 1.0);
         assert!((beside - (0.3 - 0.0075f64.sqrt())).abs() < 1e-12);
         // Behind, or wider than the body: free up to the horizon.
-        assert_eq!(free_distance(&[Vector2::new(-0.3, 0.0), Vector2::new(0.3, 0.11)], &Vector2::x(), 0.1, 1.0), 1.0);
+        assert_eq!(
+            free_distance(&[Vector2::new(-0.3, 0.0), Vector2::new(0.3, 0.11)], &Vector2::x(), 0.1, 1.0),
+            1.0
+        );
     }
 
     #[test]

@@ -166,7 +166,10 @@ pub enum Phase {
     Scan,
     GoToGoal,
     /// Keeping the boundary on `side`; began `hit_distance_m` from the goal.
-    FollowBoundary { side: Side, hit_distance_m: f64 },
+    FollowBoundary {
+        side: Side,
+        hit_distance_m: f64,
+    },
     Reached,
 }
 
@@ -221,15 +224,27 @@ pub fn step(
         Some(previous) => {
             let predicted = previous + s.velocity_estimate * dt;
             let innovation = measured - predicted;
-            if innovation.norm() > POSE_JUMP_M { measured } else { predicted + innovation * g.pose_filter_gain }
+            if innovation.norm() > POSE_JUMP_M {
+                measured
+            } else {
+                predicted + innovation * g.pose_filter_gain
+            }
         }
         None => measured,
     };
     s.position_estimate = Some(position);
     let here = Pose::new(position.x, position.y, pose.theta);
     next.memory.advance(s.velocity_estimate.norm() * dt);
-    next.memory.observe(distances, controller.frames(), &here, &cfg.avoidance.memory, cfg.ir.min_distance_m, dt);
-    let radius = body + g.look_ahead_m.max(cfg.avoidance.safety.reach_m(g.max_speed_m_s)) + g.follow_clearance_m;
+    next.memory.observe(
+        distances,
+        controller.frames(),
+        &here,
+        &cfg.avoidance.memory,
+        cfg.ir.min_distance_m,
+        dt,
+    );
+    let radius =
+        body + g.look_ahead_m.max(cfg.avoidance.safety.reach_m(g.max_speed_m_s)) + g.follow_clearance_m;
     let near = Neighbourhood::around(&next.memory, &position, radius);
 
     let intent = plan(controller, s, near.offsets(), &here, goal);
@@ -290,7 +305,12 @@ fn plan(
                 let toward = wrap_angle(goal_rad - SENSOR_ANGLES_RAD[LEAD_SENSOR] - pose.theta);
                 s.scan_sign = if toward < 0.0 { -1.0 } else { 1.0 };
             }
-            return Intent { mode: Mode::Scan, velocity: Vector2::zeros(), omega: s.scan_sign * g.max_turn_rate_rad_s, target: *goal };
+            return Intent {
+                mode: Mode::Scan,
+                velocity: Vector2::zeros(),
+                omega: s.scan_sign * g.max_turn_rate_rad_s,
+                target: *goal,
+            };
         }
     }
     if matches!(s.phase, Phase::Scan | Phase::Reached) {
@@ -301,7 +321,8 @@ fn plan(
     let horizon = rho.min(g.look_ahead_m);
     let preferred_side = s.deflection_side;
     let deflection = |side: Side| {
-        first_free_direction(near, goal_rad, side, PI, pass, horizon).map(|a| (side, wrap_angle(a - goal_rad).abs(), a))
+        first_free_direction(near, goal_rad, side, PI, pass, horizon)
+            .map(|a| (side, wrap_angle(a - goal_rad).abs(), a))
     };
     let towards_goal = || {
         let preferred = deflection(preferred_side);
@@ -322,7 +343,9 @@ fn plan(
             let follow = body_half_width(controller, g.follow_clearance_m);
             let start = s.travel_rad - side.sweep_sign() * FOLLOW_TURN_IN_RAD;
             return match first_free_direction(near, start, side, 1.9 * PI, follow, g.follow_look_ahead_m) {
-                Some(angle) => travel(controller, s, Mode::FollowBoundary, angle, g.max_speed_m_s, pose, goal),
+                Some(angle) => {
+                    travel(controller, s, Mode::FollowBoundary, angle, g.max_speed_m_s, pose, goal)
+                }
                 None => escape(controller, near, goal),
             };
         }
@@ -336,7 +359,12 @@ fn plan(
             let speed = g.max_speed_m_s.min(g.arrive_gain_per_s * rho);
             if rho <= g.arrive_radius_m {
                 s.travel_rad = angle;
-                return Intent { mode: Mode::Arrive, velocity: unit(angle) * speed, omega: 0.0, target: *goal };
+                return Intent {
+                    mode: Mode::Arrive,
+                    velocity: unit(angle) * speed,
+                    omega: 0.0,
+                    target: *goal,
+                };
             }
             travel(controller, s, Mode::GoToGoal, angle, speed, pose, goal)
         }
@@ -375,7 +403,8 @@ fn travel(
     let omega = (g.turn_gain_per_s * heading_error).clamp(-g.max_turn_rate_rad_s, g.max_turn_rate_rad_s);
     let slow = (FRAC_PI_2 - heading_error.abs()) / (FRAC_PI_2 - FULL_SPEED_HEADING_ERROR_RAD);
     let speed = speed * slow.clamp(MIN_TURNING_SPEED_FRACTION, 1.0);
-    let target = if mode == Mode::GoToGoal { *goal } else { pose.position() + unit(angle) * g.follow_look_ahead_m };
+    let target =
+        if mode == Mode::GoToGoal { *goal } else { pose.position() + unit(angle) * g.follow_look_ahead_m };
     Intent { mode, velocity: unit(angle) * speed, omega, target }
 }
 

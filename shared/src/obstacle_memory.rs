@@ -179,7 +179,8 @@ impl ObstacleMemory {
                 // it is stored on the sensor ring itself.
                 let d = if distances[i] <= nearest_reading_m { 0.0 } else { distances[i] };
                 for k in 0..ARC_POINTS {
-                    let spread = if ARC_POINTS > 1 { 2.0 * k as f64 / (ARC_POINTS - 1) as f64 - 1.0 } else { 0.0 };
+                    let spread =
+                        if ARC_POINTS > 1 { 2.0 * k as f64 / (ARC_POINTS - 1) as f64 - 1.0 } else { 0.0 };
                     let direction = Rotation2::new(spread * half) * axis;
                     hits[i * ARC_POINTS + k] = Some(origin + direction * d);
                 }
@@ -195,7 +196,9 @@ impl ObstacleMemory {
                 let w = p.position - origin;
                 let along = w.dot(axis);
                 let lateral = w.perp(axis).abs();
-                along > 0.0 && along < d - cfg.clear_tolerance_m && lateral <= (along * tan_clear).max(MIN_CLEAR_HALF_WIDTH_M)
+                along > 0.0
+                    && along < d - cfg.clear_tolerance_m
+                    && lateral <= (along * tan_clear).max(MIN_CLEAR_HALF_WIDTH_M)
             });
             if stale || cleared {
                 self.len -= 1;
@@ -360,7 +363,10 @@ mod tests {
         memory.insert(origin + axis * 0.15);
         seen(&mut memory, [FAR, FAR, FAR, 0.155, FAR, FAR], &Pose::default());
         let kept = origin + axis * 0.155;
-        assert!(memory.points().iter().any(|p| (p.position - kept).norm() < 1e-12), "refreshed by the new hit");
+        assert!(
+            memory.points().iter().any(|p| (p.position - kept).norm() < 1e-12),
+            "refreshed by the new hit"
+        );
         assert_eq!(memory.points().len(), ARC_POINTS);
     }
 

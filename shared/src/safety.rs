@@ -95,7 +95,12 @@ pub struct Guard {
 
 /// Scales `velocity` so that its closing speed toward every point of `offsets` (obstacle points
 /// relative to the robot's centre) is at most k·(clearance − stop margin).
-pub fn limit(offsets: &[Vector2<f64>], velocity: &Vector2<f64>, body_radius_m: f64, cfg: &SafetyConfig) -> Guard {
+pub fn limit(
+    offsets: &[Vector2<f64>],
+    velocity: &Vector2<f64>,
+    body_radius_m: f64,
+    cfg: &SafetyConfig,
+) -> Guard {
     let k = cfg.approach_gain_per_s();
     let mut scale = 1.0f64;
     let mut nearest = f64::INFINITY;
@@ -148,8 +153,14 @@ mod tests {
     #[test]
     fn each_bad_value_names_its_key() {
         let key = |cfg: SafetyConfig| cfg.validate().unwrap_err().key;
-        assert_eq!(key(SafetyConfig { motor_lag_s: 0.0, ..Default::default() }), "avoidance.safety.motor_lag_s");
-        assert_eq!(key(SafetyConfig { latency_s: f64::NAN, ..Default::default() }), "avoidance.safety.latency_s");
+        assert_eq!(
+            key(SafetyConfig { motor_lag_s: 0.0, ..Default::default() }),
+            "avoidance.safety.motor_lag_s"
+        );
+        assert_eq!(
+            key(SafetyConfig { latency_s: f64::NAN, ..Default::default() }),
+            "avoidance.safety.latency_s"
+        );
         assert_eq!(
             key(SafetyConfig { stop_margin_m: -0.01, ..Default::default() }),
             "avoidance.safety.stop_margin_m"

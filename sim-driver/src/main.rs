@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use detour_core::avoidance::Strategy;
 use detour_sim::demo::{run_demo, table};
 use detour_sim::live::{DriverPorts, LiveError, run_live};
 use detour_sim::plot::plot_run;
@@ -103,6 +104,10 @@ enum Command {
         /// Print the scenario file of one run seed and exit (replay it with `detour-sim run`).
         #[arg(long)]
         emit: Option<u64>,
+        /// Avoidance strategies to run on the very same scenarios, side by side, e.g.
+        /// `handout,guarded` (default: the configuration's `avoidance.strategy`).
+        #[arg(long, value_delimiter = ',', value_parser = parse_strategy)]
+        strategy: Vec<Strategy>,
     },
     /// Demo 4.1: start detourd, run both demo scenarios, draw both paths.
     Demo {
@@ -156,8 +161,9 @@ fn main() -> ExitCode {
             detour_sim::bench::ipc_latency::peer(transport, wait, count, &ipc, &namespace, &socket);
             ExitCode::SUCCESS
         }
-        Command::Sweep { runs, sweep, config, json, out, emit } => {
-            run_sweep(runs, sweep.as_deref(), config.as_deref(), json, &out, emit, &shutdown)
+        Command::Sweep { runs, sweep, config, json, out, emit, strategy } => {
+            let paths = SweepPaths { sweep: sweep.as_deref(), config: config.as_deref(), out: &out };
+            run_sweep(runs, paths, json, emit, &strategy, &shutdown)
         }
         Command::Demo { out, daemon, config } => {
             let daemon = daemon.unwrap_or_else(|| {
@@ -262,18 +268,30 @@ fn run(
     ExitCode::from(report.outcome.exit_code() as u8)
 }
 
+fn parse_strategy(name: &str) -> Result<Strategy, String> {
+    [Strategy::Guarded, Strategy::Handout]
+        .into_iter()
+        .find(|s| s.name() == name)
+        .ok_or_else(|| format!("unknown strategy {name:?} (guarded, handout)"))
+}
+
+/// The files a sweep reads and the directory it writes.
+struct SweepPaths<'a> {
+    sweep: Option<&'a Path>,
+    config: Option<&'a Path>,
+    out: &'a Path,
+}
+
 fn run_sweep(
     runs: Option<usize>,
-    sweep_path: Option<&Path>,
-    config_path: Option<&Path>,
+    paths: SweepPaths<'_>,
     json: bool,
-    out: &Path,
     emit: Option<u64>,
+    strategies: &[Strategy],
     stop: &std::sync::atomic::AtomicBool,
 ) -> ExitCode {
-    use detour_sim::sweep::{
-        SweepConfig, obstacle_size_m, render, summary, sweep, write_csv, write_failures,
-    };
+    let SweepPaths { sweep: sweep_path, config: config_path, out } = paths;
+    use detour_sim::sweep::{SweepConfig, render, summary, sweep};
     let mut config = match sweep_path.map_or_else(|| Ok(SweepConfig::default()), SweepConfig::load) {
         Ok(c) => c,
         Err(e) => return fail(EXIT_CONFIG, &e),
@@ -287,29 +305,68 @@ fn run_sweep(
         Ok(c) => c,
         Err(e) => return fail(EXIT_CONFIG, &e.to_string()),
     };
-    let controller = daemon.controller().expect("validated with the configuration");
+    let strategies =
+        if strategies.is_empty() { vec![daemon.avoidance.strategy] } else { strategies.to_vec() };
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let progress = indicatif::ProgressBar::new(config.runs as u64);
-    if json {
-        progress.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+    let mut summaries = Vec::new();
+    for &strategy in &strategies {
+        let mut core = daemon.core();
+        core.avoidance.strategy = strategy;
+        let controller = match detour_core::cycle::Controller::new(core) {
+            Ok(c) => c,
+            Err(e) => return fail(EXIT_CONFIG, &e.to_string()),
+        };
+        // One strategy writes into `out`, several each into their own subdirectory.
+        let dir = if strategies.len() == 1 { out.to_path_buf() } else { out.join(strategy.name()) };
+        let progress = indicatif::ProgressBar::new(config.runs as u64);
+        if json {
+            progress.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+        }
+        let started = std::time::Instant::now();
+        let results = sweep(&config, &controller, daemon.control_loop.rate_hz, threads, &progress, stop);
+        if stop.load(std::sync::atomic::Ordering::Relaxed) {
+            return fail(
+                EXIT_INTERRUPTED,
+                &format!("interrupted after {} runs; no results written", results.len()),
+            );
+        }
+        let seconds = started.elapsed().as_secs_f64();
+        progress.finish_and_clear();
+        match write_sweep_outputs(&results, &dir) {
+            Ok(failures_dir) => {
+                summaries.push(summary(strategy.name(), &results, seconds, threads, Some(&failures_dir)))
+            }
+            Err(e) => return fail(EXIT_SOFTWARE, &e),
+        }
     }
-    let started = std::time::Instant::now();
-    let results = sweep(&config, &controller, daemon.control_loop.rate_hz, threads, &progress, stop);
-    if stop.load(std::sync::atomic::Ordering::Relaxed) {
-        return fail(
-            EXIT_INTERRUPTED,
-            &format!("interrupted after {} runs; no results written", results.len()),
+    if json {
+        match summaries.as_slice() {
+            [one] => println!("{one}"),
+            all => println!("{}", serde_json::json!({ "strategies": all })),
+        }
+    } else {
+        print!("{}", render(&summaries));
+        println!(
+            "wrote sweep-runs.csv, success-vs-size.svg, success-vs-noise.svg, failures/ into {}",
+            if strategies.len() == 1 {
+                out.display().to_string()
+            } else {
+                format!("{}/<strategy>", out.display())
+            }
         );
     }
-    let seconds = started.elapsed().as_secs_f64();
-    progress.finish_and_clear();
-    let failures_dir = out.join("failures");
-    let written = std::fs::create_dir_all(out)
-        .and_then(|()| write_csv(&results, &out.join("sweep-runs.csv")))
-        .and_then(|()| write_failures(&results, &failures_dir));
-    if let Err(e) = written {
-        return fail(EXIT_SOFTWARE, &format!("cannot write into {}: {e}", out.display()));
-    }
+    ExitCode::SUCCESS
+}
+
+/// Writes one strategy's per-run CSV, success-rate plots and failed scenarios into `dir`;
+/// returns the directory of the failed scenarios.
+fn write_sweep_outputs(results: &[detour_sim::sweep::Run], dir: &Path) -> Result<PathBuf, String> {
+    use detour_sim::sweep::{obstacle_size_m, write_csv, write_failures};
+    let failures_dir = dir.join("failures");
+    std::fs::create_dir_all(dir)
+        .and_then(|()| write_csv(results, &dir.join("sweep-runs.csv")))
+        .and_then(|()| write_failures(results, &failures_dir))
+        .map_err(|e| format!("cannot write into {}: {e}", dir.display()))?;
     let bins = |edges: &[f64], value: &dyn Fn(&detour_sim::sweep::Run) -> f64, unit: &str| {
         edges
             .windows(2)
@@ -339,21 +396,9 @@ fn run_sweep(
         ),
     ];
     for (file, title, label, data) in plots {
-        if let Err(e) = detour_sim::plot::success_rate(&out.join(file), title, label, data) {
-            return fail(EXIT_SOFTWARE, &e);
-        }
+        detour_sim::plot::success_rate(&dir.join(file), title, label, data)?;
     }
-    let summary = summary(&results, seconds, threads, Some(&failures_dir));
-    if json {
-        println!("{summary}");
-    } else {
-        print!("{}", render(&summary));
-        println!(
-            "wrote {}/sweep-runs.csv, success-vs-size.svg, success-vs-noise.svg, failures/",
-            out.display()
-        );
-    }
-    ExitCode::SUCCESS
+    Ok(failures_dir)
 }
 
 fn fail(code: u8, message: &str) -> ExitCode {

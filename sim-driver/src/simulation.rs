@@ -61,6 +61,8 @@ pub struct Report {
     pub collisions: u32,
     /// Closest approach of the robot body to any obstacle, metres (null without obstacles).
     pub min_clearance_m: Option<f64>,
+    /// Length of the path the robot's centre travelled, metres.
+    pub path_length_m: f64,
     /// For each time the command watchdog stopped the wheels: simulated milliseconds from the
     /// last command received to the stop (live runs only).
     pub watchdog_stops_ms: Vec<f64>,
@@ -78,6 +80,7 @@ pub struct Simulation {
     time_s: f64,
     settled_for_s: f64,
     min_clearance_m: f64,
+    path_length_m: f64,
     collisions: u32,
     last_ir: [u16; SENSOR_COUNT],
 }
@@ -108,6 +111,7 @@ impl Simulation {
             time_s: 0.0,
             settled_for_s: 0.0,
             min_clearance_m: world.clearance(&start.position(), geometry.body_radius_m),
+            path_length_m: 0.0,
             collisions: 0,
             last_ir: [0; SENSOR_COUNT],
             world,
@@ -134,7 +138,9 @@ impl Simulation {
 
     /// Integrates one physics step under `commanded` and returns the outcome once decided.
     pub fn advance(&mut self, commanded: &WheelSpeeds, dt: f64) -> Option<Outcome> {
+        let before = self.robot.pose.position();
         self.robot.advance(commanded, dt);
+        self.path_length_m += (self.robot.pose.position() - before).norm();
         self.time_s += dt;
         let clearance = self.world.clearance(&self.robot.pose.position(), self.body_radius_m);
         self.min_clearance_m = self.min_clearance_m.min(clearance);
@@ -205,6 +211,7 @@ impl Simulation {
             time_s: self.time_s,
             collisions: self.collisions,
             min_clearance_m: self.min_clearance_m.is_finite().then_some(self.min_clearance_m),
+            path_length_m: self.path_length_m,
             watchdog_stops_ms: Vec::new(),
         }
     }
