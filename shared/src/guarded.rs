@@ -80,6 +80,12 @@ pub struct GuardedConfig {
     /// Rotation in place after a cold start, before the first translation, radians
     /// (default π/2: the largest angle between two beams).
     pub cold_start_scan_rad: f64,
+    /// Near remembered obstacles the heading sways this far either side of the lead sensor's
+    /// ideal, radians (default π/12 = 15°), so the beams sweep the 10° gaps between them and
+    /// the wider ones beside; 0 turns the sway off.
+    pub sway_amplitude_rad: f64,
+    /// Period of the sway, seconds (default 0.6).
+    pub sway_period_s: f64,
     /// How far ahead the way to the goal must be free, metres (default 0.20).
     pub look_ahead_m: f64,
     /// Clearance each side of the body the way to the goal must leave, metres (default 0.015):
@@ -110,6 +116,8 @@ impl Default for GuardedConfig {
             turn_gain_per_s: 6.0,
             max_turn_rate_rad_s: 4.0,
             cold_start_scan_rad: FRAC_PI_2,
+            sway_amplitude_rad: PI / 12.0,
+            sway_period_s: 0.6,
             look_ahead_m: 0.20,
             pass_margin_m: 0.035,
             follow_clearance_m: 0.05,
@@ -136,6 +144,7 @@ impl GuardedConfig {
             ("follow_clearance_m", self.follow_clearance_m),
             ("follow_look_ahead_m", self.follow_look_ahead_m),
             ("progress_margin_m", self.progress_margin_m),
+            ("sway_period_s", self.sway_period_s),
         ] {
             require_positive(&key(name), value)?;
         }
@@ -150,6 +159,9 @@ impl GuardedConfig {
                     self.max_deflection_rad
                 ),
             ));
+        }
+        if !(self.sway_amplitude_rad >= 0.0 && self.sway_amplitude_rad <= FULL_SPEED_HEADING_ERROR_RAD) {
+            return Err(ConfigError::new(key("sway_amplitude_rad"), "must be in [0, π/6] radians"));
         }
         if !(self.pose_filter_gain > 0.0 && self.pose_filter_gain <= 1.0) {
             return Err(ConfigError::new(key("pose_filter_gain"), "must be in (0, 1]"));
@@ -247,7 +259,13 @@ pub fn step(
         body + g.look_ahead_m.max(cfg.avoidance.safety.reach_m(g.max_speed_m_s)) + g.follow_clearance_m;
     let near = Neighbourhood::around(&next.memory, &position, radius);
 
-    let intent = plan(controller, s, near.offsets(), &here, goal);
+    let sway_rad = if near.offsets().is_empty() {
+        0.0
+    } else {
+        let phase = next.memory.cycle() as f64 * dt / g.sway_period_s;
+        g.sway_amplitude_rad * (2.0 * PI * phase).sin()
+    };
+    let intent = plan(controller, s, near.offsets(), sway_rad, &here, goal);
     s.last_theta = Some(pose.theta);
 
     let guard = limit(near.offsets(), &intent.velocity, body, &cfg.avoidance.safety);
@@ -278,6 +296,7 @@ fn plan(
     controller: &Controller,
     s: &mut GuardedState,
     near: &[Vector2<f64>],
+    sway_rad: f64,
     pose: &Pose,
     goal: &Point2<f64>,
 ) -> Intent {
@@ -344,7 +363,7 @@ fn plan(
             let start = s.travel_rad - side.sweep_sign() * FOLLOW_TURN_IN_RAD;
             return match first_free_direction(near, start, side, 1.9 * PI, follow, g.follow_look_ahead_m) {
                 Some(angle) => {
-                    travel(controller, s, Mode::FollowBoundary, angle, g.max_speed_m_s, pose, goal)
+                    travel(controller, s, Mode::FollowBoundary, angle, g.max_speed_m_s, sway_rad, pose, goal)
                 }
                 None => escape(controller, near, goal),
             };
@@ -366,13 +385,13 @@ fn plan(
                     target: *goal,
                 };
             }
-            travel(controller, s, Mode::GoToGoal, angle, speed, pose, goal)
+            travel(controller, s, Mode::GoToGoal, angle, speed, sway_rad, pose, goal)
         }
         Some((side, _, _)) => {
             // The boundary is on the side away from the sweep that found the way round.
             s.phase = Phase::FollowBoundary { side, hit_distance_m: rho };
             s.deflection_side = side;
-            plan(controller, s, near, pose, goal)
+            plan(controller, s, near, sway_rad, pose, goal)
         }
         None => escape(controller, near, goal),
     }
@@ -387,20 +406,23 @@ fn body_half_width(controller: &Controller, margin_m: f64) -> f64 {
 }
 
 /// Translate along `angle` at up to `speed`, turning the lead sensor onto the direction of
-/// travel, slower while the heading is far from it.
+/// travel (swayed by `sway_rad`), slower while the heading is far from it.
+#[allow(clippy::too_many_arguments)]
 fn travel(
     controller: &Controller,
     s: &mut GuardedState,
     mode: Mode,
     angle: f64,
     speed: f64,
+    sway_rad: f64,
     pose: &Pose,
     goal: &Point2<f64>,
 ) -> Intent {
     let g = &controller.config().avoidance.guarded;
     s.travel_rad = angle;
     let heading_error = wrap_angle(angle - SENSOR_ANGLES_RAD[LEAD_SENSOR] - pose.theta);
-    let omega = (g.turn_gain_per_s * heading_error).clamp(-g.max_turn_rate_rad_s, g.max_turn_rate_rad_s);
+    let swayed = heading_error + sway_rad;
+    let omega = (g.turn_gain_per_s * swayed).clamp(-g.max_turn_rate_rad_s, g.max_turn_rate_rad_s);
     let slow = (FRAC_PI_2 - heading_error.abs()) / (FRAC_PI_2 - FULL_SPEED_HEADING_ERROR_RAD);
     let speed = speed * slow.clamp(MIN_TURNING_SPEED_FRACTION, 1.0);
     let target =

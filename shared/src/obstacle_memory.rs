@@ -210,8 +210,10 @@ impl ObstacleMemory {
                     && !merged[k]
                     && (h - p.position).norm_squared() <= cfg.merge_radius_m * cfg.merge_radius_m
                 {
+                    // Refresh the stamps but keep the position: moving it to the new hit would
+                    // let a point walk along a surface as the robot passes it.
                     merged[k] = true;
-                    self.points[i] = self.stamp(*h);
+                    self.points[i] = self.stamp(p.position);
                 }
             }
             i += 1;
