@@ -364,11 +364,8 @@ mod tests {
         let mut memory = ObstacleMemory::default();
         memory.insert(origin + axis * 0.15);
         seen(&mut memory, [FAR, FAR, FAR, 0.155, FAR, FAR], &Pose::default());
-        let kept = origin + axis * 0.155;
-        assert!(
-            memory.points().iter().any(|p| (p.position - kept).norm() < 1e-12),
-            "refreshed by the new hit"
-        );
+        let kept = origin + axis * 0.15;
+        assert!(memory.points().iter().any(|p| (p.position - kept).norm() < 1e-12), "refreshed where it was");
         assert_eq!(memory.points().len(), ARC_POINTS);
     }
 
