@@ -42,8 +42,39 @@ use crate::frames::{Pose, SENSOR_ANGLES_RAD, wrap_angle};
 use crate::obstacle_memory::Neighbourhood;
 use crate::safety::limit;
 
-/// The sensor kept on the direction of travel: S_3, the middle of the three 30°-spaced beams.
+/// The sensor kept on the direction of travel in the open: S_3, the middle of the three
+/// 30°-spaced beams S_2, S_3, S_4.
 pub const LEAD_SENSOR: usize = 3;
+/// Passing an obstacle on the right, S_2 leads: S_3 and S_4 then look 30° and 60° to the right,
+/// where the obstacle is. On the left, S_4 leads, with S_3 and S_2 on that side. With S_3 in
+/// the lead, the 40° blind sector between S_4 and S_5 would face the obstacle being passed.
+pub const LEAD_SENSOR_OBSTACLE_RIGHT: usize = 2;
+pub const LEAD_SENSOR_OBSTACLE_LEFT: usize = 4;
+
+/// Which sensor leads.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum Lead {
+    /// [`LEAD_SENSOR`].
+    #[default]
+    Middle,
+    /// [`LEAD_SENSOR_OBSTACLE_LEFT`].
+    ObstacleLeft,
+    /// [`LEAD_SENSOR_OBSTACLE_RIGHT`].
+    ObstacleRight,
+}
+
+impl Lead {
+    /// θ_{S_i} of the leading sensor (Table 4.1), radians.
+    pub fn sensor_angle_rad(self) -> f64 {
+        SENSOR_ANGLES_RAD[match self {
+            Lead::Middle => LEAD_SENSOR,
+            Lead::ObstacleLeft => LEAD_SENSOR_OBSTACLE_LEFT,
+            Lead::ObstacleRight => LEAD_SENSOR_OBSTACLE_RIGHT,
+        }]
+    }
+}
+/// An obstacle point within this distance of the centre decides which sensor leads, metres.
+pub const SIDE_DECIDING_RANGE_M: f64 = 0.30;
 /// A measured position this far from the prediction resets the estimate, metres: a jump of the
 /// pose source (re-localisation), not noise.
 pub const POSE_JUMP_M: f64 = 0.05;
@@ -68,6 +99,12 @@ pub struct GuardedConfig {
     pub cycle_period_s: f64,
     /// Translation speed limit, m/s (default 0.35, near the wheel limit of 0.36 m/s).
     pub max_speed_m_s: f64,
+    /// Within this clearance of a remembered point the robot moves at most `close_speed_m_s`,
+    /// metres (default 0.10): more readings per centimetre where a surface not yet seen would
+    /// matter.
+    pub close_clearance_m: f64,
+    /// Speed limit close to obstacles, m/s (default 0.2).
+    pub close_speed_m_s: f64,
     /// Gain of the holonomic position controller v = k·(goal − position), 1/s (default 3).
     pub arrive_gain_per_s: f64,
     /// Within this distance of the goal the heading is held (Mode `arrive`), metres
@@ -111,6 +148,8 @@ impl Default for GuardedConfig {
         Self {
             cycle_period_s: 0.01,
             max_speed_m_s: 0.35,
+            close_clearance_m: 0.10,
+            close_speed_m_s: 0.2,
             arrive_gain_per_s: 3.0,
             arrive_radius_m: 0.05,
             turn_gain_per_s: 6.0,
@@ -135,6 +174,8 @@ impl GuardedConfig {
         for (name, value) in [
             ("cycle_period_s", self.cycle_period_s),
             ("max_speed_m_s", self.max_speed_m_s),
+            ("close_clearance_m", self.close_clearance_m),
+            ("close_speed_m_s", self.close_speed_m_s),
             ("arrive_gain_per_s", self.arrive_gain_per_s),
             ("arrive_radius_m", self.arrive_radius_m),
             ("turn_gain_per_s", self.turn_gain_per_s),
@@ -203,6 +244,19 @@ pub struct GuardedState {
     pub travel_rad: f64,
     /// The side last passed an obstacle on while going to the goal.
     pub deflection_side: Side,
+    /// The sensor kept on the direction of travel.
+    pub lead: Lead,
+}
+
+/// What the strategy sees this cycle.
+struct Situation<'a> {
+    /// Remembered points near the robot, relative to its centre.
+    near: &'a [Vector2<f64>],
+    /// The heading sway to add this cycle, radians.
+    sway_rad: f64,
+    /// The pose, with the estimated position.
+    pose: &'a Pose,
+    goal: &'a Point2<f64>,
 }
 
 /// This cycle's intent before the safety layer.
@@ -265,7 +319,8 @@ pub fn step(
         let phase = next.memory.cycle() as f64 * dt / g.sway_period_s;
         g.sway_amplitude_rad * (2.0 * PI * phase).sin()
     };
-    let intent = plan(controller, s, near.offsets(), sway_rad, &here, goal);
+    let at = Situation { near: near.offsets(), sway_rad, pose: &here, goal };
+    let intent = plan(controller, s, &at);
     s.last_theta = Some(pose.theta);
 
     let guard = limit(near.offsets(), &intent.velocity, body, &cfg.avoidance.safety);
@@ -292,14 +347,8 @@ pub fn step(
 }
 
 /// The phase machine: what to do this cycle, and the next phase.
-fn plan(
-    controller: &Controller,
-    s: &mut GuardedState,
-    near: &[Vector2<f64>],
-    sway_rad: f64,
-    pose: &Pose,
-    goal: &Point2<f64>,
-) -> Intent {
+fn plan(controller: &Controller, s: &mut GuardedState, at: &Situation<'_>) -> Intent {
+    let (near, pose, goal) = (at.near, at.pose, at.goal);
     let cfg = controller.config();
     let g = &cfg.avoidance.guarded;
     let to_goal = goal - pose.position();
@@ -321,7 +370,7 @@ fn plan(
         }
         if s.scan_turned_rad < g.cold_start_scan_rad {
             if s.scan_sign == 0.0 {
-                let toward = wrap_angle(goal_rad - SENSOR_ANGLES_RAD[LEAD_SENSOR] - pose.theta);
+                let toward = wrap_angle(goal_rad - s.lead.sensor_angle_rad() - pose.theta);
                 s.scan_sign = if toward < 0.0 { -1.0 } else { 1.0 };
             }
             return Intent {
@@ -363,7 +412,7 @@ fn plan(
             let start = s.travel_rad - side.sweep_sign() * FOLLOW_TURN_IN_RAD;
             return match first_free_direction(near, start, side, 1.9 * PI, follow, g.follow_look_ahead_m) {
                 Some(angle) => {
-                    travel(controller, s, Mode::FollowBoundary, angle, g.max_speed_m_s, sway_rad, pose, goal)
+                    travel(controller, s, at, Mode::FollowBoundary, angle, g.max_speed_m_s)
                 }
                 None => escape(controller, near, goal),
             };
@@ -385,13 +434,13 @@ fn plan(
                     target: *goal,
                 };
             }
-            travel(controller, s, Mode::GoToGoal, angle, speed, sway_rad, pose, goal)
+            travel(controller, s, at, Mode::GoToGoal, angle, speed)
         }
         Some((side, _, _)) => {
             // The boundary is on the side away from the sweep that found the way round.
             s.phase = Phase::FollowBoundary { side, hit_distance_m: rho };
             s.deflection_side = side;
-            plan(controller, s, near, sway_rad, pose, goal)
+            plan(controller, s, at)
         }
         None => escape(controller, near, goal),
     }
@@ -407,28 +456,50 @@ fn body_half_width(controller: &Controller, margin_m: f64) -> f64 {
 
 /// Translate along `angle` at up to `speed`, turning the lead sensor onto the direction of
 /// travel (swayed by `sway_rad`), slower while the heading is far from it.
-#[allow(clippy::too_many_arguments)]
 fn travel(
     controller: &Controller,
     s: &mut GuardedState,
+    at: &Situation<'_>,
     mode: Mode,
     angle: f64,
     speed: f64,
-    sway_rad: f64,
-    pose: &Pose,
-    goal: &Point2<f64>,
 ) -> Intent {
     let g = &controller.config().avoidance.guarded;
     s.travel_rad = angle;
-    let heading_error = wrap_angle(angle - SENSOR_ANGLES_RAD[LEAD_SENSOR] - pose.theta);
-    let swayed = heading_error + sway_rad;
+    s.lead = lead(at.near, angle, s.lead);
+    let heading_error = wrap_angle(angle - s.lead.sensor_angle_rad() - at.pose.theta);
+    let swayed = heading_error + at.sway_rad;
     let omega = (g.turn_gain_per_s * swayed).clamp(-g.max_turn_rate_rad_s, g.max_turn_rate_rad_s);
     let slow = (FRAC_PI_2 - heading_error.abs()) / (FRAC_PI_2 - FULL_SPEED_HEADING_ERROR_RAD);
     let speed = speed * slow.clamp(MIN_TURNING_SPEED_FRACTION, 1.0);
+    let nearest = at.near.iter().map(|q| q.norm()).fold(f64::INFINITY, f64::min) - controller.config().robot.body_radius_m;
+    let speed = if nearest < g.close_clearance_m { speed.min(g.close_speed_m_s) } else { speed };
     let target =
-        if mode == Mode::GoToGoal { *goal } else { pose.position() + unit(angle) * g.follow_look_ahead_m };
+        if mode == Mode::GoToGoal { *at.goal } else { at.pose.position() + unit(angle) * g.follow_look_ahead_m };
     Intent { mode, velocity: unit(angle) * speed, omega, target }
 }
+
+/// The sensor to lead with along `angle`: the side of the nearest point within
+/// [`SIDE_DECIDING_RANGE_M`]; the previous one while that point is ahead or behind.
+fn lead(near: &[Vector2<f64>], angle: f64, previous: Lead) -> Lead {
+    let nearest = near.iter().min_by(|a, b| a.norm_squared().total_cmp(&b.norm_squared()));
+    match nearest.filter(|q| q.norm() <= SIDE_DECIDING_RANGE_M) {
+        None => Lead::Middle,
+        Some(q) => {
+            let bearing = wrap_angle(q.y.atan2(q.x) - angle);
+            if (SIDE_ZONE_MIN_RAD..=PI - SIDE_ZONE_MIN_RAD).contains(&bearing) {
+                Lead::ObstacleLeft
+            } else if (-PI + SIDE_ZONE_MIN_RAD..=-SIDE_ZONE_MIN_RAD).contains(&bearing) {
+                Lead::ObstacleRight
+            } else {
+                previous
+            }
+        }
+    }
+}
+
+/// A point within this angle of straight ahead or behind is on neither side, radians.
+const SIDE_ZONE_MIN_RAD: f64 = PI / 18.0;
 
 /// No direction is free: back away from the nearest point, slowly, turning to look around.
 fn escape(controller: &Controller, near: &[Vector2<f64>], goal: &Point2<f64>) -> Intent {
