@@ -36,11 +36,11 @@ pub const MEMORY_CAPACITY: usize = 256;
 /// points spread across the beam's arc at d_i. Later readings whose cones pass through some of
 /// them clear those, so the arc shrinks to where the surface really is.
 pub const ARC_POINTS: usize = 3;
-/// A reading clears points only inside this fraction of its cone: a point on the edge of one
-/// beam's arc stays until a beam passes clearly through it.
-pub const CLEAR_CONE_FRACTION: f64 = 0.8;
-/// A single-ray sensor (half-angle 0) still clears a corridor this wide each side, metres.
-pub const MIN_CLEAR_HALF_WIDTH_M: f64 = 0.005;
+/// A reading clears only the points at least this far inside its cone, metres: a stored arc
+/// point may sit a few millimetres from the surface it stands for, and that surface may lie just
+/// outside the cone. Close to the robot, where the cone is narrower than twice this, nothing is
+/// cleared (points there go by age and distance travelled).
+pub const CLEAR_LATERAL_MARGIN_M: f64 = 0.01;
 
 /// `[avoidance.memory]`: what is stored, and for how long.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -166,7 +166,7 @@ impl ObstacleMemory {
     ) {
         let max_age_cycles = (cfg.max_age_s / cycle_period_s).ceil() as u64;
         let iso = pose.isometry();
-        let tan_clear = (CLEAR_CONE_FRACTION * cfg.beam_half_angle_deg.to_radians()).tan();
+        let tan_half = cfg.beam_half_angle_deg.to_radians().tan();
         let beams: [(Point2<f64>, Vector2<f64>); SENSOR_COUNT] = std::array::from_fn(|i| {
             let angle = pose.theta + SENSOR_ANGLES_RAD[i];
             (iso * frames.origin(i), Vector2::new(angle.cos(), angle.sin()))
@@ -198,7 +198,7 @@ impl ObstacleMemory {
                 let lateral = w.perp(axis).abs();
                 along > 0.0
                     && along < d - cfg.clear_tolerance_m
-                    && lateral <= (along * tan_clear).max(MIN_CLEAR_HALF_WIDTH_M)
+                    && lateral <= along * tan_half - CLEAR_LATERAL_MARGIN_M
             });
             if stale || cleared {
                 self.len -= 1;
