@@ -1,8 +1,13 @@
 //! Micro-benchmark of the control cycle: `cargo bench -p detour-core`.
+//!
+//! The handout's strategy, and the guarded one with its obstacle memory empty and full (every
+//! point near enough to be checked by the direction search and the safety layer).
 
+use detour_core::avoidance::Strategy;
 use detour_core::config::CoreConfig;
 use detour_core::cycle::{Controller, ControllerState, step};
 use detour_core::frames::Pose;
+use detour_core::obstacle_memory::MEMORY_CAPACITY;
 use divan::black_box;
 use nalgebra::Point2;
 
@@ -11,13 +16,41 @@ fn main() {
 }
 
 /// Far-range readings everywhere (go-to-goal) and an obstacle 4 cm from S_3 and S_4 (avoid).
-#[divan::bench(args = [("free", [76u16; 6]), ("obstacle", [76, 76, 900, 2727, 2727, 76])])]
-fn step_once(bencher: divan::Bencher, (_, raw): (&str, [u16; 6])) {
-    let controller = Controller::new(CoreConfig::default()).unwrap();
+const READINGS: [(&str, [u16; 6]); 2] = [("free", [76u16; 6]), ("obstacle", [76, 76, 900, 2727, 2727, 76])];
+
+fn controller(strategy: Strategy) -> Controller {
+    let mut config = CoreConfig::default();
+    config.avoidance.strategy = strategy;
+    Controller::new(config).unwrap()
+}
+
+fn bench(bencher: divan::Bencher, controller: &Controller, state: &ControllerState, raw: [u16; 6]) {
     let goal = Point2::new(0.7, 1.0);
     let pose = Pose::new(0.2, 0.3, 0.4);
-    let state = ControllerState::default();
     bencher.bench_local(|| {
-        step(black_box(&controller), black_box(&state), black_box(&raw), black_box(&pose), Some(&goal))
+        step(black_box(controller), black_box(state), black_box(&raw), black_box(&pose), Some(&goal))
     });
+}
+
+#[divan::bench(args = READINGS)]
+fn handout(bencher: divan::Bencher, (_, raw): (&str, [u16; 6])) {
+    bench(bencher, &controller(Strategy::Handout), &ControllerState::default(), raw);
+}
+
+#[divan::bench(args = READINGS)]
+fn guarded_empty_memory(bencher: divan::Bencher, (_, raw): (&str, [u16; 6])) {
+    bench(bencher, &controller(Strategy::Guarded), &ControllerState::default(), raw);
+}
+
+#[divan::bench(args = READINGS)]
+fn guarded_full_memory(bencher: divan::Bencher, (_, raw): (&str, [u16; 6])) {
+    let controller = controller(Strategy::Guarded);
+    // Past the cold-start scan, with a full memory of points 12 to 30 cm from the robot.
+    let mut state = ControllerState::default();
+    state.guarded.phase = detour_core::guarded::Phase::GoToGoal;
+    for k in 0..MEMORY_CAPACITY {
+        let (angle, range) = (k as f64 * 0.37, 0.12 + 0.18 * (k % 7) as f64 / 6.0);
+        state.memory.insert(Point2::new(0.2 + range * angle.cos(), 0.3 + range * angle.sin()));
+    }
+    bench(bencher, &controller, &state, raw);
 }

@@ -388,18 +388,15 @@ fn plan(controller: &Controller, s: &mut GuardedState, at: &Situation<'_>) -> In
     let pass = body_half_width(controller, g.pass_margin_m);
     let horizon = rho.min(g.look_ahead_m);
     let preferred_side = s.deflection_side;
-    let deflection = |side: Side| {
-        first_free_direction(near, goal_rad, side, PI, pass, horizon)
+    let deflection = |side: Side, max_sweep_rad: f64| {
+        first_free_direction(near, goal_rad, side, max_sweep_rad, pass, horizon)
             .map(|a| (side, wrap_angle(a - goal_rad).abs(), a))
     };
-    let towards_goal = || {
-        let preferred = deflection(preferred_side);
-        let other = deflection(preferred_side.other());
-        match (preferred, other) {
-            (Some(p), Some(o)) if o.1 + SIDE_HYSTERESIS_RAD < p.1 => Some(o),
-            (Some(p), _) => Some(p),
-            (None, o) => o,
-        }
+    // The other side wins only by SIDE_HYSTERESIS_RAD, so it is searched no further than that.
+    let towards_goal = || match deflection(preferred_side, PI) {
+        Some(p) if p.1 <= SIDE_HYSTERESIS_RAD => Some(p),
+        Some(p) => deflection(preferred_side.other(), p.1 - SIDE_HYSTERESIS_RAD).or(Some(p)),
+        None => deflection(preferred_side.other(), PI),
     };
 
     if let Phase::FollowBoundary { side, hit_distance_m } = s.phase {
@@ -411,9 +408,7 @@ fn plan(controller: &Controller, s: &mut GuardedState, at: &Situation<'_>) -> In
             let follow = body_half_width(controller, g.follow_clearance_m);
             let start = s.travel_rad - side.sweep_sign() * FOLLOW_TURN_IN_RAD;
             return match first_free_direction(near, start, side, 1.9 * PI, follow, g.follow_look_ahead_m) {
-                Some(angle) => {
-                    travel(controller, s, at, Mode::FollowBoundary, angle, g.max_speed_m_s)
-                }
+                Some(angle) => travel(controller, s, at, Mode::FollowBoundary, angle, g.max_speed_m_s),
                 None => escape(controller, near, goal),
             };
         }
@@ -472,10 +467,14 @@ fn travel(
     let omega = (g.turn_gain_per_s * swayed).clamp(-g.max_turn_rate_rad_s, g.max_turn_rate_rad_s);
     let slow = (FRAC_PI_2 - heading_error.abs()) / (FRAC_PI_2 - FULL_SPEED_HEADING_ERROR_RAD);
     let speed = speed * slow.clamp(MIN_TURNING_SPEED_FRACTION, 1.0);
-    let nearest = at.near.iter().map(|q| q.norm()).fold(f64::INFINITY, f64::min) - controller.config().robot.body_radius_m;
+    let nearest = at.near.iter().map(|q| q.norm()).fold(f64::INFINITY, f64::min)
+        - controller.config().robot.body_radius_m;
     let speed = if nearest < g.close_clearance_m { speed.min(g.close_speed_m_s) } else { speed };
-    let target =
-        if mode == Mode::GoToGoal { *at.goal } else { at.pose.position() + unit(angle) * g.follow_look_ahead_m };
+    let target = if mode == Mode::GoToGoal {
+        *at.goal
+    } else {
+        at.pose.position() + unit(angle) * g.follow_look_ahead_m
+    };
     Intent { mode, velocity: unit(angle) * speed, omega, target }
 }
 

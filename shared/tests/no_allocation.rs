@@ -3,18 +3,27 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+use detour_core::avoidance::Strategy;
 use detour_core::config::CoreConfig;
 use detour_core::cycle::{Controller, ControllerState, step};
 use detour_core::frames::Pose;
+use detour_core::obstacle_memory::MEMORY_CAPACITY;
 use nalgebra::Point2;
 
 struct Counting;
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    /// Only the measuring thread counts: the test harness allocates on its own threads.
+    static MEASURING: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
 // SAFETY: forwards every call unchanged to the system allocator; only counts.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        if MEASURING.with(|m| m.get()) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
         // SAFETY: same contract as the caller's.
         unsafe { System.alloc(layout) }
     }
@@ -27,23 +36,40 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-#[test]
-fn step_does_not_allocate_in_any_mode() {
-    let controller = Controller::new(CoreConfig::default()).unwrap();
+/// Cycles through go-to-goal, avoidance, escape, waiting and invalid input, 10 000 times.
+fn count_allocations(controller: &Controller, mut state: ControllerState) -> usize {
     let goal = Point2::new(0.7, 1.0);
     let inputs: [([u16; 6], Option<&Point2<f64>>); 5] = [
         ([0; 6], Some(&goal)),                   // go to goal
-        ([0, 0, 0, 2727, 2727, 0], Some(&goal)), // avoid
+        ([0, 0, 0, 2727, 2727, 0], Some(&goal)), // avoid, or follow a boundary
         ([2727; 6], Some(&goal)),                // escape
         ([0; 6], None),                          // waiting
         ([4096, 0, 0, 0, 0, 0], Some(&goal)),    // invalid input
     ];
-    let mut state = ControllerState::default();
     let before = ALLOCATIONS.load(Ordering::Relaxed);
+    MEASURING.with(|m| m.set(true));
     for i in 0..10_000 {
         let (raw, goal) = &inputs[i % inputs.len()];
         let pose = Pose::new(0.001 * i as f64, 0.0, 0.01 * i as f64);
-        state = std::hint::black_box(step(&controller, &state, raw, &pose, *goal)).state;
+        state = std::hint::black_box(step(controller, &state, raw, &pose, *goal)).state;
     }
-    assert_eq!(ALLOCATIONS.load(Ordering::Relaxed) - before, 0);
+    MEASURING.with(|m| m.set(false));
+    ALLOCATIONS.load(Ordering::Relaxed) - before
+}
+
+#[test]
+fn step_does_not_allocate_in_any_mode() {
+    let mut handout = CoreConfig::default();
+    handout.avoidance.strategy = Strategy::Handout;
+    assert_eq!(count_allocations(&Controller::new(handout).unwrap(), ControllerState::default()), 0);
+
+    // The guarded strategy with its obstacle memory full: every point within reach of the robot.
+    let guarded = Controller::new(CoreConfig::default()).unwrap();
+    let mut full = ControllerState::default();
+    for k in 0..MEMORY_CAPACITY {
+        let angle = k as f64 * 0.37;
+        full.memory.insert(Point2::new(0.25 * angle.cos(), 0.25 * angle.sin()));
+    }
+    assert_eq!(full.memory.points().len(), MEMORY_CAPACITY);
+    assert_eq!(count_allocations(&guarded, full), 0);
 }

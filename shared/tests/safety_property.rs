@@ -35,7 +35,12 @@ fn in_beam(point: &Point2<f64>, i: usize, pose: &Pose, frames: &SensorFrames) ->
 }
 
 /// The raw reading each sensor gives for a world of bare points.
-fn readings(points: &[Point2<f64>], pose: &Pose, frames: &SensorFrames, ir: &IrCalibration) -> [u16; SENSOR_COUNT] {
+fn readings(
+    points: &[Point2<f64>],
+    pose: &Pose,
+    frames: &SensorFrames,
+    ir: &IrCalibration,
+) -> [u16; SENSOR_COUNT] {
     std::array::from_fn(|i| {
         let nearest = points.iter().filter_map(|p| in_beam(p, i, pose, frames)).fold(f64::INFINITY, f64::min);
         // Invert Eq. (4.15): V_raw = (ln(c1 / d) / c2)²; nothing in range reads far.
@@ -51,7 +56,11 @@ fn advance(controller: &Controller, pose: &mut Pose, wheels: &mut WheelSpeeds, c
         *actual += (target - *actual) * blend;
     }
     let rate = controller.kinematics().forward(wheels, pose.theta);
-    *pose = Pose::new(pose.x + rate.x * PHYSICS_DT_S, pose.y + rate.y * PHYSICS_DT_S, pose.theta + rate.z * PHYSICS_DT_S);
+    *pose = Pose::new(
+        pose.x + rate.x * PHYSICS_DT_S,
+        pose.y + rate.y * PHYSICS_DT_S,
+        pose.theta + rate.z * PHYSICS_DT_S,
+    );
 }
 
 fn layout() -> impl Strategy<Value = Vec<Point2<f64>>> {
