@@ -27,7 +27,18 @@ fn the_short_benchmark_produces_every_figure_and_its_baseline() {
         figures.iter().filter(|f| f["section"] == section && f["baseline"].is_object()).count()
     };
     assert_eq!(baselines("ipc"), 2, "iceoryx2 against the socket, polling and blocking");
-    assert!(baselines("loop") >= 3, "cyclictest beside the loop at every rate");
+    // Every loop figure has a baseline, installed or not: cyclictest, or the built-in sleep loop.
+    let loops: Vec<_> = figures.iter().filter(|f| f["section"] == "loop").collect();
+    assert!(loops.len() >= 3, "the loop at every rate");
+    assert_eq!(baselines("loop"), loops.len(), "a baseline beside the loop at every rate and policy");
+    let cyclictest_installed = results["machine"]["cyclictest"].is_string();
+    for f in loops {
+        let name = f["baseline"]["name"].as_str().unwrap();
+        match cyclictest_installed {
+            true => assert!(name.contains("cyclictest latency") || f["note"].is_string(), "{name}"),
+            false => assert!(name.contains("bare clock_nanosleep loop"), "{name}"),
+        }
+    }
     assert_eq!(results["cost"].as_array().unwrap().len(), 6);
     assert!(!results["machine"]["cpu_model"].as_str().unwrap().is_empty());
     for svg in ["bench-compute.svg", "bench-ipc.svg", "bench-loop.svg", "bench-e2e.svg", "bench-period.svg"] {

@@ -12,7 +12,7 @@
 use nalgebra::{Point2, Vector2};
 use serde::{Deserialize, Serialize};
 
-use crate::config::{ConfigError, require_positive};
+use crate::config::{ConfigError, require_positive_at_most};
 use crate::frames::{Pose, SENSOR_COUNT, SensorFrames, wrap_angle};
 
 /// Distances of the six sensors S_0 … S_5, metres.
@@ -40,13 +40,13 @@ impl Default for AvoidanceConfig {
 
 impl AvoidanceConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
-        require_positive("avoidance.d_min_m", self.d_min_m)?;
-        require_positive("avoidance.temporary_goal_reached_m", self.temporary_goal_reached_m)?;
-        if !(self.d_free_m > self.d_min_m && self.d_free_m.is_finite()) {
+        require_positive_at_most("avoidance.d_min_m", self.d_min_m, 10.0)?;
+        require_positive_at_most("avoidance.temporary_goal_reached_m", self.temporary_goal_reached_m, 10.0)?;
+        if !(self.d_free_m > self.d_min_m && self.d_free_m <= 10.0) {
             return Err(ConfigError::new(
                 "avoidance.d_free_m",
                 format!(
-                    "must be larger than avoidance.d_min_m ({}) for the hysteresis of Eq. (4.5); the handout uses 1.25 · d_min",
+                    "must be larger than avoidance.d_min_m ({}) for the hysteresis of Eq. (4.5), and at most 10 m; the handout uses 1.25 · d_min",
                     self.d_min_m
                 ),
             ));

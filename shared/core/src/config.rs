@@ -50,11 +50,12 @@ impl fmt::Display for ConfigError {
 
 impl std::error::Error for ConfigError {}
 
-/// Checks that `value` is a finite number above zero.
-pub(crate) fn require_positive(key: &str, value: f64) -> Result<(), ConfigError> {
-    if value > 0.0 && value.is_finite() {
+/// Checks that `value` lies in (0, `max`]: every length, speed and calibration constant is
+/// positive, and bounded so that no product of them in the cycle can overflow to infinity.
+pub(crate) fn require_positive_at_most(key: &str, value: f64, max: f64) -> Result<(), ConfigError> {
+    if value > 0.0 && value <= max {
         Ok(())
     } else {
-        Err(ConfigError::new(key, format!("must be a positive, finite number, got {value}")))
+        Err(ConfigError::new(key, format!("must be above 0 and at most {max}, got {value}")))
     }
 }

@@ -21,6 +21,11 @@ use serde::{Deserialize, Serialize};
 use crate::config::ConfigError;
 use crate::frames::{Pose, wrap_angle};
 
+/// The largest gain magnitude accepted, 1/s. A gain of 1000 already closes a whole error in
+/// a millisecond, faster than any wheel responds and than the loop can run at 2 kHz
+/// (k·T = 0.5); larger gains only saturate the wheels, and 1e300 overflows ρ·k to infinity.
+pub const GAIN_LIMIT: f64 = 1e3;
+
 /// The gains of Eq. (4.12)–(4.13).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Gains {
@@ -40,13 +45,13 @@ impl Default for Gains {
 }
 
 impl Gains {
-    /// The stability conditions under Eq. (4.13).
+    /// The stability conditions under Eq. (4.13), and |k| ≤ [`GAIN_LIMIT`].
     pub fn validate(&self) -> Result<(), ConfigError> {
-        let finite = [("k_rho", self.k_rho), ("k_alpha", self.k_alpha), ("k_beta", self.k_beta)];
-        if let Some((key, value)) = finite.into_iter().find(|(_, v)| !v.is_finite()) {
+        let gains = [("k_rho", self.k_rho), ("k_alpha", self.k_alpha), ("k_beta", self.k_beta)];
+        if let Some((key, value)) = gains.into_iter().find(|(_, v)| !(v.abs() <= GAIN_LIMIT)) {
             return Err(ConfigError::new(
                 format!("controller.{key}"),
-                format!("must be a finite number, got {value}"),
+                format!("must be a number within ±{GAIN_LIMIT}, got {value}"),
             ));
         }
         if self.k_rho <= 0.0 {
@@ -120,12 +125,12 @@ impl ControllerConfig {
 
     pub fn validate(&self) -> Result<(), ConfigError> {
         self.gains().validate()?;
-        crate::config::require_positive("controller.goal_tolerance_m", self.goal_tolerance_m)?;
-        if !(self.goal_release_m > self.goal_tolerance_m && self.goal_release_m.is_finite()) {
+        crate::config::require_positive_at_most("controller.goal_tolerance_m", self.goal_tolerance_m, 1.0)?;
+        if !(self.goal_release_m > self.goal_tolerance_m && self.goal_release_m <= 10.0) {
             return Err(ConfigError::new(
                 "controller.goal_release_m",
                 format!(
-                    "must be larger than controller.goal_tolerance_m ({}) so a reached goal stays reached",
+                    "must be larger than controller.goal_tolerance_m ({}) so a reached goal stays reached, and at most 10 m",
                     self.goal_tolerance_m
                 ),
             ));

@@ -172,11 +172,14 @@ impl Controller {
         config.controller.validate()?;
         config.avoidance.validate()?;
         let ir = &config.ir;
-        crate::config::require_positive("ir.c1", ir.c1)?;
-        crate::config::require_positive("ir.c2", ir.c2)?;
-        crate::config::require_positive("ir.min_distance_m", ir.min_distance_m)?;
-        if !(ir.max_distance_m > ir.min_distance_m && ir.max_distance_m.is_finite()) {
-            return Err(ConfigError::new("ir.max_distance_m", "must be larger than ir.min_distance_m"));
+        crate::config::require_positive_at_most("ir.c1", ir.c1, 100.0)?;
+        crate::config::require_positive_at_most("ir.c2", ir.c2, 10.0)?;
+        crate::config::require_positive_at_most("ir.min_distance_m", ir.min_distance_m, 10.0)?;
+        if !(ir.max_distance_m > ir.min_distance_m && ir.max_distance_m <= 10.0) {
+            return Err(ConfigError::new(
+                "ir.max_distance_m",
+                "must be larger than ir.min_distance_m and at most 10 m",
+            ));
         }
         if ir.max_distance_m < config.avoidance.d_free_m {
             return Err(ConfigError::new(
@@ -281,7 +284,28 @@ pub fn step(
     diagnostics.v = v;
     diagnostics.omega = omega;
     let wheels = controller.kinematics.saturate(controller.kinematics.unicycle_wheels(v, omega));
-    Step { wheels, state: next, diagnostics }
+    finite_or_hold(Step { wheels, state: next, diagnostics }, controller, state, pose)
+}
+
+/// The last line of defence: a step whose command or diagnostics are not finite, or whose
+/// wheels exceed the limit, becomes a zero command in mode `invalid-input` with the state
+/// unchanged. Validation bounds every input so this never fires in the daemon; it makes "the
+/// cycle emits only finite, saturated commands" true for any input at all (1e300 goals,
+/// poses or gains, whose ρ or ρ·k overflow to infinity).
+fn finite_or_hold(step: Step, controller: &Controller, state: &ControllerState, pose: &Pose) -> Step {
+    let limit = controller.kinematics.geometry().max_wheel_speed_rad_s;
+    let d = &step.diagnostics;
+    let finite =
+        [d.min_distance_m, d.error.rho, d.error.alpha, d.error.beta, d.goal_distance_m, d.v, d.omega]
+            .iter()
+            .chain(d.target.coords.iter())
+            .chain(step.state.temporary_goal.iter().flat_map(|t| t.coords.iter()))
+            .all(|x| x.is_finite());
+    if finite && step.wheels.iter().all(|w| w.abs() <= limit) {
+        step
+    } else {
+        Step::hold(Mode::InvalidInput, *state, pose)
+    }
 }
 
 /// The temporary goal (x̄, ȳ) to pursue this cycle, if any.

@@ -21,7 +21,7 @@ use std::f64::consts::{FRAC_PI_3, PI};
 use nalgebra::{Matrix3, Rotation2, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::config::{ConfigError, require_positive};
+use crate::config::{ConfigError, require_positive_at_most};
 
 /// Angular velocities of the three wheels, rad/s (positive: counter-clockwise seen from the
 /// wheel's outside, which drives the robot counter-clockwise about its centre).
@@ -70,11 +70,17 @@ pub struct Kinematics {
 
 impl Kinematics {
     pub fn new(geometry: RobotGeometry) -> Result<Self, ConfigError> {
-        require_positive("robot.wheel_radius_m", geometry.wheel_radius_m)?;
-        require_positive("robot.wheel_distance_m", geometry.wheel_distance_m)?;
-        require_positive("robot.max_wheel_speed_rad_s", geometry.max_wheel_speed_rad_s)?;
-        require_positive("robot.sensor_ring_radius_m", geometry.sensor_ring_radius_m)?;
-        require_positive("robot.body_radius_m", geometry.body_radius_m)?;
+        require_positive_at_most("robot.wheel_radius_m", geometry.wheel_radius_m, 1.0)?;
+        require_positive_at_most("robot.wheel_distance_m", geometry.wheel_distance_m, 10.0)?;
+        require_positive_at_most("robot.max_wheel_speed_rad_s", geometry.max_wheel_speed_rad_s, 1e4)?;
+        require_positive_at_most("robot.sensor_ring_radius_m", geometry.sensor_ring_radius_m, 10.0)?;
+        require_positive_at_most("robot.body_radius_m", geometry.body_radius_m, 10.0)?;
+        if let Some(a) = geometry.wheel_angles_rad.iter().find(|a| !(a.abs() <= 2.0 * PI)) {
+            return Err(ConfigError::new(
+                "robot.wheel_angles_rad",
+                format!("each angle must be within ±2π rad, got {a}"),
+            ));
+        }
         let (r, l) = (geometry.wheel_radius_m, geometry.wheel_distance_m);
         let rows = geometry.wheel_angles_rad.map(|a| Vector3::new(-a.sin(), a.cos(), l) / r);
         let wheel_from_robot = Matrix3::from_rows(&rows.map(|v| v.transpose()));
@@ -118,10 +124,16 @@ impl Kinematics {
 
     /// Scales all three wheels by one factor so none exceeds the limit: the direction of motion
     /// and the ratio of translation to rotation are kept, only the speed drops.
+    ///
+    /// Wheels that are not all finite have no direction to keep (and ∞ · (limit/∞) would be
+    /// NaN): they give a zero command. The result never exceeds the limit, rounding included.
     pub fn saturate(&self, wheels: WheelSpeeds) -> WheelSpeeds {
+        if !wheels.iter().all(|w| w.is_finite()) {
+            return [0.0; 3];
+        }
         let peak = wheels.iter().fold(0.0f64, |m, w| m.max(w.abs()));
         let limit = self.geometry.max_wheel_speed_rad_s;
-        if peak > limit { wheels.map(|w| w * (limit / peak)) } else { wheels }
+        if peak > limit { wheels.map(|w| (w * (limit / peak)).clamp(-limit, limit)) } else { wheels }
     }
 }
 
@@ -184,7 +196,22 @@ mod tests {
         assert!((realised - pdot * scale).norm() < 1e-12);
     }
 
+    #[test]
+    fn saturating_infinite_or_nan_wheels_gives_a_zero_command() {
+        let k = kinematics();
+        for wheels in [[f64::INFINITY, 1.0, -1.0], [f64::NAN, 0.0, 0.0], [f64::MAX, f64::NEG_INFINITY, 0.0]] {
+            assert_eq!(k.saturate(wheels), [0.0; 3], "{wheels:?}");
+        }
+    }
+
     proptest! {
+        #[test]
+        fn saturation_is_finite_and_within_the_limit_for_any_wheels(w in prop::array::uniform3(any::<f64>())) {
+            let k = kinematics();
+            let out = k.saturate(w);
+            prop_assert!(out.iter().all(|x| x.is_finite() && x.abs() <= 15.0), "{:?} -> {:?}", w, out);
+        }
+
         #[test]
         fn forward_undoes_inverse(x in -2.0..2.0f64, y in -2.0..2.0f64, w in -5.0..5.0f64, t in -7.0..7.0f64) {
             let k = kinematics();

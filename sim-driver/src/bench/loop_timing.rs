@@ -1,5 +1,6 @@
 //! Figure 3: timing of the real daemon loop (`ControlLoop::run` with the monotonic clock and
-//! absolute-time sleeps), against cyclictest at the same interval and priority.
+//! absolute-time sleeps), against cyclictest at the same interval and priority, or, where
+//! cyclictest is not installed, against the built-in bare sleep loop ([`super::sleep_loop`]).
 
 use std::cell::RefCell;
 use std::process::Command;
@@ -180,7 +181,29 @@ fn cyclictest(rate_hz: f64, cycles: u64, policy: Policy) -> Result<Distribution,
     Ok(Distribution::from_samples(samples))
 }
 
-pub fn measure(rates_and_cycles: &[(f64, u64)], fifo_permitted: bool, stop: &AtomicBool) -> Vec<Figure> {
+/// The loop figure's baseline: cyclictest when installed, else the built-in sleep loop; a
+/// cyclictest that fails falls back too, with the reason as the figure's note.
+fn baseline(
+    rate: f64,
+    cycles: u64,
+    policy: Policy,
+    cyclictest_installed: bool,
+) -> (&'static str, Distribution, Option<String>) {
+    if !cyclictest_installed {
+        return (super::sleep_loop::NAME, super::sleep_loop::measure(rate, cycles, policy), None);
+    }
+    match cyclictest(rate, cycles, policy) {
+        Ok(latency) => ("cyclictest latency", latency, None),
+        Err(e) => (super::sleep_loop::NAME, super::sleep_loop::measure(rate, cycles, policy), Some(e)),
+    }
+}
+
+pub fn measure(
+    rates_and_cycles: &[(f64, u64)],
+    fifo_permitted: bool,
+    cyclictest_installed: bool,
+    stop: &AtomicBool,
+) -> Vec<Figure> {
     let mut policies = vec![Policy::Normal];
     if fifo_permitted {
         policies.push(Policy::Fifo(80));
@@ -200,15 +223,13 @@ pub fn measure(rates_and_cycles: &[(f64, u64)], fifo_permitted: bool, stop: &Ato
                 "deadline_misses_per_million": run.misses_per_million,
             });
             let name = format!("{rate} Hz, {}", policy.name());
+            let (baseline_name, latency, note) = baseline(rate, cycles, policy, cyclictest_installed);
             let mut lateness =
                 Figure::new("loop", format!("release lateness, {name}"), &settings, run.lateness)
-                    .with_extra(extra);
-            match cyclictest(rate, cycles, policy) {
-                Ok(baseline) => {
-                    lateness =
-                        lateness.with_baseline("cyclictest latency", baseline, Ratio::ValueOverBaseline)
-                }
-                Err(e) => lateness = lateness.with_note(e),
+                    .with_extra(extra)
+                    .with_baseline(baseline_name, latency, Ratio::ValueOverBaseline);
+            if let Some(note) = note {
+                lateness = lateness.with_note(note);
             }
             figures.push(lateness);
             figures.push(Figure::new("period", format!("period error, {name}"), &settings, run.period_error));

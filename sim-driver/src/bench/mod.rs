@@ -2,7 +2,8 @@
 //!
 //! 1. compute time of the core's `step` ([`compute`]);
 //! 2. IPC one-way latency, iceoryx2 against a Unix datagram socket ([`ipc_latency`]);
-//! 3. timing of the real daemon loop against cyclictest ([`loop_timing`]);
+//! 3. timing of the real daemon loop against cyclictest, or a built-in bare sleep loop where
+//!    cyclictest is not installed ([`loop_timing`], [`sleep_loop`]);
 //! 4. end-to-end sensor-to-actuator latency and 5. cost as work grows ([`daemons`]).
 
 pub mod compute;
@@ -11,6 +12,7 @@ pub mod ipc_latency;
 pub mod loop_timing;
 pub mod machine;
 pub mod plot;
+pub mod sleep_loop;
 pub mod stats;
 
 use std::path::{Path, PathBuf};
@@ -185,10 +187,22 @@ pub fn run(plan: Plan, stop: &AtomicBool) -> Option<Results> {
     figures.extend(compute::measure(plan.compute_samples));
     eprintln!("bench: 2/5 IPC one-way latency");
     figures.extend(ipc_latency::measure(&sandbox, plan.ipc_samples, stop));
-    eprintln!("bench: 3/5 loop timing against cyclictest");
+    eprintln!(
+        "bench: 3/5 loop timing against {}",
+        if machine.cyclictest.is_some() {
+            "cyclictest"
+        } else {
+            "a bare clock_nanosleep loop (cyclictest not installed)"
+        }
+    );
     let rates: Vec<(f64, u64)> =
         [100.0, 1000.0, 2000.0].iter().map(|&r| (r, ((r * plan.loop_seconds) as u64).max(50))).collect();
-    figures.extend(loop_timing::measure(&rates, machine.sched_fifo_permitted, stop));
+    figures.extend(loop_timing::measure(
+        &rates,
+        machine.sched_fifo_permitted,
+        machine.cyclictest.is_some(),
+        stop,
+    ));
     eprintln!("bench: 4/5 end-to-end latency");
     for rate in [100.0, 1000.0] {
         figures.push(daemons::end_to_end(&sandbox, rate, plan.e2e_seconds, stop));

@@ -1,0 +1,79 @@
+//! Whatever the input — any f64 at all, huge finite values included — the cycle emits a finite
+//! command within the wheel-speed limit and finite diagnostics.
+
+use detour_core::config::CoreConfig;
+use detour_core::controller::ControllerConfig;
+use detour_core::cycle::{Controller, ControllerState, step};
+use detour_core::frames::Pose;
+use nalgebra::Point2;
+use proptest::prelude::*;
+
+/// The whole f64 range, weighted toward the values that overflow products and squares.
+fn any_f64() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        any::<f64>(),
+        prop::num::f64::NORMAL,
+        Just(1e300),
+        Just(-1e300),
+        Just(1e154),
+        Just(f64::MAX),
+        Just(f64::MIN),
+        Just(f64::MIN_POSITIVE),
+        -1e3..1e3f64,
+        -1e160..1e160f64,
+    ]
+}
+
+fn any_state() -> impl Strategy<Value = ControllerState> {
+    (prop::option::of((any_f64(), any_f64())), any::<bool>()).prop_map(|(t, goal_reached)| ControllerState {
+        temporary_goal: t.map(|(x, y)| Point2::new(x, y)),
+        goal_reached,
+        ..Default::default()
+    })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(20_000))]
+    #[test]
+    fn the_cycle_emits_only_finite_saturated_commands_whatever_the_input(
+        raw in prop::array::uniform6(0u16..=4095),
+        (x, y, theta) in (any_f64(), any_f64(), any_f64()),
+        (gx, gy) in (any_f64(), any_f64()),
+        state in any_state(),
+    ) {
+        let controller = Controller::new(CoreConfig::default()).unwrap();
+        let out = step(&controller, &state, &raw, &Pose::new(x, y, theta), Some(&Point2::new(gx, gy)));
+        let d = out.diagnostics;
+        prop_assert!(out.wheels.iter().all(|w| w.is_finite() && w.abs() <= 15.0), "{:?}", out.wheels);
+        let diagnostics = [d.min_distance_m, d.error.rho, d.error.alpha, d.error.beta, d.goal_distance_m, d.v, d.omega, d.target.x, d.target.y];
+        prop_assert!(diagnostics.iter().all(|v| v.is_finite()), "{:?}", d);
+    }
+
+    #[test]
+    fn the_largest_accepted_gains_never_produce_a_non_finite_command(
+        k_rho in 1e-3..=1e3f64,
+        k_beta in -1e3..-1e-3f64,
+        (x, y, theta) in (any_f64(), any_f64(), any_f64()),
+        (gx, gy) in (any_f64(), any_f64()),
+    ) {
+        let gains = ControllerConfig { k_rho, k_beta, k_alpha: 1e3, ..Default::default() };
+        let Ok(controller) = Controller::new(CoreConfig { controller: gains, ..Default::default() }) else {
+            return Ok(());
+        };
+        let out = step(&controller, &ControllerState::default(), &[0; 6], &Pose::new(x, y, theta), Some(&Point2::new(gx, gy)));
+        prop_assert!(out.wheels.iter().all(|w| w.is_finite() && w.abs() <= 15.0), "{:?}", out.wheels);
+    }
+}
+
+#[test]
+fn gains_beyond_the_limit_are_a_configuration_error() {
+    for (k_rho, k_alpha, k_beta, key) in [
+        (1e300, 3.0, -1.0, "controller.k_rho"),
+        (1.0, 1e300, -1.0, "controller.k_alpha"),
+        (1.0, 3.0, -1e300, "controller.k_beta"),
+    ] {
+        let controller = ControllerConfig { k_rho, k_alpha, k_beta, ..Default::default() };
+        let err = Controller::new(CoreConfig { controller, ..Default::default() }).unwrap_err();
+        assert_eq!(err.key, key);
+    }
+}
