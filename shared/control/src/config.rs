@@ -19,6 +19,7 @@ use serde::{Deserialize, Serialize};
 use crate::monitor::OverrunPolicy;
 use crate::realtime::RealtimeConfig;
 use detour_interface::ipc::IpcConfig;
+use detour_interface::validation::check_goal_position;
 
 /// The whole file.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -54,9 +55,10 @@ pub struct LoopConfig {
     /// Control rate, Hz (default 100; 10 to 2000).
     pub rate_hz: f64,
     /// A cycle must publish its command within this time of its release, ms (default: the
-    /// period; at most the period).
+    /// period; 0.1 to the period: one cycle alone takes tens of µs).
     pub deadline_ms: Option<f64>,
-    /// Rate of the status message, Hz (default 10; at most `rate_hz`).
+    /// Rate of the status message, Hz (default 10; 1 to `rate_hz`: `detourctl` waits 2 s for a
+    /// status).
     pub status_rate_hz: f64,
 }
 
@@ -70,11 +72,15 @@ impl Default for LoopConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct InputConfig {
-    /// The robot stops when the newest IR sample is older than this, ms (default 50).
+    /// The robot stops when the newest IR sample is older than this, ms (default 50; 5 to
+    /// 1000: below, a driver at the nominal 100 Hz is stale between its samples; above, the
+    /// robot drives on a dead driver's data for over a second).
     pub ir_timeout_ms: f64,
-    /// The robot stops when the newest pose sample is older than this, ms (default 50).
+    /// The robot stops when the newest pose sample is older than this, ms (default 50; 5 to
+    /// 1000).
     pub pose_timeout_ms: f64,
-    /// Samples stamped further than this into the future are rejected, ms (default 1).
+    /// Samples stamped further than this into the future are rejected, ms (default 1; 0 to
+    /// 1000).
     pub future_tolerance_ms: f64,
 }
 
@@ -88,18 +94,26 @@ impl Default for InputConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GoalConfig {
-    /// Metres, base frame.
+    /// Metres, base frame; |x|, |y| ≤ 10 000 (the goal channel's limit).
     pub x: f64,
     pub y: f64,
 }
+
+/// The largest configuration file read, bytes: a real one is a few KiB, and `--config
+/// /dev/zero` must be an error, not a read until memory runs out.
+pub const MAX_CONFIG_BYTES: u64 = 1024 * 1024;
 
 /// Why the configuration cannot be used. Every variant exits with code 78 (EX_CONFIG).
 #[derive(Debug, thiserror::Error)]
 pub enum DaemonConfigError {
     #[error("cannot read config file {path}: {source}")]
     Read { path: String, source: std::io::Error },
-    #[error("config {origin}: `{key}`: {message}")]
-    Parse { origin: String, key: String, message: String },
+    #[error("config file {path} is larger than {MAX_CONFIG_BYTES} bytes: not a configuration file")]
+    TooLarge { path: String },
+    #[error("config file {path} is not UTF-8 text (byte {valid_up_to}): not a configuration file")]
+    NotText { path: String, valid_up_to: usize },
+    #[error("config {origin}, line {line}, column {column}: `{key}`: {message}")]
+    Parse { origin: String, line: usize, column: usize, key: String, message: String },
     #[error("config {origin}: {source}")]
     Invalid { origin: String, source: ConfigError },
 }
@@ -108,7 +122,9 @@ impl DaemonConfigError {
     /// The dotted key at fault, when one is known.
     pub fn key(&self) -> Option<&str> {
         match self {
-            DaemonConfigError::Read { .. } => None,
+            DaemonConfigError::Read { .. }
+            | DaemonConfigError::TooLarge { .. }
+            | DaemonConfigError::NotText { .. } => None,
             DaemonConfigError::Parse { key, .. } => Some(key),
             DaemonConfigError::Invalid { source, .. } => Some(&source.key),
         }
@@ -116,19 +132,37 @@ impl DaemonConfigError {
 }
 
 impl DaemonConfig {
+    /// Reads (at most [`MAX_CONFIG_BYTES`]), parses and validates a file.
     pub fn load(path: &Path) -> Result<Self, DaemonConfigError> {
+        use std::io::Read;
         let shown = path.display().to_string();
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| DaemonConfigError::Read { path: shown.clone(), source })?;
+        let read_error = |source| DaemonConfigError::Read { path: shown.clone(), source };
+        let mut bytes = Vec::new();
+        std::fs::File::open(path)
+            .and_then(|file| file.take(MAX_CONFIG_BYTES + 1).read_to_end(&mut bytes))
+            .map_err(read_error)?;
+        if bytes.len() as u64 > MAX_CONFIG_BYTES {
+            return Err(DaemonConfigError::TooLarge { path: shown });
+        }
+        let text = String::from_utf8(bytes).map_err(|e| DaemonConfigError::NotText {
+            path: shown.clone(),
+            valid_up_to: e.utf8_error().valid_up_to(),
+        })?;
         Self::parse(&text, &shown)
     }
 
     /// Parses and validates TOML text; `origin` names it in error messages.
     pub fn parse(text: &str, origin: &str) -> Result<Self, DaemonConfigError> {
-        let config: DaemonConfig = toml::from_str(text).map_err(|e| DaemonConfigError::Parse {
-            origin: origin.to_owned(),
-            key: e.span().map(|span| key_at(text, span.start)).unwrap_or_else(|| "(file)".into()),
-            message: e.message().to_owned(),
+        let config: DaemonConfig = toml::from_str(text).map_err(|e| {
+            let offset = e.span().map_or(0, |span| span.start);
+            let (line, column) = line_and_column(text, offset);
+            DaemonConfigError::Parse {
+                origin: origin.to_owned(),
+                line,
+                column,
+                key: e.span().map(|span| key_at(text, span.start)).unwrap_or_else(|| "(file)".into()),
+                message: e.message().to_owned(),
+            }
         })?;
         config
             .validate()
@@ -173,18 +207,20 @@ impl DaemonConfig {
         }
         if let Some(deadline) = l.deadline_ms {
             let period_ms = 1e3 / l.rate_hz;
-            if !(deadline > 0.0 && deadline <= period_ms) {
+            if !(0.1..=period_ms).contains(&deadline) {
                 return Err(ConfigError::new(
                     "loop.deadline_ms",
-                    format!("must be positive and at most the period ({period_ms} ms), got {deadline}"),
+                    format!(
+                        "must be at least 0.1 ms and at most the period ({period_ms} ms), got {deadline}"
+                    ),
                 ));
             }
         }
-        if !(l.status_rate_hz > 0.0 && l.status_rate_hz <= l.rate_hz) {
+        if !(1.0..=l.rate_hz).contains(&l.status_rate_hz) {
             return Err(ConfigError::new(
                 "loop.status_rate_hz",
                 format!(
-                    "must be positive and at most loop.rate_hz ({}), got {}",
+                    "must be at least 1 Hz (detourctl waits 2 s for a status) and at most loop.rate_hz ({}), got {}",
                     l.rate_hz, l.status_rate_hz
                 ),
             ));
@@ -193,29 +229,34 @@ impl DaemonConfig {
         for (key, value) in
             [("inputs.ir_timeout_ms", i.ir_timeout_ms), ("inputs.pose_timeout_ms", i.pose_timeout_ms)]
         {
-            if !(value > 0.0 && value.is_finite()) {
-                return Err(ConfigError::new(
-                    key,
-                    format!("must be a positive number of milliseconds, got {value}"),
-                ));
+            if !(5.0..=1000.0).contains(&value) {
+                return Err(ConfigError::new(key, format!("must be 5 to 1000 ms, got {value}")));
             }
         }
-        if !(i.future_tolerance_ms >= 0.0 && i.future_tolerance_ms.is_finite()) {
+        if !(0.0..=1000.0).contains(&i.future_tolerance_ms) {
             return Err(ConfigError::new(
                 "inputs.future_tolerance_ms",
-                "must be zero or a positive number of ms",
+                format!("must be 0 to 1000 ms, got {}", i.future_tolerance_ms),
             ));
         }
         if let Some(g) = self.goal
-            && !(g.x.is_finite() && g.y.is_finite())
+            && let Err(reason) = check_goal_position(g.x, g.y)
         {
-            return Err(ConfigError::new("goal", "x and y must be finite numbers of metres"));
+            let key = if check_goal_position(g.x, 0.0).is_err() { "goal.x" } else { "goal.y" };
+            return Err(ConfigError::new(key, reason.to_string()));
         }
         self.ipc.validate()?;
-        self.realtime.validate()?;
+        self.realtime.validate(self.deadline_ns())?;
         self.monitor.validate()?;
         self.controller().map(|_| ())
     }
+}
+
+/// The 1-based line and column (in characters) of byte `offset` of a text.
+fn line_and_column(text: &str, offset: usize) -> (usize, usize) {
+    let before = text.get(..offset).unwrap_or(text);
+    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+    (before.matches('\n').count() + 1, before[line_start..].chars().count() + 1)
 }
 
 /// The dotted key (`table.key`) of the line holding byte `offset` of a TOML text.
@@ -274,6 +315,38 @@ mod tests {
     fn malformed_toml_is_a_parse_error_with_a_location() {
         let err = DaemonConfig::parse("[loop\nrate_hz = 1", "test").unwrap_err();
         assert!(matches!(err, DaemonConfigError::Parse { .. }), "{err}");
+        let err = DaemonConfig::parse("[loop]\nrate_hz = 100.0\nstatus_rate_hz = = 3\n", "t").unwrap_err();
+        assert!(err.to_string().contains("line 3, column 18"), "{err}");
+    }
+
+    #[test]
+    fn every_value_out_of_its_range_names_its_key() {
+        let cases = [
+            ("[goal]\nx = 1e300\ny = 0.0\n", "goal.x"),
+            ("[goal]\nx = 0.0\ny = -2e4\n", "goal.y"),
+            ("[controller]\nk_rho = 1e300\n", "controller.k_rho"),
+            ("[controller]\nk_alpha = 1e300\n", "controller.k_alpha"),
+            ("[robot]\nmax_wheel_speed_rad_s = 1e300\n", "robot.max_wheel_speed_rad_s"),
+            ("[robot]\nwheel_angles_rad = [1e300, 0.0, 1.0]\n", "robot.wheel_angles_rad"),
+            ("[ir]\nc1 = 1e300\n", "ir.c1"),
+            ("[avoidance]\ntemporary_goal_reached_m = 1e300\n", "avoidance.temporary_goal_reached_m"),
+            ("[inputs]\nir_timeout_ms = 1e300\n", "inputs.ir_timeout_ms"),
+            ("[inputs]\npose_timeout_ms = 1e-300\n", "inputs.pose_timeout_ms"),
+            ("[inputs]\nfuture_tolerance_ms = 1e300\n", "inputs.future_tolerance_ms"),
+            ("[loop]\nstatus_rate_hz = 1e-300\n", "loop.status_rate_hz"),
+            ("[loop]\ndeadline_ms = 1e-12\n", "loop.deadline_ms"),
+            ("[realtime]\ntimer_slack_ns = 18446744073709551615\n", "realtime.timer_slack_ns"),
+            ("[realtime]\ntimer_slack_ns = 0\n", "realtime.timer_slack_ns"),
+            ("[realtime]\nprefault_stack_kib = 100000000\n", "realtime.prefault_stack_kib"),
+            ("[realtime]\ncpu_affinity = [1023]\n", "realtime.cpu_affinity"),
+        ];
+        for (text, key) in cases {
+            assert_eq!(key_of(text), key, "{text}");
+        }
+        let long_root = format!("[ipc]\nroot_path = \"/{}\"\n", "r".repeat(5000));
+        assert_eq!(key_of(&long_root), "ipc.root_path");
+        let long_prefix = format!("[ipc]\nprefix = \"{}\"\n", "p".repeat(300));
+        assert_eq!(key_of(&long_prefix), "ipc.prefix");
     }
 
     #[test]

@@ -114,19 +114,11 @@ impl IpcConfig {
         if let Some(ns) = &self.namespace {
             validate_namespace(ns).map_err(|reason| ConfigError::new("ipc.namespace", reason))?;
         }
-        if let Some(root) = &self.root_path
-            && !root.starts_with('/')
-        {
-            return Err(ConfigError::new("ipc.root_path", "must be an absolute path"));
+        if let Some(root) = &self.root_path {
+            validate_root_path(root).map_err(|reason| ConfigError::new("ipc.root_path", reason))?;
         }
-        if let Some(prefix) = &self.prefix
-            && (prefix.is_empty()
-                || !prefix.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-'))
-        {
-            return Err(ConfigError::new(
-                "ipc.prefix",
-                "must be non-empty ASCII letters, digits, '_' or '-'",
-            ));
+        if let Some(prefix) = &self.prefix {
+            validate_prefix(prefix).map_err(|reason| ConfigError::new("ipc.prefix", reason))?;
         }
         Ok(())
     }
@@ -143,6 +135,37 @@ impl IpcConfig {
             .or_else(|| self.prefix.clone())
             .unwrap_or_else(|| format!("detour{uid}_"));
         (root, prefix)
+    }
+}
+
+/// The longest `root_path` accepted, bytes. iceoryx2 0.10 builds its file and socket names
+/// under the root and panics (inside the node builder) once they exceed its limits, from about
+/// 160 bytes; 100 leaves room for the longest names it appends.
+pub const ROOT_PATH_MAX_LEN: usize = 100;
+/// The longest `prefix` accepted, bytes: every shared-memory name is the prefix plus a
+/// 40-character hash and a suffix, and iceoryx2 panics from a prefix of about 120 bytes.
+pub const PREFIX_MAX_LEN: usize = 32;
+
+/// Checks a root path: absolute, at most [`ROOT_PATH_MAX_LEN`] bytes.
+pub fn validate_root_path(root: &str) -> Result<(), String> {
+    if !root.starts_with('/') {
+        return Err(format!("{root:?} must be an absolute path"));
+    }
+    if root.len() > ROOT_PATH_MAX_LEN {
+        return Err(format!("must be at most {ROOT_PATH_MAX_LEN} bytes, got {}", root.len()));
+    }
+    Ok(())
+}
+
+/// Checks a shared-memory prefix: 1 to [`PREFIX_MAX_LEN`] ASCII letters, digits, '_' or '-'.
+pub fn validate_prefix(prefix: &str) -> Result<(), String> {
+    let ok = !prefix.is_empty()
+        && prefix.len() <= PREFIX_MAX_LEN
+        && prefix.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+    if ok {
+        Ok(())
+    } else {
+        Err(format!("{prefix:?} must be 1–{PREFIX_MAX_LEN} ASCII letters, digits, '_' or '-'"))
     }
 }
 

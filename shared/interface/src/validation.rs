@@ -12,11 +12,25 @@
 use crate::messages::{Goal, IrSample, PoseSample};
 use detour_core::ir_calibration::RAW_MAX;
 
+/// The largest |x| and |y| of a pose or goal, metres. Finite is not valid: a goal of 1e300
+/// overflows ρ to infinity. 10 km is beyond any floor a lab robot drives on, and at 1e4 m an
+/// f64 still resolves 2e-12 m, far below the 1 cm goal tolerance.
+pub const POSITION_LIMIT_M: f64 = 1e4;
+
+/// The largest |θ| of a pose, radians (about 159 000 turns). A driver should wrap θ; an
+/// unwrapped odometry angle stays exact to 1e-10 rad up to this bound, while at 1e16 rad one
+/// f64 step is a whole radian and the heading is meaningless.
+pub const HEADING_LIMIT_RAD: f64 = 1e6;
+
 /// Why a sample was rejected.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum Rejection {
     #[error("a value is NaN or infinite")]
     NonFinite,
+    #[error("{field} = {value} is outside ±{limit}")]
+    OutOfRange { field: &'static str, value: f64, limit: f64 },
+    #[error("reserved field is {value:#x}, must be zero (a peer with another layout?)")]
+    ReservedNotZero { value: u32 },
     #[error("raw value {raw} of sensor S_{sensor} exceeds the 12-bit ADC range 0..={RAW_MAX}")]
     RawOutOfRange { sensor: usize, raw: u16 },
     #[error("sequence number {received} does not follow {previous}")]
@@ -66,26 +80,49 @@ impl StreamGate {
     }
 }
 
-/// Content checks of an IR sample.
+/// Content checks of an IR sample. A non-zero `reserved` is rejected rather than ignored: the
+/// contract says it is zero, so anything else is a peer writing another layout (or
+/// uninitialised memory), and rejecting it now keeps the bytes free for a later version.
 pub fn check_ir(sample: &IrSample) -> Result<(), Rejection> {
-    match sample.raw.iter().position(|&raw| raw > RAW_MAX) {
-        Some(sensor) => Err(Rejection::RawOutOfRange { sensor, raw: sample.raw[sensor] }),
-        None => Ok(()),
+    if let Some(sensor) = sample.raw.iter().position(|&raw| raw > RAW_MAX) {
+        return Err(Rejection::RawOutOfRange { sensor, raw: sample.raw[sensor] });
+    }
+    match sample.reserved {
+        0 => Ok(()),
+        value => Err(Rejection::ReservedNotZero { value }),
     }
 }
 
-/// Content checks of a pose sample.
+/// Content checks of a pose sample: finite, |x|, |y| ≤ [`POSITION_LIMIT_M`], |θ| ≤
+/// [`HEADING_LIMIT_RAD`].
 pub fn check_pose(sample: &PoseSample) -> Result<(), Rejection> {
-    finite(&[sample.x, sample.y, sample.theta])
+    bounded(&[
+        ("pose.x", sample.x, POSITION_LIMIT_M),
+        ("pose.y", sample.y, POSITION_LIMIT_M),
+        ("pose.theta", sample.theta, HEADING_LIMIT_RAD),
+    ])
 }
 
-/// Content checks of a goal.
+/// Content checks of a goal: finite, |x|, |y| ≤ [`POSITION_LIMIT_M`].
 pub fn check_goal(goal: &Goal) -> Result<(), Rejection> {
-    finite(&[goal.x, goal.y])
+    check_goal_position(goal.x, goal.y)
 }
 
-fn finite(values: &[f64]) -> Result<(), Rejection> {
-    if values.iter().all(|v| v.is_finite()) { Ok(()) } else { Err(Rejection::NonFinite) }
+/// The goal checks on a bare position: the daemon's `[goal]` and `detourctl goal` use them too.
+pub fn check_goal_position(x: f64, y: f64) -> Result<(), Rejection> {
+    bounded(&[("goal.x", x, POSITION_LIMIT_M), ("goal.y", y, POSITION_LIMIT_M)])
+}
+
+fn bounded(values: &[(&'static str, f64, f64)]) -> Result<(), Rejection> {
+    for &(field, value, limit) in values {
+        if !value.is_finite() {
+            return Err(Rejection::NonFinite);
+        }
+        if value.abs() > limit {
+            return Err(Rejection::OutOfRange { field, value, limit });
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -133,5 +170,28 @@ mod tests {
         );
         assert_eq!(check_goal(&Goal { x: f64::INFINITY, ..Default::default() }), Err(Rejection::NonFinite));
         assert!(check_pose(&PoseSample::default()).is_ok());
+    }
+
+    #[test]
+    fn huge_finite_poses_and_goals_are_rejected_as_out_of_range() {
+        let far = |x: f64| PoseSample { x, ..Default::default() };
+        assert!(check_pose(&far(POSITION_LIMIT_M)).is_ok());
+        for x in [1e200, -1e300, POSITION_LIMIT_M * 1.0001] {
+            assert!(matches!(check_pose(&far(x)), Err(Rejection::OutOfRange { field: "pose.x", .. })), "{x}");
+        }
+        let spun = PoseSample { theta: 1e16, ..Default::default() };
+        assert!(matches!(check_pose(&spun), Err(Rejection::OutOfRange { field: "pose.theta", .. })));
+        for (x, y) in [(1e300, 1e300), (0.0, 1e154), (-2e4, 0.0)] {
+            assert!(matches!(
+                check_goal(&Goal { x, y, ..Default::default() }),
+                Err(Rejection::OutOfRange { .. })
+            ));
+        }
+    }
+
+    #[test]
+    fn a_non_zero_reserved_field_rejects_the_ir_sample() {
+        let ir = IrSample { reserved: 1, ..Default::default() };
+        assert_eq!(check_ir(&ir), Err(Rejection::ReservedNotZero { value: 1 }));
     }
 }

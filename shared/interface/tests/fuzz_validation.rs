@@ -1,26 +1,44 @@
 //! Sample validation never panics and never lets a bad value through, on any input.
 
 use detour_interface::messages::{Goal, IrSample, PoseSample};
-use detour_interface::validation::{Limits, StreamGate, check_goal, check_ir, check_pose};
+use detour_interface::validation::{
+    HEADING_LIMIT_RAD, Limits, POSITION_LIMIT_M, StreamGate, check_goal, check_ir, check_pose,
+};
 use proptest::prelude::*;
 
 fn any_f64() -> impl Strategy<Value = f64> {
-    prop_oneof![any::<f64>(), Just(f64::NAN), Just(f64::INFINITY), Just(f64::NEG_INFINITY), -1e3..1e3f64]
+    prop_oneof![
+        any::<f64>(),
+        Just(f64::NAN),
+        Just(f64::INFINITY),
+        Just(f64::NEG_INFINITY),
+        Just(1e300),
+        -1e3..1e3f64,
+        -2e4..2e4f64,
+        -2e6..2e6f64
+    ]
 }
 
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(20_000))]
     #[test]
-    fn ir_validation_accepts_exactly_the_12_bit_samples(raw in prop::array::uniform6(any::<u16>()), seq in any::<u64>(), ts in any::<u64>()) {
-        let sample = IrSample { seq, timestamp_ns: ts, raw, reserved: 0 };
-        prop_assert_eq!(check_ir(&sample).is_ok(), raw.iter().all(|&r| r <= 4095));
+    fn ir_validation_accepts_exactly_the_12_bit_samples_with_zero_reserved(
+        raw in prop::array::uniform6(any::<u16>()),
+        seq in any::<u64>(),
+        ts in any::<u64>(),
+        reserved in prop_oneof![Just(0u32), any::<u32>()],
+    ) {
+        let sample = IrSample { seq, timestamp_ns: ts, raw, reserved };
+        prop_assert_eq!(check_ir(&sample).is_ok(), raw.iter().all(|&r| r <= 4095) && reserved == 0);
     }
 
     #[test]
-    fn pose_and_goal_validation_accept_exactly_the_finite_ones(x in any_f64(), y in any_f64(), theta in any_f64()) {
+    fn pose_and_goal_validation_accept_exactly_the_bounded_ones(x in any_f64(), y in any_f64(), theta in any_f64()) {
+        let within = |v: f64, limit: f64| v.abs() <= limit; // false for NaN
         let pose = PoseSample { seq: 1, timestamp_ns: 1, x, y, theta };
-        prop_assert_eq!(check_pose(&pose).is_ok(), x.is_finite() && y.is_finite() && theta.is_finite());
-        prop_assert_eq!(check_goal(&Goal { seq: 1, timestamp_ns: 1, x, y }).is_ok(), x.is_finite() && y.is_finite());
+        let position_ok = within(x, POSITION_LIMIT_M) && within(y, POSITION_LIMIT_M);
+        prop_assert_eq!(check_pose(&pose).is_ok(), position_ok && within(theta, HEADING_LIMIT_RAD));
+        prop_assert_eq!(check_goal(&Goal { seq: 1, timestamp_ns: 1, x, y }).is_ok(), position_ok);
     }
 
     #[test]

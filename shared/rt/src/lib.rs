@@ -54,6 +54,20 @@ mod tests {
         sleep_until_ns(monotonic_now_ns() + 1_000_000).unwrap();
         assert!(monotonic_now_ns() >= before + 1_000_000);
     }
+
+    #[test]
+    fn cpu_lists_name_ids_and_ranges() {
+        assert_eq!(parse_cpu_list("0-2,5\n"), vec![0, 1, 2, 5]);
+        assert_eq!(parse_cpu_list("3"), vec![3]);
+        assert!(parse_cpu_list("\n").is_empty());
+    }
+
+    #[test]
+    fn the_cpus_this_thread_runs_on_are_usable() {
+        let usable = usable_cpus().unwrap();
+        assert!(!usable.is_empty());
+        set_cpu_affinity(&usable[..1]).unwrap();
+    }
 }
 
 /// The calling thread's scheduling policy.
@@ -91,6 +105,51 @@ pub fn set_cpu_affinity(cpus: &[usize]) -> io::Result<()> {
     // SAFETY: `set` is a valid cpu_set_t of the size passed; pid 0 means the calling thread.
     let rc = unsafe { libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) };
     if rc == 0 { Ok(()) } else { Err(io::Error::last_os_error()) }
+}
+
+/// The CPU ids this process may pin a thread to: its inherited affinity mask
+/// (`sched_getaffinity`, which systemd's `CPUAffinity=` and cgroups narrow) and the CPUs the
+/// kernel isolated from the scheduler (`isolcpus=`, `/sys/devices/system/cpu/isolated`): an
+/// isolated CPU is outside every default mask, yet exactly the one a real-time loop is pinned
+/// to. Ids, not a count: CPUs 0, 1 and 3 may be usable while 2 is not.
+pub fn usable_cpus() -> io::Result<Vec<usize>> {
+    // SAFETY: an all-zero cpu_set_t is the empty set.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    // SAFETY: `set` is a valid, writable cpu_set_t of the size passed; pid 0 is this thread.
+    let rc = unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) };
+    if rc != 0 {
+        return Err(io::Error::last_os_error());
+    }
+    // SAFETY: every index is below CPU_SETSIZE and `set` was filled by the kernel.
+    let mut cpus: Vec<usize> =
+        (0..libc::CPU_SETSIZE as usize).filter(|&cpu| unsafe { libc::CPU_ISSET(cpu, &set) }).collect();
+    let read = |path: &str| std::fs::read_to_string(path).map(|s| parse_cpu_list(&s)).unwrap_or_default();
+    let online = read("/sys/devices/system/cpu/online");
+    cpus.extend(read("/sys/devices/system/cpu/isolated").into_iter().filter(|c| online.contains(c)));
+    cpus.sort_unstable();
+    cpus.dedup();
+    Ok(cpus)
+}
+
+/// A kernel CPU list such as `0-2,5` (sysfs, `isolcpus=`): the ids it names; junk is skipped.
+pub fn parse_cpu_list(text: &str) -> Vec<usize> {
+    let range = |part: &str| -> Option<std::ops::RangeInclusive<usize>> {
+        let (lo, hi) = part.split_once('-').unwrap_or((part, part));
+        Some(lo.trim().parse().ok()?..=hi.trim().parse().ok()?)
+    };
+    text.trim().split(',').filter_map(range).flatten().collect()
+}
+
+/// The soft stack-size limit of the process (`ulimit -s`, RLIMIT_STACK), bytes; `None` when
+/// unlimited. It bounds the main thread's stack, which the daemon's loop runs on.
+pub fn stack_limit_bytes() -> io::Result<Option<u64>> {
+    let mut limit = libc::rlimit { rlim_cur: 0, rlim_max: 0 };
+    // SAFETY: `limit` is a valid, writable rlimit.
+    let rc = unsafe { libc::getrlimit(libc::RLIMIT_STACK, &mut limit) };
+    if rc != 0 {
+        return Err(io::Error::last_os_error());
+    }
+    Ok((limit.rlim_cur != libc::RLIM_INFINITY).then_some(limit.rlim_cur))
 }
 
 /// Sets the calling thread's timer slack: how late the kernel may fire its timers to batch
