@@ -11,6 +11,7 @@ use detour_interface::ipc::{IpcError, Link, Publisher, Subscriber};
 use detour_interface::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
 use nalgebra::Point2;
 
+use crate::goal_file::{GoalFile, GoalSaver};
 use crate::supervisor::{Heartbeat, Supervisor};
 
 /// Why the daemon could not run.
@@ -90,13 +91,24 @@ pub fn run(config: &DaemonConfig, namespace: &str, shutdown: &AtomicBool) -> Res
     let settings = LoopSettings::from_config(config);
     let goal = config.goal.map(|g| Point2::new(g.x, g.y));
     let mut control = ControlLoop::new(controller, settings, goal);
+    let goal_file = GoalFile::new(&config.ipc.resolved().0, namespace);
+    let saved = goal_file.load();
+    if let Some((goal, timestamp_ns)) = saved {
+        tracing::info!(x = goal.x, y = goal.y, path = %goal_file.path().display(), "resuming the goal set before the restart");
+        control.resume_goal(goal, timestamp_ns);
+    }
+    let mut goal_saver = GoalSaver::start(goal_file, saved);
     tracing::info!(
         namespace,
         rate_hz = config.control_loop.rate_hz,
         deadline_ms = settings.deadline_ns as f64 / 1e6,
         "detourd running"
     );
-    let end = control.run(&MonotonicClock, &mut ports, shutdown, |c| heartbeat.beat(c));
+    let end = control.run(&MonotonicClock, &mut ports, shutdown, |c| {
+        heartbeat.beat(c);
+        goal_saver.offer(c.stamped_goal());
+    });
+    goal_saver.stop();
     supervisor.stop();
     Ok(end)
 }

@@ -6,8 +6,10 @@
 //! # Layout
 //! - [`app`]: the wiring: channels as [`Ports`](detour_control::control_loop::Ports), the run,
 //!   its errors and their exit codes.
+//! - [`goal_file`]: the goal in force, kept across restarts so the newest goal wins.
 //! - [`supervisor`]: systemd notifications (READY, WATCHDOG, STATUS, STOPPING), off the loop
 //!   thread.
 
 pub mod app;
+pub mod goal_file;
 pub mod supervisor;

@@ -49,6 +49,8 @@ fn a_missing_config_file_exits_78() {
 
 #[test]
 fn every_kind_of_bad_configuration_exits_78_naming_the_key() {
+    let long_root = format!("[ipc]\nroot_path = \"/{}\"\n", "r".repeat(5000));
+    let long_prefix = format!("[ipc]\nprefix = \"{}\"\n", "p".repeat(300));
     let cases = [
         ("malformed TOML", "[loop\nrate_hz = 100.0\n", "loop"),
         ("unknown key", "[controller]\nk_gamma = 1.0\n", "controller.k_gamma"),
@@ -71,6 +73,29 @@ fn every_kind_of_bad_configuration_exits_78_naming_the_key() {
             "[monitor]\nhold_after_misses = 10\nexit_after_misses = 3\n",
             "monitor.exit_after_misses",
         ),
+        ("a goal beyond 10 km", "[goal]\nx = 1e300\ny = 1e300\n", "goal.x"),
+        ("a huge gain", "[controller]\nk_rho = 1e300\nk_alpha = 1e300\n", "controller.k_rho"),
+        (
+            "timer slack that never wakes",
+            "[realtime]\ntimer_slack_ns = 18446744073709551615\n",
+            "realtime.timer_slack_ns",
+        ),
+        (
+            "prefault beyond the stack limit",
+            "[realtime]\nprefault_stack_kib = 1048576\n",
+            "realtime.prefault_stack_kib",
+        ),
+        (
+            "a timeout that disables the fail-safe",
+            "[inputs]\nir_timeout_ms = 1e300\n",
+            "inputs.ir_timeout_ms",
+        ),
+        ("a timeout nothing can meet", "[inputs]\npose_timeout_ms = 1e-300\n", "inputs.pose_timeout_ms"),
+        ("no status ever", "[loop]\nstatus_rate_hz = 1e-300\n", "loop.status_rate_hz"),
+        ("a deadline no cycle meets", "[loop]\ndeadline_ms = 1e-12\n", "loop.deadline_ms"),
+        ("a 5000-byte root path", long_root.as_str(), "ipc.root_path"),
+        ("a 300-byte prefix", long_prefix.as_str(), "ipc.prefix"),
+        ("a CPU id this process cannot use", "[realtime]\ncpu_affinity = [1023]\n", "realtime.cpu_affinity"),
     ];
     let dir = std::env::temp_dir().join(format!("detourd-cases-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -83,4 +108,25 @@ fn every_kind_of_bad_configuration_exits_78_naming_the_key() {
         assert!(stderr.contains(&format!("`{key}`")), "{case}: expected `{key}` in: {stderr}");
     }
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_malformed_file_names_the_line_and_column() {
+    let dir = std::env::temp_dir().join(format!("detourd-syntax-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("syntax.toml");
+    std::fs::write(&path, "[loop]\nrate_hz = 100.0\nstatus_rate_hz = = 3\n").unwrap();
+    let output = detourd().arg("--check-config").arg("--config").arg(&path).output().unwrap();
+    std::fs::remove_dir_all(&dir).unwrap();
+    assert_eq!(output.status.code(), Some(78));
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("line 3, column 18") && stderr.contains("`loop.status_rate_hz`"), "{stderr}");
+}
+
+#[test]
+fn a_config_that_is_no_file_is_refused_without_reading_it_all() {
+    let output = detourd().args(["--check-config", "--config", "/dev/zero"]).output().unwrap();
+    assert_eq!(output.status.code(), Some(78));
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("larger than") && stderr.contains("/dev/zero"), "{stderr}");
 }

@@ -146,6 +146,9 @@ pub struct ControlLoop {
     settings: LoopSettings,
     state: ControllerState,
     goal: Option<Point2<f64>>,
+    /// `timestamp_ns` of the goal in force (0: the configured or no goal): a goal stamped
+    /// earlier never replaces it, so the newest goal wins whatever order goals arrive in.
+    goal_timestamp_ns: u64,
     ir: Input<IrSample>,
     pose: Input<PoseSample>,
     goals: Input<Goal>,
@@ -170,6 +173,7 @@ impl ControlLoop {
             settings,
             state: ControllerState::default(),
             goal: initial_goal,
+            goal_timestamp_ns: 0,
             ir: Input::default(),
             pose: Input::default(),
             goals: Input::default(),
@@ -204,6 +208,18 @@ impl ControlLoop {
     /// The goal being pursued, if any.
     pub fn goal(&self) -> Option<Point2<f64>> {
         self.goal
+    }
+
+    /// The goal in force with its `timestamp_ns` (0 for a configured goal), for persisting.
+    pub fn stamped_goal(&self) -> Option<(Point2<f64>, u64)> {
+        self.goal.map(|g| (g, self.goal_timestamp_ns))
+    }
+
+    /// Resumes a goal set before a restart, stamped `timestamp_ns`: goals stamped earlier (a
+    /// driver's older goal in the channel's history) do not replace it.
+    pub fn resume_goal(&mut self, goal: Point2<f64>, timestamp_ns: u64) {
+        self.goal = Some(goal);
+        self.goal_timestamp_ns = timestamp_ns;
     }
 
     /// Runs at the configured rate until `shutdown` is set or the overrun policy gives up,
@@ -284,6 +300,7 @@ impl ControlLoop {
 
     fn receive(&mut self, now: u64, ports: &mut impl Ports) {
         let s = self.settings;
+        let in_force_ns = self.goal_timestamp_ns;
         let (ir, pose, goals) = (&mut self.ir, &mut self.pose, &mut self.goals);
         let results = [
             ports.receive_ir(&mut |sample| {
@@ -299,6 +316,11 @@ impl ControlLoop {
             ports.receive_goal(&mut |sample| {
                 let verdict = check_goal(&sample)
                     .and_then(|_| goals.gate.admit(sample.seq, sample.timestamp_ns, now, &s.goal_limits));
+                let newest_ns = goals.latest.map_or(in_force_ns, |g| g.timestamp_ns.max(in_force_ns));
+                if verdict.is_ok() && sample.timestamp_ns < newest_ns {
+                    tracing::debug!(x = sample.x, y = sample.y, "goal older than the one in force: ignored");
+                    return;
+                }
                 goals.offer("goal", sample, verdict, now);
             }),
         ];
@@ -307,6 +329,7 @@ impl ControlLoop {
         }
         if let Some(g) = self.goals.latest.take() {
             let goal = Point2::new(g.x, g.y);
+            self.goal_timestamp_ns = g.timestamp_ns;
             if self.goal != Some(goal) {
                 tracing::info!(x = g.x, y = g.y, "new goal");
                 self.goal = Some(goal);

@@ -149,3 +149,20 @@ fn sustained_overruns_hold_the_robot_then_stop_the_loop() {
     assert_eq!(modes[18], Mode::Shutdown);
     assert!(!moves(ports.commands.last().unwrap()));
 }
+
+#[test]
+fn an_older_goal_never_replaces_a_newer_one_whatever_the_order_of_arrival() {
+    let mut control = control_loop("", None);
+    let mut ports = MemoryPorts::default();
+    let goal = |timestamp_ns, x| Goal { seq: 1, timestamp_ns, x, y: 0.0 };
+    // A goal resumed after a restart, then a driver's older goal from the channel's history.
+    control.resume_goal(Point2::new(-0.3, -0.4), 5 * MS);
+    ports.goal.push(goal(2 * MS, 0.7));
+    control.cycle(10 * MS, &mut ports);
+    assert_eq!(control.goal(), Some(Point2::new(-0.3, -0.4)));
+    // In one drain: a newer goal, then an older one; the newer wins.
+    ports.goal.push(goal(8 * MS, 0.5));
+    ports.goal.push(goal(6 * MS, 0.9));
+    control.cycle(20 * MS, &mut ports);
+    assert_eq!(control.stamped_goal(), Some((Point2::new(0.5, 0.0), 8 * MS)));
+}

@@ -44,12 +44,17 @@ impl Sandbox {
         self.shm_entries().filter(|n| !n.ends_with(".global_mgmt")).collect()
     }
 
-    /// Files (not directories) under the root path.
+    /// Files (not directories) under the root path, apart from the daemons' saved goals
+    /// (`<namespace>.goal`, kept across restarts by design).
     pub fn runtime_files(&self) -> Vec<PathBuf> {
         fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
             for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
                 let path = entry.path();
-                if path.is_dir() { walk(&path, out) } else { out.push(path) }
+                if path.is_dir() {
+                    walk(&path, out)
+                } else if path.extension().is_none_or(|e| e != "goal") {
+                    out.push(path)
+                }
             }
         }
         let mut files = Vec::new();
