@@ -273,6 +273,7 @@ class Driver:
         self.namespace = namespace
         self.robot = robot
         self.goal = goal
+        self.goal_set_ns: int | None = None
         self.link = open_node(namespace, "detour-py-driver")
         self.ir = self.link.publisher(Channel.IR)
         self.pose = self.link.publisher(Channel.POSE)
@@ -298,10 +299,14 @@ class Driver:
         )
 
     def publish_goal(self) -> None:
-        """Sends the goal with a new seq (the daemon keeps the newest goal)."""
+        """Sends the goal with a new seq but the timestamp of when it was set: the daemon keeps
+        the goal with the newest timestamp, so a resend never overrides a newer goal (say, an
+        operator's ``detourctl goal``)."""
         x, y = self.goal
         seq = self._next_seq("goal")
-        self.goals.send(Goal(seq=seq, timestamp_ns=time.monotonic_ns(), x=x, y=y))
+        if self.goal_set_ns is None:
+            self.goal_set_ns = time.monotonic_ns()
+        self.goals.send(Goal(seq=seq, timestamp_ns=self.goal_set_ns, x=x, y=y))
 
     # --- commands -----------------------------------------------------------------------------
 
@@ -393,7 +398,7 @@ class Driver:
                 # A newly attached subscriber (a daemon started after us) gets the goal from the
                 # service's history at once …
                 self.goals.update_connections()
-                # … and it is resent now and then all the same, with a new seq.
+                # … and it is resent now and then all the same, with a new seq (same timestamp).
                 if now_ns - last_goal_ns >= GOAL_REPUBLISH_S * 1e9:
                     self.publish_goal()
                     last_goal_ns = now_ns

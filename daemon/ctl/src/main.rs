@@ -12,7 +12,7 @@ use detour_control::config::DaemonConfig;
 use detour_interface::exit::ExitCode;
 use detour_interface::ipc::Link;
 
-use crate::status::{CtlError, read_status, render, set_goal, to_json};
+use crate::status::{CtlError, permission_problem, read_status, render, set_goal, to_json};
 
 /// Operator CLI for detourd.
 #[derive(Debug, Parser)]
@@ -36,7 +36,7 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Send the daemon a new goal, in metres of the base frame.
+    /// Send the daemon a new goal, in metres of the base frame (finite, |x|, |y| ≤ 10000).
     Goal {
         #[arg(allow_hyphen_values = true)]
         x: f64,
@@ -66,6 +66,11 @@ fn main() -> ProcessExit {
             }
             Ok(())
         }),
+        Command::Goal { x, y } if detour_interface::validation::check_goal_position(x, y).is_err() => {
+            let reason = detour_interface::validation::check_goal_position(x, y).unwrap_err();
+            eprintln!("detourctl: invalid goal ({x}, {y}): {reason}; nothing was sent");
+            ExitCode::Usage
+        }
         Command::Goal { x, y } => with_daemon(config, namespace, |link| {
             set_goal(link, x, y)?;
             println!("goal set to ({x}, {y})");
@@ -94,7 +99,14 @@ fn with_daemon(
         eprintln!("detourctl: invalid `--namespace`: {reason}");
         return ExitCode::Usage;
     }
-    match Link::attach(&ipc, &namespace, "detourctl").map_err(CtlError::from).and_then(|l| request(&l)) {
+    let (root, prefix) = ipc.resolved();
+    let not_permitted = |e: CtlError| match (&e, permission_problem(&root, &prefix)) {
+        (CtlError::Ipc(_), Some(reason)) => CtlError::NotPermitted { namespace: namespace.clone(), reason },
+        _ => e,
+    };
+    let result =
+        Link::attach(&ipc, &namespace, "detourctl").map_err(CtlError::from).and_then(|l| request(&l));
+    match result.map_err(not_permitted) {
         Ok(()) => ExitCode::Ok,
         Err(e) => {
             eprintln!("detourctl: {e}");

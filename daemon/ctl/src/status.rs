@@ -16,10 +16,20 @@ pub enum CtlError {
     #[error(transparent)]
     Ipc(#[from] IpcError),
     #[error(
-        "no status from detourd on namespace {0:?} within 2 s: is it running (`detourd --namespace {0}`)?"
+        "no status from detourd on namespace {0:?} within 2 s: is it running (`detourd --namespace {0}`), as this user? (each user has their own root path and prefix; another user's daemon is reached only with its DETOUR_IPC_ROOT / DETOUR_IPC_PREFIX, as that user)"
     )]
     NoDaemon(String),
-    #[error("detourd on namespace {0:?} did not take the goal within 2 s (see its log for a rejection)")]
+    #[error(
+        "not permitted to reach detourd on namespace {namespace:?}: {reason}; run as the daemon's user (e.g. `sudo -u detour detourctl …`)"
+    )]
+    NotPermitted { namespace: String, reason: String },
+    #[error(
+        "detourd on namespace {namespace:?} rejected the goal ({x}, {y}) (rejected goals: {rejected}); see its log for why"
+    )]
+    GoalRejected { namespace: String, x: f64, y: f64, rejected: u64 },
+    #[error(
+        "detourd on namespace {0:?} runs but did not take the goal within 2 s: it shows another goal (a newer one, or its connection to this publisher was not set up in time); try again"
+    )]
     GoalNotTaken(String),
 }
 
@@ -27,9 +37,28 @@ impl CtlError {
     pub fn exit_code(&self) -> ExitCode {
         match self {
             CtlError::Ipc(_) => ExitCode::Software,
+            CtlError::NotPermitted { .. } => ExitCode::NoPermission,
             CtlError::NoDaemon(_) | CtlError::GoalNotTaken(_) => ExitCode::Unavailable,
+            CtlError::GoalRejected { .. } => ExitCode::Data,
         }
     }
+}
+
+/// Why attaching failed, when the cause is permissions: the runtime directory or a
+/// shared-memory object of the prefix belongs to another user. `None` when it is not that.
+pub fn permission_problem(root: &str, prefix: &str) -> Option<String> {
+    use std::os::unix::fs::MetadataExt;
+    let me = std::fs::metadata("/proc/self").ok()?.uid();
+    let foreign = |path: &std::path::Path| {
+        std::fs::metadata(path).ok().filter(|m| m.uid() != me && me != 0).map(|m| m.uid())
+    };
+    if let Some(owner) = foreign(std::path::Path::new(root)) {
+        return Some(format!("the runtime directory {root} belongs to uid {owner}"));
+    }
+    let shm = std::fs::read_dir("/dev/shm").ok()?;
+    shm.flatten().filter(|e| e.file_name().to_string_lossy().starts_with(prefix)).find_map(|e| {
+        foreign(&e.path()).map(|owner| format!("{} belongs to uid {owner}", e.path().display()))
+    })
 }
 
 const WAIT: Duration = Duration::from_secs(2);
@@ -47,8 +76,12 @@ pub fn read_status(link: &Link) -> Result<DaemonStatus, CtlError> {
     Err(CtlError::NoDaemon(link.namespace().to_owned()))
 }
 
-/// Publishes a goal and waits until the daemon's status shows it.
+/// Publishes a goal and waits until the daemon's status shows it. A daemon must be running
+/// first (else [`CtlError::NoDaemon`]); a rise of its `rejected_goal` count is a rejection.
+/// The publisher keeps updating its connections while waiting, so the daemon's subscriber is
+/// connected and receives the goal from the history even if it attached after the send.
 pub fn set_goal(link: &Link, x: f64, y: f64) -> Result<DaemonStatus, CtlError> {
+    let before = read_status(link)?;
     let publisher = link.publisher::<Goal>()?;
     let subscriber = link.subscriber::<DaemonStatus>()?;
     let now = monotonic_now_ns();
@@ -56,12 +89,15 @@ pub fn set_goal(link: &Link, x: f64, y: f64) -> Result<DaemonStatus, CtlError> {
     publisher.send(Goal { seq: now, timestamp_ns: now, x, y })?;
     let deadline = now + WAIT.as_nanos() as u64;
     while monotonic_now_ns() < deadline {
-        if let Some(s) = subscriber.latest()?
-            && s.has_goal == 1
-            && s.goal_x == x
-            && s.goal_y == y
-        {
-            return Ok(s);
+        publisher.update_connections();
+        if let Some(s) = subscriber.latest()? {
+            if s.has_goal == 1 && s.goal_x == x && s.goal_y == y {
+                return Ok(s);
+            }
+            if s.rejected_goal > before.rejected_goal {
+                let namespace = link.namespace().to_owned();
+                return Err(CtlError::GoalRejected { namespace, x, y, rejected: s.rejected_goal });
+            }
         }
         std::thread::sleep(Duration::from_millis(10));
     }

@@ -166,3 +166,23 @@ fn an_older_goal_never_replaces_a_newer_one_whatever_the_order_of_arrival() {
     control.cycle(20 * MS, &mut ports);
     assert_eq!(control.stamped_goal(), Some((Point2::new(0.5, 0.0), 8 * MS)));
 }
+
+#[test]
+fn staleness_fires_at_the_first_cycle_that_sees_a_sample_older_than_the_timeout() {
+    // A 55 ms timeout at a 10 ms period: the sample of cycle 19 is 50 ms old at cycle 24 and
+    // 60 ms old at cycle 25, which is the first stale one: 5 ms after the timeout expired, and
+    // never a whole period or more after it (docs/interface.md, "Staleness").
+    let clock = FakeClock::starting_at(MS);
+    let mut ports = ScriptedPorts::new(|k, ports| {
+        if k < 20 {
+            publish_samples(k, clock.peek_ns(), ports);
+        }
+    });
+    let mut control =
+        control_loop("[inputs]\nir_timeout_ms = 55.0\npose_timeout_ms = 55.0\n", Some(Point2::new(1.0, 0.0)));
+    run_for(&mut control, &clock, &mut ports, 40);
+    let first_stale = ports.commands.iter().position(|c| mode(c) == Mode::Stale).unwrap();
+    assert_eq!(first_stale, 25);
+    let age = ports.commands[first_stale].timestamp_ns - ports.commands[19].timestamp_ns;
+    assert!(age > 55 * MS && age < 55 * MS + PERIOD_NS, "{age}");
+}
