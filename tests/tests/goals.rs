@@ -65,3 +65,24 @@ fn detourctl_goal_without_a_daemon_says_no_daemon_runs() {
     assert_eq!(exit_code(output.status), 69, "{stderr}");
     assert!(stderr.contains("no status from detourd"), "{stderr}");
 }
+
+#[test]
+fn detourctl_goal_as_another_user_says_it_is_not_permitted() {
+    let sandbox = Sandbox::new("goal-perm");
+    let observer = Observer::new(&sandbox);
+    let daemon = sandbox.daemon(&[]);
+    observer.status_where(Duration::from_secs(10), |_| true).expect("the daemon is up");
+    // The daemon's runtime directory and shared memory belong to this (root) user; `nobody`
+    // pointed at them cannot attach.
+    let mut command = std::process::Command::new("setpriv");
+    command
+        .args(["--reuid=65534", "--regid=65534", "--clear-groups", "--"])
+        .arg(detour_testkit::process::binary("detourctl"))
+        .args(["--namespace", &sandbox.namespace, "goal", "0.5", "0.5"]);
+    sandbox.apply(&mut command);
+    let output = command.output().expect("setpriv (util-linux) is installed");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(exit_code(output.status), 77, "{stderr}");
+    assert!(stderr.contains("not permitted") && stderr.contains("belongs to uid 0"), "{stderr}");
+    assert_eq!(exit_code(daemon.stop().status), 0);
+}

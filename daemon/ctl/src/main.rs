@@ -66,16 +66,17 @@ fn main() -> ProcessExit {
             }
             Ok(())
         }),
-        Command::Goal { x, y } if detour_interface::validation::check_goal_position(x, y).is_err() => {
-            let reason = detour_interface::validation::check_goal_position(x, y).unwrap_err();
-            eprintln!("detourctl: invalid goal ({x}, {y}): {reason}; nothing was sent");
-            ExitCode::Usage
-        }
-        Command::Goal { x, y } => with_daemon(config, namespace, |link| {
-            set_goal(link, x, y)?;
-            println!("goal set to ({x}, {y})");
-            Ok(())
-        }),
+        Command::Goal { x, y } => match detour_interface::validation::check_goal_position(x, y) {
+            Err(reason) => {
+                eprintln!("detourctl: invalid goal ({x}, {y}): {reason}; nothing was sent");
+                ExitCode::Usage
+            }
+            Ok(()) => with_daemon(config, namespace, |link| {
+                set_goal(link, x, y)?;
+                println!("goal set to ({x}, {y})");
+                Ok(())
+            }),
+        },
     }
     .into()
 }
