@@ -48,7 +48,7 @@ impl Gains {
     /// The stability conditions under Eq. (4.13), and |k| ≤ [`GAIN_LIMIT`].
     pub fn validate(&self) -> Result<(), ConfigError> {
         let gains = [("k_rho", self.k_rho), ("k_alpha", self.k_alpha), ("k_beta", self.k_beta)];
-        if let Some((key, value)) = gains.into_iter().find(|(_, v)| !(v.abs() <= GAIN_LIMIT)) {
+        if let Some((key, value)) = gains.into_iter().find(|(_, v)| !(-GAIN_LIMIT..=GAIN_LIMIT).contains(v)) {
             return Err(ConfigError::new(
                 format!("controller.{key}"),
                 format!("must be a number within ±{GAIN_LIMIT}, got {value}"),

@@ -75,7 +75,7 @@ impl Kinematics {
         require_positive_at_most("robot.max_wheel_speed_rad_s", geometry.max_wheel_speed_rad_s, 1e4)?;
         require_positive_at_most("robot.sensor_ring_radius_m", geometry.sensor_ring_radius_m, 10.0)?;
         require_positive_at_most("robot.body_radius_m", geometry.body_radius_m, 10.0)?;
-        if let Some(a) = geometry.wheel_angles_rad.iter().find(|a| !(a.abs() <= 2.0 * PI)) {
+        if let Some(a) = geometry.wheel_angles_rad.iter().find(|a| !(-2.0 * PI..=2.0 * PI).contains(*a)) {
             return Err(ConfigError::new(
                 "robot.wheel_angles_rad",
                 format!("each angle must be within ±2π rad, got {a}"),
