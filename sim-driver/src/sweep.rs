@@ -316,9 +316,7 @@ pub fn sweep(
                     }
                     let seed = config.run_seed(index);
                     let scenario = config.scenario(seed);
-                    let run = |s: &Scenario| {
-                        run_in_process(s, daemon, None).expect("validated geometry")
-                    };
+                    let run = |s: &Scenario| run_in_process(s, daemon, None).expect("validated geometry");
                     let report = run(&scenario);
                     let free = run(&Scenario { obstacles: Vec::new(), ..scenario.clone() });
                     let free_time_s = (free.outcome == Outcome::Reached).then_some(free.time_s);

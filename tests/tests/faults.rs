@@ -154,9 +154,17 @@ fn bad_driver_input_is_rejected_counted_and_never_moves_the_robot() {
     }
     assert!(commands_seen >= 10, "only {commands_seen} commands observed in 200 ms at 100 Hz");
     let after_bad_samples = monotonic_now_ns();
-    let status = observer
-        .status_where(Duration::from_secs(5), |s| s.seq > settled.seq && s.timestamp_ns > after_bad_samples)
-        .expect("the daemon reports after the bad samples");
+    // Valid samples keep coming while we wait, so the robot stays on its goal, not stale.
+    let status = detour_testkit::process::wait_for(Duration::from_secs(5), || {
+        send_valid(&mut ir_seq, &mut pose_seq);
+        std::thread::sleep(Duration::from_millis(10));
+        observer
+            .status
+            .latest()
+            .unwrap()
+            .filter(|s| s.seq > settled.seq && s.timestamp_ns > after_bad_samples)
+    })
+    .expect("the daemon reports after the bad samples");
     // NaN, inf, backwards, future: 4 at least; the burst is mostly overwritten (safe overflow).
     assert!(status.rejected_pose >= 4, "{status:?}");
     assert_eq!(status.rejected_ir, 1, "{status:?}");

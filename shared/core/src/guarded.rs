@@ -35,7 +35,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::avoidance::Distances;
 use crate::boundary_following::{Side, first_free_direction, free_distance};
-use crate::config::{ConfigError, require_positive};
+use crate::config::{ConfigError, require_positive_at_most};
 use crate::controller::PolarError;
 use crate::cycle::{Controller, ControllerState, Diagnostics, Mode, Step};
 use crate::frames::{Pose, SENSOR_ANGLES_RAD, wrap_angle};
@@ -187,7 +187,9 @@ impl GuardedConfig {
             ("progress_margin_m", self.progress_margin_m),
             ("sway_period_s", self.sway_period_s),
         ] {
-            require_positive(&key(name), value)?;
+            // Positive and at most 1000 (m, m/s, s, 1/s): loose, but no product in the cycle
+            // can then overflow.
+            require_positive_at_most(&key(name), value, 1e3)?;
         }
         if !(self.cold_start_scan_rad >= 0.0 && self.cold_start_scan_rad <= 2.0 * PI) {
             return Err(ConfigError::new(key("cold_start_scan_rad"), "must be in [0, 2π] radians"));

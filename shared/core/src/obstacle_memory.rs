@@ -27,7 +27,7 @@ use nalgebra::{Point2, Rotation2, Vector2};
 use serde::{Deserialize, Serialize};
 
 use crate::avoidance::Distances;
-use crate::config::{ConfigError, require_positive};
+use crate::config::{ConfigError, require_positive_at_most};
 use crate::frames::{Pose, SENSOR_ANGLES_RAD, SENSOR_COUNT, SensorFrames};
 
 /// How many points the memory holds. When full, a new hit replaces the oldest point.
@@ -80,11 +80,11 @@ impl Default for MemoryConfig {
 
 impl MemoryConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
-        require_positive("avoidance.memory.max_age_s", self.max_age_s)?;
-        require_positive("avoidance.memory.max_travel_m", self.max_travel_m)?;
-        require_positive("avoidance.memory.max_hit_distance_m", self.max_hit_distance_m)?;
-        require_positive("avoidance.memory.merge_radius_m", self.merge_radius_m)?;
-        require_positive("avoidance.memory.clear_tolerance_m", self.clear_tolerance_m)?;
+        require_positive_at_most("avoidance.memory.max_age_s", self.max_age_s, 3600.0)?;
+        require_positive_at_most("avoidance.memory.max_travel_m", self.max_travel_m, 100.0)?;
+        require_positive_at_most("avoidance.memory.max_hit_distance_m", self.max_hit_distance_m, 1.0)?;
+        require_positive_at_most("avoidance.memory.merge_radius_m", self.merge_radius_m, 0.5)?;
+        require_positive_at_most("avoidance.memory.clear_tolerance_m", self.clear_tolerance_m, 0.5)?;
         if !(0.0..45.0).contains(&self.beam_half_angle_deg) {
             return Err(ConfigError::new(
                 "avoidance.memory.beam_half_angle_deg",

@@ -35,7 +35,7 @@
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
-use crate::config::{ConfigError, require_positive};
+use crate::config::{ConfigError, require_positive_at_most};
 
 /// `[avoidance.safety]`: what the safety layer assumes about the robot's reaction.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -61,8 +61,8 @@ impl Default for SafetyConfig {
 
 impl SafetyConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
-        require_positive("avoidance.safety.motor_lag_s", self.motor_lag_s)?;
-        require_positive("avoidance.safety.stop_margin_m", self.stop_margin_m)?;
+        require_positive_at_most("avoidance.safety.motor_lag_s", self.motor_lag_s, 1.0)?;
+        require_positive_at_most("avoidance.safety.stop_margin_m", self.stop_margin_m, 0.5)?;
         if !(self.latency_s >= 0.0 && self.latency_s.is_finite()) {
             return Err(ConfigError::new(
                 "avoidance.safety.latency_s",

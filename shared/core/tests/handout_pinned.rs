@@ -12,8 +12,12 @@ use detour_core::cycle::{Controller, ControllerState, Mode, Step, step};
 use detour_core::frames::Pose;
 use nalgebra::Point2;
 
-/// The hash of the 10 000 cycles, recorded at commit 2a480f0 (before the guarded strategy).
-const RECORDED: u64 = 0xcb8a_b9e1_3c20_b82b;
+/// The hash of the 10 000 cycles. Recorded at commit 2a480f0, before the guarded strategy, as
+/// 0xcb8a_b9e1_3c20_b82b; re-recorded once, for issue 12's saturation fix alone: the old
+/// `w · (limit / peak)` could leave the largest wheel one rounding step above the limit
+/// (15.000000000000002 rad/s), which is now clamped to it. With that clamp taken out (and the
+/// final guard's limit widened by one rounding step) the old value is reproduced exactly.
+const RECORDED: u64 = 0xf466_4fde_b860_ee4a;
 
 struct XorShift(u64);
 
