@@ -223,6 +223,9 @@ class Mode(enum.IntEnum):
     STALE = 5  # an input is older than its timeout: wheels zero
     INVALID_INPUT = 6  # a sample failed validation: wheels zero
     SHUTDOWN = 7  # the daemon's final command before it exits: wheels zero
+    FOLLOW_BOUNDARY = 8  # (guarded) keeping a boundary on one side until closer to the goal
+    SCAN = 9  # (guarded) cold start: turning in place to look around before translating
+    ARRIVE = 10  # (guarded) near the goal: holonomic position control, heading held
 
     @property
     def label(self) -> str:
