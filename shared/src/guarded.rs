@@ -125,8 +125,8 @@ pub struct GuardedConfig {
     pub sway_period_s: f64,
     /// How far ahead the way to the goal must be free, metres (default 0.20).
     pub look_ahead_m: f64,
-    /// Clearance each side of the body the way to the goal must leave, metres (default 0.015):
-    /// a gap 3 cm wider than the body is taken.
+    /// Clearance each side of the body the way to the goal must leave, metres (default 0.035),
+    /// narrowing to `avoidance.safety.stop_margin_m` over the last `look_ahead_m` to the goal.
     pub pass_margin_m: f64,
     /// Clearance kept to a followed boundary, metres (default 0.04).
     pub follow_clearance_m: f64,
@@ -385,8 +385,12 @@ fn plan(controller: &Controller, s: &mut GuardedState, at: &Situation<'_>) -> In
         s.phase = Phase::GoToGoal;
     }
 
-    let pass = body_half_width(controller, g.pass_margin_m);
+    // The margin each side narrows toward the stop margin as the goal nears: a goal closer to a
+    // wall than `pass_margin_m` is still reachable, slowly, under the safety layer.
     let horizon = rho.min(g.look_ahead_m);
+    let stop = cfg.avoidance.safety.stop_margin_m;
+    let pass =
+        body_half_width(controller, stop + (g.pass_margin_m - stop).max(0.0) * horizon / g.look_ahead_m);
     let preferred_side = s.deflection_side;
     let deflection = |side: Side, max_sweep_rad: f64| {
         first_free_direction(near, goal_rad, side, max_sweep_rad, pass, horizon)

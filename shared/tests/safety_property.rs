@@ -9,59 +9,18 @@
 //! ±10° cone (the obstacle memory's own beam model), so what the robot sees is consistent with
 //! what it remembers and no reading clears a point that is there.
 
+mod common;
+
 use std::f64::consts::PI;
+
+use common::{PHYSICS_DT_S, SECONDS, STEPS_PER_CYCLE, advance, clearance, in_beam, readings};
 
 use detour_core::config::CoreConfig;
 use detour_core::cycle::{Controller, ControllerState, step};
-use detour_core::frames::{Pose, SENSOR_ANGLES_RAD, SENSOR_COUNT, SensorFrames};
-use detour_core::ir_calibration::IrCalibration;
-use detour_core::kinematics::WheelSpeeds;
+use detour_core::frames::{Pose, SENSOR_COUNT};
 use detour_core::safety::{SafetyConfig, limit};
 use nalgebra::{Point2, Vector2};
 use proptest::prelude::*;
-
-const PHYSICS_DT_S: f64 = 0.001;
-const STEPS_PER_CYCLE: usize = 10;
-const BEAM_HALF_ANGLE_RAD: f64 = 10.0 * PI / 180.0;
-/// Shorter than the memory's 5 s age limit: every point stays remembered for the whole run.
-const SECONDS: f64 = 4.0;
-
-/// Whether `point` is inside sensor `i`'s cone, and its distance from the sensor.
-fn in_beam(point: &Point2<f64>, i: usize, pose: &Pose, frames: &SensorFrames) -> Option<f64> {
-    let w = point - pose.isometry() * frames.origin(i);
-    let axis = pose.theta + SENSOR_ANGLES_RAD[i];
-    let axis = Vector2::new(axis.cos(), axis.sin());
-    (w.dot(&axis) > 0.0 && w.perp(&axis).abs() <= w.dot(&axis) * BEAM_HALF_ANGLE_RAD.tan()).then(|| w.norm())
-}
-
-/// The raw reading each sensor gives for a world of bare points.
-fn readings(
-    points: &[Point2<f64>],
-    pose: &Pose,
-    frames: &SensorFrames,
-    ir: &IrCalibration,
-) -> [u16; SENSOR_COUNT] {
-    std::array::from_fn(|i| {
-        let nearest = points.iter().filter_map(|p| in_beam(p, i, pose, frames)).fold(f64::INFINITY, f64::min);
-        // Invert Eq. (4.15): V_raw = (ln(c1 / d) / c2)²; nothing in range reads far.
-        let d = nearest.clamp(ir.min_distance_m, ir.max_distance_m);
-        ((ir.c1 / d).ln() / ir.c2).powi(2).round().clamp(0.0, 4095.0) as u16
-    })
-}
-
-/// First-order lag toward the command (exact for a constant command), then forward kinematics.
-fn advance(controller: &Controller, pose: &mut Pose, wheels: &mut WheelSpeeds, commanded: &WheelSpeeds) {
-    let blend = 1.0 - (-PHYSICS_DT_S / 0.03f64).exp();
-    for (actual, target) in wheels.iter_mut().zip(commanded) {
-        *actual += (target - *actual) * blend;
-    }
-    let rate = controller.kinematics().forward(wheels, pose.theta);
-    *pose = Pose::new(
-        pose.x + rate.x * PHYSICS_DT_S,
-        pose.y + rate.y * PHYSICS_DT_S,
-        pose.theta + rate.z * PHYSICS_DT_S,
-    );
-}
 
 fn layout() -> impl Strategy<Value = Vec<Point2<f64>>> {
     // Points from 3 cm to 0.8 m of clearance around a robot at the origin, in clusters so that
@@ -77,10 +36,6 @@ fn layout() -> impl Strategy<Value = Vec<Point2<f64>>> {
             .filter(|p| p.coords.norm() > 0.13)
             .collect()
     })
-}
-
-fn clearance<'a>(points: impl Iterator<Item = &'a Point2<f64>>, pose: &Pose, body: f64) -> f64 {
-    points.map(|p| (p - pose.position()).norm() - body).fold(f64::INFINITY, f64::min)
 }
 
 proptest! {

@@ -1,0 +1,118 @@
+//! Behaviour of the guarded strategy in closed loop: cold start, traps, gaps, a goal by a wall.
+
+mod common;
+
+use common::{PHYSICS_DT_S, STEPS_PER_CYCLE, advance, clearance, readings, wall};
+use detour_core::config::CoreConfig;
+use detour_core::cycle::{Controller, ControllerState, Mode, step};
+use detour_core::frames::Pose;
+use nalgebra::Point2;
+
+/// One closed-loop run: the pose and mode at every control cycle, and the closest approach.
+struct Run {
+    trace: Vec<(Pose, Mode)>,
+    min_clearance_m: f64,
+}
+
+fn run(points: &[Point2<f64>], start: Pose, goal: Point2<f64>, seconds: f64) -> Run {
+    let controller = Controller::new(CoreConfig::default()).unwrap();
+    let body = controller.config().robot.body_radius_m;
+    let (mut state, mut pose, mut wheels, mut commanded) =
+        (ControllerState::default(), start, [0.0; 3], [0.0; 3]);
+    let mut trace = Vec::new();
+    let mut min_clearance_m = f64::INFINITY;
+    for tick in 0..(seconds / PHYSICS_DT_S) as usize {
+        if tick % STEPS_PER_CYCLE == 0 {
+            let raw = readings(points, &pose, controller.frames(), &controller.config().ir);
+            let out = step(&controller, &state, &raw, &pose, Some(&goal));
+            (state, commanded) = (out.state, out.wheels);
+            trace.push((pose, out.diagnostics.mode));
+        }
+        advance(&controller, &mut pose, &mut wheels, &commanded);
+        min_clearance_m = min_clearance_m.min(clearance(points.iter(), &pose, body));
+    }
+    Run { trace, min_clearance_m }
+}
+
+/// Whether the run ends held within ±1 cm of `goal` for its last `hold_s` seconds.
+fn held_at(run: &Run, goal: &Point2<f64>, hold_s: f64) -> bool {
+    let cycles = (hold_s / (PHYSICS_DT_S * STEPS_PER_CYCLE as f64)) as usize;
+    run.trace[run.trace.len() - cycles..]
+        .iter()
+        .all(|(p, _)| (p.x - goal.x).abs() <= 0.01 && (p.y - goal.y).abs() <= 0.01)
+}
+
+#[test]
+fn a_cold_start_turns_in_place_before_it_translates() {
+    let controller = Controller::new(CoreConfig::default()).unwrap();
+    let out = step(
+        &controller,
+        &ControllerState::default(),
+        &[76; 6],
+        &Pose::default(),
+        Some(&Point2::new(1.0, 0.0)),
+    );
+    assert_eq!(out.diagnostics.mode, Mode::Scan);
+    let rate = controller.kinematics().forward(&out.wheels, 0.0);
+    assert!(rate.xy().norm() < 1e-12 && rate.z.abs() > 1.0, "turning in place: {rate}");
+    // The scan is short: translating within half a second.
+    let r = run(&[], Pose::default(), Point2::new(1.0, 0.0), 0.6);
+    assert!(r.trace.iter().any(|(_, m)| *m == Mode::GoToGoal));
+}
+
+#[test]
+fn a_goal_closer_to_a_wall_than_d_min_is_reached_within_a_centimetre_and_held() {
+    // A wall along y = 0.5; the goal leaves 4 cm between the body and the wall (d_min is 8 cm).
+    let points = wall(Point2::new(-0.5, 0.5), Point2::new(1.5, 0.5));
+    let goal = Point2::new(0.5, 0.5 - 0.10 - 0.04);
+    let r = run(&points, Pose::new(0.0, -0.3, 0.0), goal, 12.0);
+    assert!(r.min_clearance_m > 0.0, "touched the wall: {}", r.min_clearance_m);
+    assert!(held_at(&r, &goal, 2.0), "last pose {:?}", r.trace.last());
+}
+
+#[test]
+fn a_u_shaped_trap_open_toward_the_start_is_left_for_the_goal_behind_it() {
+    // The U's inside is 40 cm wide and 30 cm deep, straight on the way to the goal.
+    let points: Vec<_> = [
+        wall(Point2::new(0.75, -0.2), Point2::new(0.75, 0.2)),
+        wall(Point2::new(0.45, 0.2), Point2::new(0.75, 0.2)),
+        wall(Point2::new(0.45, -0.2), Point2::new(0.75, -0.2)),
+    ]
+    .concat();
+    let goal = Point2::new(1.2, 0.0);
+    let r = run(&points, Pose::default(), goal, 40.0);
+    assert!(r.min_clearance_m > 0.0, "touched the U: {}", r.min_clearance_m);
+    assert!(r.trace.iter().any(|(_, m)| *m == Mode::FollowBoundary), "it had to follow the boundary");
+    assert!(held_at(&r, &goal, 1.0), "last pose {:?}", r.trace.last());
+}
+
+/// Two long walls across the way at x = 0.5 with a gap of `width` centred on it.
+fn gap(width: f64) -> Vec<Point2<f64>> {
+    let half = width / 2.0;
+    [
+        wall(Point2::new(0.5, half), Point2::new(0.5, 1.0)),
+        wall(Point2::new(0.5, -half), Point2::new(0.5, -1.0)),
+    ]
+    .concat()
+}
+
+#[test]
+fn a_gap_sixteen_centimetres_wider_than_the_body_is_driven_through() {
+    let (points, goal) = (gap(0.36), Point2::new(1.0, 0.0));
+    let r = run(&points, Pose::default(), goal, 20.0);
+    assert!(r.min_clearance_m > 0.0, "touched a wall: {}", r.min_clearance_m);
+    assert!(held_at(&r, &goal, 1.0), "last pose {:?}", r.trace.last());
+    let crossing =
+        r.trace.windows(2).find(|w| w[0].0.x < 0.5 && w[1].0.x >= 0.5).expect("it crosses x = 0.5");
+    assert!(crossing[1].0.y.abs() < 0.18, "through the gap, not around the walls: {:?}", crossing[1].0);
+}
+
+#[test]
+fn a_gap_eight_centimetres_wider_than_the_body_is_no_trap() {
+    // Narrower than the way-to-goal margins allow once the beams' arcs are counted: the robot
+    // follows the wall round its end instead, and still arrives (no cycle at the gap).
+    let (points, goal) = (gap(0.28), Point2::new(1.0, 0.0));
+    let r = run(&points, Pose::default(), goal, 30.0);
+    assert!(r.min_clearance_m > 0.0, "touched a wall: {}", r.min_clearance_m);
+    assert!(held_at(&r, &goal, 1.0), "last pose {:?}", r.trace.last());
+}
