@@ -7,10 +7,11 @@ use std::sync::atomic::AtomicBool;
 use detour_control::config::DaemonConfig;
 use detour_control::control_loop::{ControlLoop, LoopEnd, LoopSettings, MonotonicClock, Ports};
 use detour_interface::exit::ExitCode;
-use detour_interface::ipc::{IpcError, Link, Publisher, Subscriber};
+use detour_interface::ipc::{AnnouncementError, Channel, IpcError, Link, Publisher, Subscriber};
 use detour_interface::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
 use nalgebra::Point2;
 
+use crate::runtime_watch::RuntimeWatch;
 use crate::supervisor::{Heartbeat, Supervisor};
 
 /// Why the daemon could not run.
@@ -22,14 +23,17 @@ pub enum RunError {
     Realtime(#[from] detour_control::realtime::RealtimeError),
     #[error("cannot install the SIGINT/SIGTERM handler: {0}")]
     Signal(#[from] ctrlc::Error),
+    #[error("{0}; the daemon stopped after a final zero command")]
+    RuntimeDirLost(#[from] AnnouncementError),
 }
 
 impl RunError {
     pub fn exit_code(&self) -> ExitCode {
         match self {
-            RunError::Ipc(IpcError::Owned { .. }) => ExitCode::Unavailable,
-            RunError::Ipc(_) | RunError::Signal(_) => ExitCode::Software,
+            RunError::Ipc(e) => e.exit_code(),
+            RunError::Signal(_) => ExitCode::Software,
             RunError::Realtime(_) => ExitCode::NoPermission,
+            RunError::RuntimeDirLost(_) => ExitCode::RuntimeDirLost,
         }
     }
 }
@@ -77,26 +81,39 @@ impl Ports for IpcPorts {
     }
 }
 
-/// Runs the daemon on `namespace` until `shutdown` is set or the overrun policy stops it.
+/// Runs the daemon on `namespace` until `shutdown` is set, the overrun policy stops it, or its
+/// runtime directory disappears.
 pub fn run(config: &DaemonConfig, namespace: &str, shutdown: &AtomicBool) -> Result<LoopEnd, RunError> {
     let controller = config.controller().expect("validated when the configuration was loaded");
-    let link = Link::attach(&config.ipc, namespace, "detourd")?;
+    // Every wait for a peer's shared memory is bounded: iceoryx2 sets up connections to new
+    // peers inside the loop's `receive` and `send`.
+    let link = Link::attach_realtime(&config.ipc, namespace, "detourd")?;
     let mut ports = IpcPorts::open(&link)?;
-    // Threads started from here on inherit the loop's real-time settings: start the supervisor
-    // first, so it never competes with the loop at its priority or on its pinned CPU.
-    let heartbeat = Arc::new(Heartbeat::default());
-    let supervisor = Supervisor::start(Arc::clone(&heartbeat));
-    config.realtime.apply()?;
-    let settings = LoopSettings::from_config(config);
-    let goal = config.goal.map(|g| Point2::new(g.x, g.y));
-    let mut control = ControlLoop::new(controller, settings, goal);
-    tracing::info!(
-        namespace,
-        rate_hz = config.control_loop.rate_hz,
-        deadline_ms = settings.deadline_ns as f64 / 1e6,
-        "detourd running"
-    );
-    let end = control.run(&MonotonicClock, &mut ports, shutdown, |c| heartbeat.beat(c));
-    supervisor.stop();
-    Ok(end)
+    let announcement = link.announcement(Channel::WheelCmd)?;
+    std::thread::scope(|scope| {
+        // Threads started from here on inherit the loop's real-time settings: start the
+        // supervisor and the watcher first, so they never compete with the loop at its priority
+        // or on its pinned CPU.
+        let heartbeat = Arc::new(Heartbeat::default());
+        let supervisor = Supervisor::start(Arc::clone(&heartbeat));
+        let watch = RuntimeWatch::start(scope, announcement, shutdown);
+        let end = config.realtime.apply().map_err(RunError::from).map(|()| {
+            let settings = LoopSettings::from_config(config);
+            let goal = config.goal.map(|g| Point2::new(g.x, g.y));
+            let mut control = ControlLoop::new(controller, settings, goal);
+            tracing::info!(
+                namespace,
+                root = %link.runtime_dir().path().display(),
+                rate_hz = config.control_loop.rate_hz,
+                deadline_ms = settings.deadline_ns as f64 / 1e6,
+                "detourd running"
+            );
+            control.run(&MonotonicClock, &mut ports, shutdown, |c| heartbeat.beat(c))
+        });
+        supervisor.stop();
+        match watch.stop() {
+            Some(lost) => Err(RunError::from(lost)),
+            None => end,
+        }
+    })
 }

@@ -6,8 +6,11 @@
 //! # Layout
 //! - [`app`]: the wiring: channels as [`Ports`](detour_control::control_loop::Ports), the run,
 //!   its errors and their exit codes.
+//! - [`runtime_watch`]: stops the daemon when its runtime directory disappears, off the loop
+//!   thread.
 //! - [`supervisor`]: systemd notifications (READY, WATCHDOG, STATUS, STOPPING), off the loop
 //!   thread.
 
 pub mod app;
+pub mod runtime_watch;
 pub mod supervisor;

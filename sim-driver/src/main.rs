@@ -217,6 +217,7 @@ fn run(
             return fail(Exit::Unavailable, &LiveError::NoDaemon { namespace }.to_string());
         }
         Err(LiveError::Interrupted) => return fail(Exit::Interrupted, "interrupted"),
+        Err(LiveError::Ipc(e)) => return fail(e.exit_code(), &e.to_string()),
         Err(e) => return fail(Exit::Software, &e.to_string()),
     };
     if let Some(path) = outputs.record {

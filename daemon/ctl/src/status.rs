@@ -26,7 +26,7 @@ pub enum CtlError {
 impl CtlError {
     pub fn exit_code(&self) -> ExitCode {
         match self {
-            CtlError::Ipc(_) => ExitCode::Software,
+            CtlError::Ipc(e) => e.exit_code(),
             CtlError::NoDaemon(_) | CtlError::GoalNotTaken(_) => ExitCode::Unavailable,
         }
     }

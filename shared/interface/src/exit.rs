@@ -20,6 +20,12 @@ pub enum ExitCode {
     Unavailable = 69,
     /// IPC set-up or another internal step failed (EX_SOFTWARE).
     Software = 70,
+    /// `detourd`: the runtime directory was deleted or replaced while running, so peers could
+    /// no longer find the daemon (EX_OSFILE); systemd's `Restart=on-failure` starts it afresh.
+    RuntimeDirLost = 72,
+    /// The runtime directory or iceoryx2's management segment is not safe to use: planted or
+    /// writable by another user (EX_CANTCREAT). The message names what to remove.
+    Insecure = 73,
     /// `detourd`: the deadline monitor's policy stopped the loop after sustained overruns
     /// (EX_TEMPFAIL: systemd's `Restart=on-failure` starts it again).
     Overrun = 75,

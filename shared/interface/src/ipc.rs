@@ -5,8 +5,12 @@
 //! in [`Channel::qos`] and in `docs/interface.md`.
 
 use std::fmt::Debug;
+use std::path::Path as FsPath;
+use std::time::{Duration, Instant};
 
+use crate::management_segment::{self, ManagementSegmentError};
 use crate::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
+use crate::runtime_dir::{RuntimeDir, RuntimeDirError};
 use detour_core::config::ConfigError;
 use iceoryx2::config::Config as IceoryxConfig;
 use iceoryx2::node::NodeCreationFailure;
@@ -26,6 +30,18 @@ use serde::{Deserialize, Serialize};
 pub const ROOT_ENV: &str = "DETOUR_IPC_ROOT";
 /// Environment variable that overrides `ipc.prefix` for every Detour process.
 pub const PREFIX_ENV: &str = "DETOUR_IPC_PREFIX";
+/// The runtime directory systemd creates for the unit (`RuntimeDirectory=detour`): the default
+/// root path of the user it belongs to, since only root can create entries in `/run`.
+pub const SERVICE_ROOT: &str = "/run/detour/";
+
+/// How long a real-time process lets iceoryx2 wait for one peer's shared memory to become
+/// usable (iceoryx2's own default is 1 s). A ready peer's memory opens at once; a peer that
+/// cannot be opened (another user's, a chmod-000 segment) fails after this long instead of
+/// stalling the loop, once per change of the peer list.
+pub const REALTIME_PEER_TIMEOUT: Duration = Duration::from_millis(2);
+/// How long set-up (node, services) keeps retrying when peers are still creating what it opens:
+/// the patience iceoryx2 itself has by default.
+const SETUP_PATIENCE: Duration = Duration::from_secs(1);
 
 /// The channels of one robot.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -100,9 +116,10 @@ impl Payload for DaemonStatus {
 pub struct IpcConfig {
     /// The robot namespace of the service names (default `"default"`; `--namespace` overrides).
     pub namespace: Option<String>,
-    /// iceoryx2 root directory for sockets and service files (default `/tmp/detour-<uid>/`,
-    /// per user so one user's runtime directory cannot lock out another's; env `DETOUR_IPC_ROOT`
-    /// overrides).
+    /// iceoryx2 root directory for sockets and service files (default `/run/detour/` if it
+    /// exists and belongs to the current user, else `/tmp/detour-<uid>/`; env `DETOUR_IPC_ROOT`
+    /// overrides). It must be a directory of the current user that no one else can write, under
+    /// directories only root or that user can write (or sticky ones like `/tmp`).
     pub root_path: Option<String>,
     /// Prefix of every shared-memory object in /dev/shm (default `detour<uid>_`; env
     /// `DETOUR_IPC_PREFIX` overrides).
@@ -137,7 +154,7 @@ impl IpcConfig {
         let root = std::env::var(ROOT_ENV)
             .ok()
             .or_else(|| self.root_path.clone())
-            .unwrap_or_else(|| format!("/tmp/detour-{uid}/"));
+            .unwrap_or_else(|| default_root(uid));
         let prefix = std::env::var(PREFIX_ENV)
             .ok()
             .or_else(|| self.prefix.clone())
@@ -154,7 +171,15 @@ pub fn validate_namespace(ns: &str) -> Result<(), String> {
     if ok { Ok(()) } else { Err(format!("{ns:?} must be 1–64 ASCII letters, digits, '-', '_' or '.'")) }
 }
 
-fn current_uid() -> u32 {
+/// `/run/detour/` when systemd made it for this user, else the per-user directory in `/tmp`.
+fn default_root(uid: u32) -> String {
+    use std::os::unix::fs::MetadataExt;
+    let service_root = std::fs::symlink_metadata(SERVICE_ROOT).is_ok_and(|m| m.is_dir() && m.uid() == uid);
+    if service_root { SERVICE_ROOT.to_owned() } else { format!("/tmp/detour-{uid}/") }
+}
+
+/// The effective user id (the owner of `/proc/self`).
+pub(crate) fn current_uid() -> u32 {
     use std::os::unix::fs::MetadataExt;
     std::fs::metadata("/proc/self").map(|m| m.uid()).unwrap_or(0)
 }
@@ -167,6 +192,10 @@ pub enum IpcError {
     Setting { what: &'static str, value: String, source: SemanticStringError },
     #[error("invalid service name {service:?}: {source}")]
     ServiceName { service: String, source: ServiceNameError },
+    #[error(transparent)]
+    RuntimeDir(#[from] RuntimeDirError),
+    #[error(transparent)]
+    ManagementSegment(#[from] ManagementSegmentError),
     #[error("cannot create the iceoryx2 node {name:?} under {root}: {source} (is the directory writable?)")]
     Node { name: String, root: String, source: NodeCreationFailure },
     #[error(
@@ -195,21 +224,53 @@ pub enum IpcError {
     Receive { service: String, source: ReceiveError },
 }
 
+impl IpcError {
+    /// The exit code a binary ends with when this error stops it.
+    pub fn exit_code(&self) -> crate::exit::ExitCode {
+        use crate::exit::ExitCode;
+        match self {
+            IpcError::Owned { .. } => ExitCode::Unavailable,
+            IpcError::RuntimeDir(_) | IpcError::ManagementSegment(_) => ExitCode::Insecure,
+            _ => ExitCode::Software,
+        }
+    }
+}
+
 /// A process's attachment to one robot namespace.
 pub struct Link {
     node: Node<ipc::Service>,
     namespace: String,
     config: IceoryxConfig,
+    runtime_dir: RuntimeDir,
 }
 
 impl Link {
     /// Creates a node named `node_name` with the given root path and prefix, and removes the
     /// resources of dead nodes (e.g. a daemon killed with SIGKILL) before anything is opened.
+    /// The runtime directory and iceoryx2's management segment are checked first (see
+    /// [`crate::runtime_dir`] and [`crate::management_segment`]).
     pub fn attach(ipc: &IpcConfig, namespace: &str, node_name: &str) -> Result<Link, IpcError> {
+        Self::attach_with_peer_timeout(ipc, namespace, node_name, SETUP_PATIENCE)
+    }
+
+    /// [`Link::attach`] for a real-time loop: every wait for a peer's shared memory, including
+    /// the connection set-up that iceoryx2 runs inside `receive` and `send` when a peer appears,
+    /// is bounded by [`REALTIME_PEER_TIMEOUT`]. Set-up retries for as long as `attach` waits.
+    pub fn attach_realtime(ipc: &IpcConfig, namespace: &str, node_name: &str) -> Result<Link, IpcError> {
+        Self::attach_with_peer_timeout(ipc, namespace, node_name, REALTIME_PEER_TIMEOUT)
+    }
+
+    fn attach_with_peer_timeout(
+        ipc: &IpcConfig,
+        namespace: &str,
+        node_name: &str,
+        peer_timeout: Duration,
+    ) -> Result<Link, IpcError> {
         // iceoryx2 logs through `tracing` (its "tracing" feature); it is chatty below warn.
         static LOG_LEVEL: std::sync::Once = std::sync::Once::new();
         LOG_LEVEL.call_once(|| set_log_level_from_env_or(LogLevel::Warn));
         let (root, prefix) = ipc.resolved();
+        let runtime_dir = RuntimeDir::secure(FsPath::new(&root))?;
         let mut config = IceoryxConfig::default();
         let root_path = iceoryx2::prelude::Path::new(root.as_bytes())
             .map_err(|source| IpcError::Setting { what: "root_path", value: root.clone(), source })?;
@@ -219,19 +280,42 @@ impl Link {
             value: prefix.clone(),
             source,
         })?;
+        config.global.creation_timeout = peer_timeout;
         let name = NodeName::new(node_name).map_err(|source| IpcError::Setting {
             what: "node name",
             value: node_name.to_owned(),
             source,
         })?;
-        let node = NodeBuilder::new()
-            .name(&name)
-            .config(&config)
-            .create::<ipc::Service>()
-            .map_err(|e| IpcError::Node { name: node_name.to_owned(), root: root.clone(), source: e })?;
-        let link = Link { node, namespace: namespace.to_owned(), config };
+        management_segment::protect(&prefix)?;
+        let create = || NodeBuilder::new().name(&name).config(&config).create::<ipc::Service>();
+        let node = retry_setup(create, |e| *e == NodeCreationFailure::UnableToGenerateUniqueNodeId)
+            .or_else(|e| match e {
+                // The node-id segment is unreadable: corrupt (another user may have written into
+                // it before it was made private). Recreate it if no peer is alive.
+                NodeCreationFailure::UnableToGenerateUniqueNodeId => {
+                    management_segment::remove_corrupt(&prefix, alive_nodes(&config))?;
+                    create().map_err(|e| IpcError::Node { name: node_name.to_owned(), root: root.clone(), source: e })
+                }
+                source => Err(IpcError::Node { name: node_name.to_owned(), root: root.clone(), source }),
+            })?;
+        management_segment::protect(&prefix)?;
+        let link = Link { node, namespace: namespace.to_owned(), config, runtime_dir };
         link.remove_dead_nodes();
         Ok(link)
+    }
+
+    /// The runtime directory this link's node and services live in, as checked at attach.
+    pub fn runtime_dir(&self) -> &RuntimeDir {
+        &self.runtime_dir
+    }
+
+    /// What a thread other than the link's own needs to check that this namespace's `channel`
+    /// is still announced (see [`Announcement::verify`]).
+    pub fn announcement(&self, channel: Channel) -> Result<Announcement, IpcError> {
+        let service = channel.service_name(&self.namespace);
+        let name = ServiceName::new(&service)
+            .map_err(|source| IpcError::ServiceName { service: service.clone(), source })?;
+        Ok(Announcement { config: self.config.clone(), service, name, runtime_dir: self.runtime_dir.clone() })
     }
 
     pub fn namespace(&self) -> &str {
@@ -270,16 +354,18 @@ impl Link {
         let name = ServiceName::new(&service)
             .map_err(|source| IpcError::ServiceName { service: service.clone(), source })?;
         let qos = T::CHANNEL.qos();
-        self.node
-            .service_builder(&name)
-            .publish_subscribe::<T>()
-            .max_publishers(qos.max_publishers)
-            .max_subscribers(qos.max_subscribers)
-            .history_size(qos.history_size)
-            .subscriber_max_buffer_size(qos.subscriber_buffer_size)
-            .enable_safe_overflow(true)
-            .open_or_create()
-            .map_err(|source| IpcError::Open { service, source })
+        let open = || {
+            self.node
+                .service_builder(&name)
+                .publish_subscribe::<T>()
+                .max_publishers(qos.max_publishers)
+                .max_subscribers(qos.max_subscribers)
+                .history_size(qos.history_size)
+                .subscriber_max_buffer_size(qos.subscriber_buffer_size)
+                .enable_safe_overflow(true)
+                .open_or_create()
+        };
+        retry_setup(open, |_| true).map_err(|source| IpcError::Open { service, source })
     }
 
     fn event_service(
@@ -289,12 +375,9 @@ impl Link {
         let service = format!("detour/{}/{name}", self.namespace);
         let service_name = ServiceName::new(&service)
             .map_err(|source| IpcError::ServiceName { service: service.clone(), source })?;
-        let event = self
-            .node
-            .service_builder(&service_name)
-            .event()
-            .open_or_create()
-            .map_err(|source| IpcError::OpenEvent { service: service.clone(), source })?;
+        let open = || self.node.service_builder(&service_name).event().open_or_create();
+        let event =
+            retry_setup(open, |_| true).map_err(|source| IpcError::OpenEvent { service: service.clone(), source })?;
         Ok((event, service))
     }
 
@@ -330,6 +413,79 @@ impl Link {
             .create()
             .map_err(|source| IpcError::Subscriber { service: service.clone(), source })?;
         Ok(Subscriber { port, service })
+    }
+}
+
+/// Calls `attempt` until it succeeds, fails with an error `transient` rejects, or
+/// [`SETUP_PATIENCE`] has passed. With [`REALTIME_PEER_TIMEOUT`] a single attempt gives up
+/// quickly on a peer still creating what it opens; set-up keeps the patience of iceoryx2's
+/// default instead, so start races between peers end as they would with it.
+fn retry_setup<T, E: Debug>(
+    mut attempt: impl FnMut() -> Result<T, E>,
+    transient: impl Fn(&E) -> bool,
+) -> Result<T, E> {
+    let start = Instant::now();
+    loop {
+        match attempt() {
+            Ok(value) => return Ok(value),
+            Err(e) if transient(&e) && start.elapsed() < SETUP_PATIENCE => {
+                tracing::debug!(error = ?e, "iceoryx2 set-up step failed, retrying");
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            Err(e) => return Err(e),
+        }
+    }
+}
+
+/// How many nodes of the domain in `config` are alive.
+fn alive_nodes(config: &IceoryxConfig) -> usize {
+    let mut alive = 0;
+    let listed = Node::<ipc::Service>::list(config, |state| {
+        if let NodeState::Alive(_) = state {
+            alive += 1;
+        }
+        CallbackProgression::Continue
+    });
+    if let Err(e) = listed {
+        tracing::warn!(error = ?e, "cannot list iceoryx2 nodes: counting none alive");
+    }
+    alive
+}
+
+/// A namespace's presence on the host, checkable from any thread: its runtime directory is the
+/// one checked at attach and its service is still announced there. Once either is gone, peers
+/// cannot find the service, and a second daemon could create it afresh.
+#[derive(Debug, Clone)]
+pub struct Announcement {
+    config: IceoryxConfig,
+    service: String,
+    name: ServiceName,
+    runtime_dir: RuntimeDir,
+}
+
+/// Why a namespace is no longer announced.
+#[derive(Debug, thiserror::Error)]
+pub enum AnnouncementError {
+    #[error(transparent)]
+    RuntimeDir(#[from] RuntimeDirError),
+    #[error("the service {service} is no longer announced under {root} (its files were removed)")]
+    Missing { service: String, root: String },
+    #[error("cannot read the announcement of {service}: {source}")]
+    Unreadable { service: String, source: iceoryx2::service::ServiceDetailsError },
+}
+
+impl Announcement {
+    pub fn verify(&self) -> Result<(), AnnouncementError> {
+        self.runtime_dir.verify()?;
+        let pattern = iceoryx2::service::messaging_pattern::MessagingPattern::PublishSubscribe;
+        match ipc::Service::does_exist(&self.name, &self.config, pattern) {
+            Ok(true) => Ok(()),
+            Ok(false) => Err(AnnouncementError::Missing {
+                service: self.service.clone(),
+                root: self.runtime_dir.path().display().to_string(),
+            }),
+            Err(source) => Err(AnnouncementError::Unreadable { service: self.service.clone(), source }),
+        }
     }
 }
 

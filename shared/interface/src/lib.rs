@@ -6,6 +6,8 @@
 //! - [`messages`]: the `#[repr(C)]` payloads with their iceoryx2 type names.
 //! - [`validation`]: which samples a consumer may use (ranges, finiteness, sequence, time).
 //! - [`ipc`]: channel names, QoS, root path and prefix, and the iceoryx2 link every peer opens.
+//! - [`runtime_dir`]: the runtime directory, checked so no other local user can have planted it.
+//! - [`management_segment`]: iceoryx2's node-id segment, kept private and recreated if corrupt.
 //! - [`sandbox`]: a private root path and prefix, removed when dropped (tests, benchmarks).
 //! - [`exit`]: the exit codes of every Detour binary.
 //!
@@ -16,7 +18,9 @@
 
 pub mod exit;
 pub mod ipc;
+pub mod management_segment;
 #[allow(unsafe_code)]
 pub mod messages;
+pub mod runtime_dir;
 pub mod sandbox;
 pub mod validation;

@@ -1,0 +1,233 @@
+//! Another local user, or a broken peer, on the daemon's host: planted runtime directories and
+//! management segments, a peer whose shared memory cannot be mapped, and the runtime
+//! directory deleted under a running daemon.
+
+use std::os::unix::fs::{MetadataExt, PermissionsExt};
+use std::path::{Path, PathBuf};
+use std::process::{Output, Stdio};
+use std::time::{Duration, Instant};
+
+use detour_interface::ipc::ROOT_ENV;
+use detour_interface::management_segment;
+use detour_interface::messages::Goal;
+use detour_testkit::other_user::OtherUser;
+use detour_testkit::process::{Observer, Process, Sandbox, exit_code, wait_for};
+use nix::sys::signal::Signal;
+
+/// Exit code of a refused runtime directory or management segment (EX_CANTCREAT).
+const INSECURE: i32 = 73;
+/// Exit code of a daemon whose runtime directory disappeared (EX_OSFILE).
+const RUNTIME_DIR_LOST: i32 = 72;
+
+/// Runs `binary args` in the sandbox, with `root` as the runtime directory if given, and
+/// returns its output; a process still running after 10 s fails the test.
+fn run(sandbox: &Sandbox, root: Option<&Path>, binary: &str, args: &[&str]) -> Output {
+    let mut command = sandbox.command(binary);
+    command.arg("--namespace").arg(&sandbox.namespace).args(args);
+    if let Some(root) = root {
+        command.env(ROOT_ENV, root);
+    }
+    command.stdout(Stdio::piped()).stderr(Stdio::piped());
+    Process::from_child(command.spawn().expect("the binary starts")).wait_with_timeout(Duration::from_secs(10))
+}
+
+fn stderr(output: &Output) -> String {
+    String::from_utf8_lossy(&output.stderr).into_owned()
+}
+
+/// The management segment of the sandbox's prefix, created by attaching once.
+fn management_segment(sandbox: &Sandbox) -> PathBuf {
+    drop(sandbox.link("creator"));
+    let segments = management_segment::segments(&sandbox.prefix);
+    assert_eq!(segments.len(), 1, "{segments:?}");
+    segments[0].clone()
+}
+
+/// Writes 16 bytes over the segment's header, as the adversarial test did.
+fn corrupt(segment: &Path) {
+    use std::io::Write;
+    let mut file = std::fs::OpenOptions::new().write(true).open(segment).unwrap();
+    file.write_all(b"0123456789abcdef").unwrap();
+}
+
+/// A path beside the sandbox's, removed (as root) when dropped.
+struct Planted(PathBuf);
+
+impl Planted {
+    fn new(sandbox: &Sandbox, what: &str) -> Self {
+        let root = sandbox.root.components().collect::<PathBuf>();
+        Self(PathBuf::from(format!("{}-{what}", root.display())))
+    }
+}
+
+impl Drop for Planted {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+#[test]
+fn another_user_cannot_write_into_the_management_segment() {
+    let Some(other) = OtherUser::get("another_user_cannot_write_into_the_management_segment") else { return };
+    let sandbox = Sandbox::new("mgmt-private");
+    let segment = management_segment(&sandbox);
+    let mode = std::fs::metadata(&segment).unwrap().permissions().mode() & 0o777;
+    assert_eq!(mode, 0o600, "{} has mode {mode:o}", segment.display());
+    let wrote = other.sh(&format!("printf 0123456789abcdef | dd of={} conv=notrunc 2>/dev/null", segment.display()));
+    assert!(!wrote, "{} accepted a write by uid {}", segment.display(), other.uid);
+    assert_eq!(exit_code(run(&sandbox, None, "detourctl", &["status"]).status), 69, "no daemon, but attached");
+}
+
+#[test]
+fn a_corrupted_management_segment_is_recreated_when_no_peer_is_alive() {
+    let sandbox = Sandbox::new("mgmt-corrupt");
+    let segment = management_segment(&sandbox);
+    let inode = std::fs::metadata(&segment).unwrap().ino();
+    corrupt(&segment);
+    let mut daemon = sandbox.daemon(&[]);
+    // Only the daemon attaches: a new segment in place of the corrupt one is its recovery.
+    let recreated = wait_for(Duration::from_secs(10), || {
+        std::fs::metadata(&segment).ok().filter(|m| m.ino() != inode).map(|m| m.permissions().mode() & 0o777)
+    });
+    assert!(daemon.is_running(), "{}", stderr(&daemon.stop()));
+    assert_eq!(recreated, Some(0o600), "the segment was not recreated private");
+    let observer = Observer::new(&sandbox);
+    assert!(observer.status_where(Duration::from_secs(10), |_| true).is_some(), "no status from the daemon");
+    let output = daemon.stop();
+    assert_eq!(exit_code(output.status), 0);
+    assert!(stderr(&output).contains("management segment was corrupt"), "{}", stderr(&output));
+}
+
+#[test]
+fn a_corrupted_management_segment_in_use_is_refused_with_the_file_to_delete() {
+    let sandbox = Sandbox::new("mgmt-inuse");
+    let segment = management_segment(&sandbox);
+    let _alive = sandbox.link("peer");
+    corrupt(&segment);
+    let output = run(&sandbox, None, "detourd", &[]);
+    assert_eq!(exit_code(output.status), INSECURE, "{}", stderr(&output));
+    let message = stderr(&output);
+    assert!(message.contains(&format!("rm {}", segment.display())), "{message}");
+    assert!(message.contains("stop every Detour process"), "{message}");
+}
+
+#[test]
+fn a_management_segment_planted_by_another_user_is_refused_by_name() {
+    let Some(other) = OtherUser::get("a_management_segment_planted_by_another_user_is_refused_by_name") else {
+        return;
+    };
+    // Learn the segment's name from a sandbox of our own, then plant it for a fresh prefix.
+    let ours = Sandbox::new("mgmt-name");
+    let name = management_segment(&ours).file_name().unwrap().to_string_lossy().into_owned();
+    let suffix = &name[ours.prefix.len()..];
+    let sandbox = Sandbox::new("mgmt-planted");
+    let planted = PathBuf::from(format!("/dev/shm/{}{suffix}", sandbox.prefix));
+    assert!(other.sh(&format!("printf 0123456789abcdef > {}", planted.display())), "uid {} plants", other.uid);
+    let output = run(&sandbox, None, "detourd", &[]);
+    assert_eq!(exit_code(output.status), INSECURE, "{}", stderr(&output));
+    let message = stderr(&output);
+    assert!(message.contains(&format!("sudo rm {}", planted.display())), "{message}");
+    assert!(message.contains(&format!("uid {}", other.uid)), "{message}");
+}
+
+#[test]
+fn a_file_planted_as_the_runtime_directory_is_refused_by_name() {
+    let Some(other) = OtherUser::get("a_file_planted_as_the_runtime_directory_is_refused_by_name") else { return };
+    let sandbox = Sandbox::new("root-file");
+    let planted = Planted::new(&sandbox, "file");
+    assert!(other.sh(&format!("echo planted > {}", planted.0.display())));
+    let output = run(&sandbox, Some(&planted.0), "detourd", &[]);
+    assert_eq!(exit_code(output.status), INSECURE, "{}", stderr(&output));
+    assert!(stderr(&output).contains(&format!("{} exists but is not a directory", planted.0.display())));
+}
+
+#[test]
+fn a_world_writable_runtime_directory_of_another_user_is_refused() {
+    let Some(other) = OtherUser::get("a_world_writable_runtime_directory_of_another_user_is_refused") else {
+        return;
+    };
+    let sandbox = Sandbox::new("root-0777");
+    let planted = Planted::new(&sandbox, "open");
+    assert!(other.sh(&format!("mkdir -m 0777 {}", planted.0.display())));
+    let output = run(&sandbox, Some(&planted.0), "detourd", &[]);
+    assert_eq!(exit_code(output.status), INSECURE, "{}", stderr(&output));
+    assert!(stderr(&output).contains(&format!("belongs to uid {}", other.uid)), "{}", stderr(&output));
+    assert_eq!(std::fs::read_dir(&planted.0).unwrap().count(), 0, "the daemon wrote into it");
+}
+
+#[test]
+fn a_root_daemon_does_not_follow_a_planted_symbolic_link() {
+    let Some(other) = OtherUser::get("a_root_daemon_does_not_follow_a_planted_symbolic_link") else { return };
+    let sandbox = Sandbox::new("root-link");
+    let target = Planted::new(&sandbox, "target");
+    std::fs::create_dir(&target.0).unwrap();
+    let link = Planted::new(&sandbox, "link");
+    assert!(other.sh(&format!("ln -s {} {}", target.0.display(), link.0.display())));
+    assert_eq!(std::fs::symlink_metadata(&link.0).unwrap().uid(), other.uid);
+    let output = run(&sandbox, Some(&link.0.join("")), "detourd", &[]);
+    assert_eq!(exit_code(output.status), INSECURE, "{}", stderr(&output));
+    assert!(stderr(&output).contains("is a symbolic link"), "{}", stderr(&output));
+    assert_eq!(std::fs::read_dir(&target.0).unwrap().count(), 0, "the daemon wrote through the link");
+}
+
+#[test]
+fn a_peer_whose_memory_cannot_be_mapped_does_not_stall_the_loop() {
+    let sandbox = Sandbox::new("unmappable");
+    let observer = Observer::new(&sandbox);
+    let daemon = sandbox.daemon(&[]);
+    let before = observer.status_where(Duration::from_secs(10), |s| s.cycles > 10).expect("the daemon runs");
+    let link = sandbox.link("unmappable-peer");
+    let listed = || -> Vec<String> {
+        std::fs::read_dir("/dev/shm")
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| n.starts_with(&sandbox.prefix))
+            .collect()
+    };
+    // Hold the daemon while the peer appears, so that it first sees the peer with its shared
+    // memory already unreadable (mode 0000, which iceoryx2 takes for "not yet initialised").
+    daemon.signal(Signal::SIGSTOP);
+    let stopped = Instant::now();
+    let existing = listed();
+    let publisher = link.publisher::<Goal>().expect("the peer publishes goals");
+    for name in listed().into_iter().filter(|n| !existing.contains(n)) {
+        std::fs::set_permissions(Path::new("/dev/shm").join(name), std::fs::Permissions::from_mode(0)).unwrap();
+    }
+    let held = stopped.elapsed();
+    daemon.signal(Signal::SIGCONT);
+    let after = observer
+        .status_where(Duration::from_secs(20), |s| s.cycles > before.cycles + 300)
+        .expect("the daemon keeps running");
+    // The stop itself skips the releases it covered; a stall inside iceoryx2's connection
+    // set-up (1 s before the fix: about 100 more per unmappable segment) would add to them.
+    let covered_by_stop = held.as_nanos() as u64 / before.period_ns + 1;
+    let missed = after.missed_releases - before.missed_releases;
+    assert!(
+        missed <= covered_by_stop + 30,
+        "{missed} releases missed; the stop covered {covered_by_stop} ({held:?})"
+    );
+    drop(publisher);
+    assert_eq!(exit_code(daemon.stop().status), 0);
+}
+
+#[test]
+fn deleting_the_runtime_directory_stops_the_daemon_with_its_own_exit_code() {
+    let sandbox = Sandbox::new("root-deleted");
+    let observer = Observer::new(&sandbox);
+    let daemon = sandbox.daemon(&[]);
+    observer.status_where(Duration::from_secs(10), |_| true).expect("the daemon runs");
+    std::fs::remove_dir_all(&sandbox.root).unwrap();
+    let output = daemon.wait_with_timeout(Duration::from_secs(10));
+    assert_eq!(exit_code(output.status), RUNTIME_DIR_LOST, "{}", stderr(&output));
+    let message = stderr(&output);
+    let root = sandbox.root.components().collect::<PathBuf>();
+    assert!(message.contains(&format!("{} was removed or replaced", root.display())), "{message}");
+    // A fresh daemon recreates the directory and announces itself again.
+    let mut restarted = sandbox.daemon(&[]);
+    let fresh = Observer::new(&sandbox);
+    assert!(fresh.status_where(Duration::from_secs(10), |_| true).is_some());
+    assert!(restarted.is_running());
+    assert_eq!(exit_code(restarted.stop().status), 0);
+}
