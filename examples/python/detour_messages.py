@@ -33,6 +33,7 @@ import enum
 import json
 import os
 import re
+import stat
 import sys
 from typing import Iterator, Type
 
@@ -294,16 +295,25 @@ ROOT_ENV = "DETOUR_IPC_ROOT"
 
 PREFIX_ENV = "DETOUR_IPC_PREFIX"
 """Environment variable overriding the shared-memory prefix (``global.prefix``)."""
+SERVICE_ROOT = "/run/detour/"
+"""The unit's runtime directory: the default root of the user it belongs to."""
 
 
 def ipc_root_and_prefix() -> tuple[str, str]:
     """Root path and prefix in force: the environment, else the per-user default.
 
     Same rule as ``IpcConfig::resolved`` in ``shared/interface/src/ipc.rs`` (minus the daemon's own config
-    file, which a driver does not read): root ``/tmp/detour-<uid>/``, prefix ``detour<uid>_``.
+    file, which a driver does not read): root ``/run/detour/`` if systemd created it for this user
+    (the unit's ``RuntimeDirectory=``), else ``/tmp/detour-<uid>/``; prefix ``detour<uid>_``.
     """
-    uid = os.getuid()
-    root = os.environ.get(ROOT_ENV) or f"/tmp/detour-{uid}/"
+    uid = os.geteuid()
+    try:
+        service_root = os.lstat(SERVICE_ROOT)
+        is_service_root = stat.S_ISDIR(service_root.st_mode) and service_root.st_uid == uid
+    except OSError:
+        is_service_root = False
+    default_root = SERVICE_ROOT if is_service_root else f"/tmp/detour-{uid}/"
+    root = os.environ.get(ROOT_ENV) or default_root
     prefix = os.environ.get(PREFIX_ENV) or f"detour{uid}_"
     return root, prefix
 

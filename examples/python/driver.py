@@ -436,7 +436,8 @@ def _namespace(value: str) -> str:
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         description="Python hardware driver for detourd: plays a 3WD robot model over iceoryx2.",
-        epilog="Root path and shared-memory prefix: DETOUR_IPC_ROOT (default /tmp/detour-<uid>/) "
+        epilog="Root path and shared-memory prefix: DETOUR_IPC_ROOT "
+        "(default /run/detour/ if it is yours, else /tmp/detour-<uid>/) "
         "and DETOUR_IPC_PREFIX (default detour<uid>_), as for detourd. Exit codes: 0 reached, "
         "4 timeout, 69 no daemon, 70 IPC error, 130 interrupted.",
     )

@@ -28,7 +28,8 @@ fn run(sandbox: &Sandbox, root: Option<&Path>, binary: &str, args: &[&str]) -> O
         command.env(ROOT_ENV, root);
     }
     command.stdout(Stdio::piped()).stderr(Stdio::piped());
-    Process::from_child(command.spawn().expect("the binary starts")).wait_with_timeout(Duration::from_secs(10))
+    Process::from_child(command.spawn().expect("the binary starts"))
+        .wait_with_timeout(Duration::from_secs(10))
 }
 
 fn stderr(output: &Output) -> String {
@@ -74,9 +75,14 @@ fn another_user_cannot_write_into_the_management_segment() {
     let segment = management_segment(&sandbox);
     let mode = std::fs::metadata(&segment).unwrap().permissions().mode() & 0o777;
     assert_eq!(mode, 0o600, "{} has mode {mode:o}", segment.display());
-    let wrote = other.sh(&format!("printf 0123456789abcdef | dd of={} conv=notrunc 2>/dev/null", segment.display()));
+    let wrote =
+        other.sh(&format!("printf 0123456789abcdef | dd of={} conv=notrunc 2>/dev/null", segment.display()));
     assert!(!wrote, "{} accepted a write by uid {}", segment.display(), other.uid);
-    assert_eq!(exit_code(run(&sandbox, None, "detourctl", &["status"]).status), 69, "no daemon, but attached");
+    assert_eq!(
+        exit_code(run(&sandbox, None, "detourctl", &["status"]).status),
+        69,
+        "no daemon, but attached"
+    );
 }
 
 #[test]
@@ -114,7 +120,8 @@ fn a_corrupted_management_segment_in_use_is_refused_with_the_file_to_delete() {
 
 #[test]
 fn a_management_segment_planted_by_another_user_is_refused_by_name() {
-    let Some(other) = OtherUser::get("a_management_segment_planted_by_another_user_is_refused_by_name") else {
+    let Some(other) = OtherUser::get("a_management_segment_planted_by_another_user_is_refused_by_name")
+    else {
         return;
     };
     // Learn the segment's name from a sandbox of our own, then plant it for a fresh prefix.
@@ -123,7 +130,11 @@ fn a_management_segment_planted_by_another_user_is_refused_by_name() {
     let suffix = &name[ours.prefix.len()..];
     let sandbox = Sandbox::new("mgmt-planted");
     let planted = PathBuf::from(format!("/dev/shm/{}{suffix}", sandbox.prefix));
-    assert!(other.sh(&format!("printf 0123456789abcdef > {}", planted.display())), "uid {} plants", other.uid);
+    assert!(
+        other.sh(&format!("printf 0123456789abcdef > {}", planted.display())),
+        "uid {} plants",
+        other.uid
+    );
     let output = run(&sandbox, None, "detourd", &[]);
     assert_eq!(exit_code(output.status), INSECURE, "{}", stderr(&output));
     let message = stderr(&output);
@@ -133,7 +144,9 @@ fn a_management_segment_planted_by_another_user_is_refused_by_name() {
 
 #[test]
 fn a_file_planted_as_the_runtime_directory_is_refused_by_name() {
-    let Some(other) = OtherUser::get("a_file_planted_as_the_runtime_directory_is_refused_by_name") else { return };
+    let Some(other) = OtherUser::get("a_file_planted_as_the_runtime_directory_is_refused_by_name") else {
+        return;
+    };
     let sandbox = Sandbox::new("root-file");
     let planted = Planted::new(&sandbox, "file");
     assert!(other.sh(&format!("echo planted > {}", planted.0.display())));
@@ -193,7 +206,8 @@ fn a_peer_whose_memory_cannot_be_mapped_does_not_stall_the_loop() {
     let existing = listed();
     let publisher = link.publisher::<Goal>().expect("the peer publishes goals");
     for name in listed().into_iter().filter(|n| !existing.contains(n)) {
-        std::fs::set_permissions(Path::new("/dev/shm").join(name), std::fs::Permissions::from_mode(0)).unwrap();
+        std::fs::set_permissions(Path::new("/dev/shm").join(name), std::fs::Permissions::from_mode(0))
+            .unwrap();
     }
     let held = stopped.elapsed();
     daemon.signal(Signal::SIGCONT);

@@ -117,7 +117,8 @@ impl RuntimeDir {
 }
 
 fn lstat(path: &Path) -> Result<std::fs::Metadata, RuntimeDirError> {
-    std::fs::symlink_metadata(path).map_err(|source| RuntimeDirError::Inspect { path: path.to_owned(), source })
+    std::fs::symlink_metadata(path)
+        .map_err(|source| RuntimeDirError::Inspect { path: path.to_owned(), source })
 }
 
 /// The directory itself: not a link, a directory, ours, writable by us alone.
@@ -143,8 +144,9 @@ fn check_entry(path: &Path, meta: &std::fs::Metadata, uid: u32) -> Result<(), Ru
 /// owned by root or us, and writable by others only if sticky.
 fn check_ancestors(path: &Path, uid: u32) -> Result<(), RuntimeDirError> {
     let parent = path.parent().unwrap_or(Path::new("/"));
-    let resolved =
-        parent.canonicalize().map_err(|source| RuntimeDirError::Inspect { path: parent.to_owned(), source })?;
+    let resolved = parent
+        .canonicalize()
+        .map_err(|source| RuntimeDirError::Inspect { path: parent.to_owned(), source })?;
     for ancestor in resolved.ancestors() {
         let meta = lstat(ancestor)?;
         let mode = meta.permissions().mode();

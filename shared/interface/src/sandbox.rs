@@ -2,6 +2,7 @@
 //! Tests and benchmarks run every process they start inside one, so parallel runs never meet
 //! and nothing is left in `/dev/shm` afterwards.
 
+use std::os::unix::fs::DirBuilderExt;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -20,7 +21,8 @@ impl Sandbox {
         let id = format!("{tag}{}x{}", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed));
         let sandbox = Self { root: PathBuf::from(format!("/tmp/{id}/")), prefix: format!("{id}_") };
         let _ = std::fs::remove_dir_all(&sandbox.root);
-        std::fs::create_dir_all(&sandbox.root).expect("/tmp is writable");
+        // Mode 0750 whatever the umask: a runtime directory others can write is refused.
+        std::fs::DirBuilder::new().mode(0o750).create(&sandbox.root).expect("/tmp is writable");
         sandbox
     }
 
