@@ -206,7 +206,7 @@ fn a_peer_whose_memory_cannot_be_mapped_does_not_stall_the_loop() {
     let existing = listed();
     let publisher = link.publisher::<Goal>().expect("the peer publishes goals");
     for name in listed().into_iter().filter(|n| !existing.contains(n)) {
-        std::fs::set_permissions(Path::new("/dev/shm").join(name), std::fs::Permissions::from_mode(0))
+        std::fs::set_permissions(Path::new("/dev/shm").join(name), std::fs::Permissions::from_mode(0o000))
             .unwrap();
     }
     let held = stopped.elapsed();

@@ -288,16 +288,21 @@ impl Link {
         })?;
         management_segment::protect(&prefix)?;
         let create = || NodeBuilder::new().name(&name).config(&config).create::<ipc::Service>();
-        let node = retry_setup(create, |e| *e == NodeCreationFailure::UnableToGenerateUniqueNodeId)
-            .or_else(|e| match e {
+        let node = retry_setup(create, |e| *e == NodeCreationFailure::UnableToGenerateUniqueNodeId).or_else(
+            |e| match e {
                 // The node-id segment is unreadable: corrupt (another user may have written into
                 // it before it was made private). Recreate it if no peer is alive.
                 NodeCreationFailure::UnableToGenerateUniqueNodeId => {
                     management_segment::remove_corrupt(&prefix, alive_nodes(&config))?;
-                    create().map_err(|e| IpcError::Node { name: node_name.to_owned(), root: root.clone(), source: e })
+                    create().map_err(|e| IpcError::Node {
+                        name: node_name.to_owned(),
+                        root: root.clone(),
+                        source: e,
+                    })
                 }
                 source => Err(IpcError::Node { name: node_name.to_owned(), root: root.clone(), source }),
-            })?;
+            },
+        )?;
         management_segment::protect(&prefix)?;
         let link = Link { node, namespace: namespace.to_owned(), config, runtime_dir };
         link.remove_dead_nodes();
@@ -376,8 +381,8 @@ impl Link {
         let service_name = ServiceName::new(&service)
             .map_err(|source| IpcError::ServiceName { service: service.clone(), source })?;
         let open = || self.node.service_builder(&service_name).event().open_or_create();
-        let event =
-            retry_setup(open, |_| true).map_err(|source| IpcError::OpenEvent { service: service.clone(), source })?;
+        let event = retry_setup(open, |_| true)
+            .map_err(|source| IpcError::OpenEvent { service: service.clone(), source })?;
         Ok((event, service))
     }
 
