@@ -236,10 +236,14 @@ mod tests {
     fn a_deleted_or_replaced_directory_fails_verification() {
         let dir = scratch("replaced");
         let secured = RuntimeDir::secure(&dir).unwrap();
-        std::fs::remove_dir(&dir).unwrap();
+        let moved = dir.with_extension("moved");
+        std::fs::rename(&dir, &moved).unwrap();
         assert!(matches!(secured.verify(), Err(RuntimeDirError::Replaced { .. })));
+        // A new directory under the old name, while the old one still exists (so its inode
+        // number cannot be reused).
         std::fs::create_dir(&dir).unwrap();
         assert!(matches!(secured.verify(), Err(RuntimeDirError::Replaced { .. })));
         std::fs::remove_dir_all(&dir).unwrap();
+        std::fs::remove_dir_all(&moved).unwrap();
     }
 }
