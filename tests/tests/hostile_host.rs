@@ -44,11 +44,14 @@ fn management_segment(sandbox: &Sandbox) -> PathBuf {
     segments[0].clone()
 }
 
-/// Writes 16 bytes over the segment's header, as the adversarial test did.
+/// What the adversarial test wrote over the segment's header.
+const CORRUPTION: &[u8] = b"0123456789abcdef";
+
+/// Writes [`CORRUPTION`] over the segment's header.
 fn corrupt(segment: &Path) {
     use std::io::Write;
     let mut file = std::fs::OpenOptions::new().write(true).open(segment).unwrap();
-    file.write_all(b"0123456789abcdef").unwrap();
+    file.write_all(CORRUPTION).unwrap();
 }
 
 /// A path beside the sandbox's, removed (as root) when dropped.
@@ -89,15 +92,17 @@ fn another_user_cannot_write_into_the_management_segment() {
 fn a_corrupted_management_segment_is_recreated_when_no_peer_is_alive() {
     let sandbox = Sandbox::new("mgmt-corrupt");
     let segment = management_segment(&sandbox);
-    let inode = std::fs::metadata(&segment).unwrap().ino();
     corrupt(&segment);
     let mut daemon = sandbox.daemon(&[]);
-    // Only the daemon attaches: a new segment in place of the corrupt one is its recovery.
+    // Only the daemon attaches: a readable segment in place of the corrupt one, made private
+    // (iceoryx2 creates it 0666, the daemon then makes it 0600), is its recovery.
     let recreated = wait_for(Duration::from_secs(10), || {
-        std::fs::metadata(&segment).ok().filter(|m| m.ino() != inode).map(|m| m.permissions().mode() & 0o777)
+        let header = std::fs::read(&segment).ok()?;
+        let mode = std::fs::metadata(&segment).ok()?.permissions().mode() & 0o777;
+        (!header.starts_with(CORRUPTION) && mode == 0o600).then_some(())
     });
     assert!(daemon.is_running(), "{}", stderr(&daemon.stop()));
-    assert_eq!(recreated, Some(0o600), "the segment was not recreated private");
+    assert!(recreated.is_some(), "the segment was not recreated private");
     let observer = Observer::new(&sandbox);
     assert!(observer.status_where(Duration::from_secs(10), |_| true).is_some(), "no status from the daemon");
     let output = daemon.stop();
