@@ -7,9 +7,12 @@
 //! - [`app`]: the wiring: channels as [`Ports`](detour_control::control_loop::Ports), the run,
 //!   its errors and their exit codes.
 //! - [`goal_file`]: the goal in force, kept across restarts so the newest goal wins.
+//! - [`runtime_watch`]: stops the daemon when its runtime directory disappears, off the loop
+//!   thread.
 //! - [`supervisor`]: systemd notifications (READY, WATCHDOG, STATUS, STOPPING), off the loop
 //!   thread.
 
 pub mod app;
 pub mod goal_file;
+pub mod runtime_watch;
 pub mod supervisor;

@@ -36,7 +36,7 @@ pub enum CtlError {
 impl CtlError {
     pub fn exit_code(&self) -> ExitCode {
         match self {
-            CtlError::Ipc(_) => ExitCode::Software,
+            CtlError::Ipc(e) => e.exit_code(),
             CtlError::NotPermitted { .. } => ExitCode::NoPermission,
             CtlError::NoDaemon(_) | CtlError::GoalNotTaken(_) => ExitCode::Unavailable,
             CtlError::GoalRejected { .. } => ExitCode::Data,
