@@ -175,8 +175,12 @@ impl DaemonConfig {
         toml::to_string(self).expect("the configuration always serialises")
     }
 
+    /// The core's sections, with the guarded strategy's cycle period taken from `[loop]`: the
+    /// strategy integrates over the period the loop actually runs at.
     pub fn core(&self) -> CoreConfig {
-        CoreConfig { controller: self.controller, avoidance: self.avoidance, robot: self.robot, ir: self.ir }
+        let mut avoidance = self.avoidance;
+        avoidance.guarded.cycle_period_s = self.period_ns() as f64 * 1e-9;
+        CoreConfig { controller: self.controller, avoidance, robot: self.robot, ir: self.ir }
     }
 
     /// The validated control core.

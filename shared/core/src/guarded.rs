@@ -94,8 +94,9 @@ pub const LEAVE_HYSTERESIS_RAD: f64 = PI / 12.0;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GuardedConfig {
-    /// The control loop's period, seconds (default 0.01, `loop.rate_hz = 100`): the core has no
-    /// clock, it counts cycles. Must equal 1 / `loop.rate_hz`.
+    /// The control loop's period, seconds (default 0.01): the core has no clock, it counts
+    /// cycles. `detourd` and `detour-sim` set it from `[loop] rate_hz`; a value given here is
+    /// replaced by theirs.
     pub cycle_period_s: f64,
     /// Translation speed limit, m/s (default 0.35, near the wheel limit of 0.36 m/s).
     pub max_speed_m_s: f64,
