@@ -17,6 +17,7 @@ use detour_core::kinematics::RobotGeometry;
 use serde::{Deserialize, Serialize};
 
 use crate::monitor::OverrunPolicy;
+use crate::phase::PhaseLockSettings;
 use crate::realtime::RealtimeConfig;
 use detour_interface::ipc::IpcConfig;
 
@@ -58,12 +59,39 @@ pub struct LoopConfig {
     pub deadline_ms: Option<f64>,
     /// Rate of the status message, Hz (default 10; at most `rate_hz`).
     pub status_rate_hz: f64,
+    /// `"sensor"` (default): move the releases, by at most `phase_slew_percent` of the period
+    /// per cycle, so that each comes `phase_lead_us` after the IR samples arrive, while a
+    /// driver publishes at the loop's rate; `"off"`: releases keep the phase of start-up.
+    pub phase_lock: PhaseLockMode,
+    /// How long after an IR sample's timestamp the locked release comes, µs (default 20; at
+    /// most half the period). It must cover the driver's publish and the IPC hop.
+    pub phase_lead_us: f64,
+    /// The largest phase shift per cycle, percent of the period (default 1; 0 to 10). A driver
+    /// whose rate is farther than this from the loop's is not followed.
+    pub phase_slew_percent: f64,
 }
 
 impl Default for LoopConfig {
     fn default() -> Self {
-        Self { rate_hz: 100.0, deadline_ms: None, status_rate_hz: 10.0 }
+        Self {
+            rate_hz: 100.0,
+            deadline_ms: None,
+            status_rate_hz: 10.0,
+            phase_lock: PhaseLockMode::Sensor,
+            phase_lead_us: 20.0,
+            phase_slew_percent: 1.0,
+        }
     }
+}
+
+/// `[loop] phase_lock`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PhaseLockMode {
+    /// Releases follow the IR samples' phase.
+    Sensor,
+    /// Releases keep the phase they started with.
+    Off,
 }
 
 /// `[inputs]`.
@@ -158,6 +186,16 @@ impl DaemonConfig {
         self.control_loop.deadline_ms.map_or(self.period_ns(), |ms| (ms * 1e6).round() as u64)
     }
 
+    /// The phase lock's settings, or `None` when `[loop] phase_lock = "off"`.
+    pub fn phase_lock(&self) -> Option<PhaseLockSettings> {
+        let l = &self.control_loop;
+        (l.phase_lock == PhaseLockMode::Sensor).then(|| PhaseLockSettings {
+            period_ns: self.period_ns(),
+            lead_ns: (l.phase_lead_us * 1e3).round() as u64,
+            max_slew_ns: (self.period_ns() as f64 * l.phase_slew_percent / 100.0).round() as u64,
+        })
+    }
+
     /// Every how many cycles a status message goes out.
     pub fn status_every(&self) -> u64 {
         (self.control_loop.rate_hz / self.control_loop.status_rate_hz).round().max(1.0) as u64
@@ -186,6 +224,25 @@ impl DaemonConfig {
                 format!(
                     "must be positive and at most loop.rate_hz ({}), got {}",
                     l.rate_hz, l.status_rate_hz
+                ),
+            ));
+        }
+        let half_period_us = 5e5 / l.rate_hz;
+        if !(l.phase_lead_us >= 0.0 && l.phase_lead_us <= half_period_us) {
+            return Err(ConfigError::new(
+                "loop.phase_lead_us",
+                format!(
+                    "must be between 0 and half the period ({half_period_us} µs), got {}",
+                    l.phase_lead_us
+                ),
+            ));
+        }
+        if !(l.phase_slew_percent > 0.0 && l.phase_slew_percent <= 10.0) {
+            return Err(ConfigError::new(
+                "loop.phase_slew_percent",
+                format!(
+                    "must be above 0 and at most 10 (% of the period per cycle), got {}",
+                    l.phase_slew_percent
                 ),
             ));
         }
@@ -254,6 +311,8 @@ mod tests {
         let c = DaemonConfig::parse("", "empty").unwrap();
         assert_eq!(c.period_ns(), 10_000_000);
         assert_eq!(c.deadline_ns(), 10_000_000);
+        let lock = c.phase_lock().unwrap();
+        assert_eq!((lock.lead_ns, lock.max_slew_ns), (20_000, 100_000));
         assert_eq!((c.controller.k_rho, c.controller.k_beta), (1.0, -1.0));
     }
 
@@ -268,6 +327,11 @@ mod tests {
         assert_eq!(key_of("[inputs]\nir_timeout_ms = 0.0\n"), "inputs.ir_timeout_ms");
         assert_eq!(key_of("[avoidance]\nd_min_m = 0.2\n"), "avoidance.d_free_m");
         assert_eq!(key_of("[[loop]]\n"), "loop");
+        assert_eq!(key_of("[loop]\nphase_lead_us = 6000.0\n"), "loop.phase_lead_us");
+        assert_eq!(key_of("[loop]\nphase_lead_us = -1.0\n"), "loop.phase_lead_us");
+        assert_eq!(key_of("[loop]\nphase_slew_percent = 0.0\n"), "loop.phase_slew_percent");
+        assert_eq!(key_of("[loop]\nphase_slew_percent = 50.0\n"), "loop.phase_slew_percent");
+        assert_eq!(key_of("[loop]\nphase_lock = \"maybe\"\n"), "loop.phase_lock");
     }
 
     #[test]

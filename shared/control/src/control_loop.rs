@@ -18,6 +18,7 @@ use detour_interface::ipc::IpcError;
 
 use crate::config::DaemonConfig;
 use crate::monitor::{DeadlineMonitor, Decision, OverrunPolicy, Verdict};
+use crate::phase::{PhaseLock, PhaseLockSettings};
 use crate::schedule::ReleaseSchedule;
 
 /// The loop's source of time.
@@ -105,6 +106,8 @@ pub struct LoopSettings {
     pub pose_limits: Limits,
     pub goal_limits: Limits,
     pub overrun: OverrunPolicy,
+    /// `None` when the releases keep their start-up phase.
+    pub phase_lock: Option<PhaseLockSettings>,
 }
 
 impl LoopSettings {
@@ -127,6 +130,7 @@ impl LoopSettings {
             // its own numbering: the newest received wins, so their sequence is not enforced.
             goal_limits: Limits { stale_after_ns: 0, future_tolerance_ns: future },
             overrun: config.monitor,
+            phase_lock: config.phase_lock(),
         }
     }
 }
@@ -208,7 +212,8 @@ impl ControlLoop {
 
     /// Runs at the configured rate until `shutdown` is set or the overrun policy gives up,
     /// then publishes a final zero command. `after_cycle` is called after each cycle (the
-    /// daemon uses it for systemd notifications).
+    /// daemon uses it for systemd notifications). With `[loop] phase_lock = "sensor"` the
+    /// releases follow the IR samples' phase (see [`crate::phase`]); the period never changes.
     pub fn run(
         &mut self,
         clock: &impl Clock,
@@ -220,6 +225,7 @@ impl ControlLoop {
         let mut schedule =
             ReleaseSchedule::new(clock.now_ns() + self.settings.period_ns, self.settings.period_ns);
         self.first_release_ns = schedule.release_ns();
+        let mut phase = self.settings.phase_lock.map(PhaseLock::new);
         while !shutdown.load(Ordering::Relaxed) {
             let release = schedule.release_ns();
             self.last_release_ns = release;
@@ -227,6 +233,9 @@ impl ControlLoop {
             let wake = clock.now_ns();
             self.cycle(wake, ports);
             let done = clock.now_ns();
+            if let Some(lock) = phase.as_mut() {
+                schedule.shift(lock.observe(release, self.ir.latest.map(|s| s.timestamp_ns)));
+            }
             let skipped = schedule.advance(done);
             if let Verdict::Missed { warn: Some(misses) } = self.monitor.record(release, wake, done, skipped)
             {

@@ -10,6 +10,7 @@
 //! - [`control_loop`]: one cycle and the fixed-rate loop.
 //! - [`memory_ports`]: in-memory ports for in-process runs and tests.
 //! - [`schedule`]: absolute-time releases with overrun skipping.
+//! - [`phase`]: the phase lock of the releases to the IR sample stream.
 //! - [`monitor`]: deadline monitoring, latency histograms, and the overrun policy.
 //! - [`realtime`]: the `[realtime]` settings and how they are applied.
 //!
@@ -21,5 +22,6 @@ pub mod config;
 pub mod control_loop;
 pub mod memory_ports;
 pub mod monitor;
+pub mod phase;
 pub mod realtime;
 pub mod schedule;

@@ -25,6 +25,12 @@ impl ReleaseSchedule {
         self.period_ns
     }
 
+    /// Moves this and every later release by `by_ns` (negative is earlier): the phase lock's
+    /// correction. The period stays the same.
+    pub fn shift(&mut self, by_ns: i64) {
+        self.start_ns = self.start_ns.saturating_add_signed(by_ns);
+    }
+
     /// Moves to the next release that is still in the future at `now_ns` and returns how many
     /// releases were skipped because the loop was still busy when they came.
     pub fn advance(&mut self, now_ns: u64) -> u64 {
@@ -51,6 +57,16 @@ mod tests {
         assert_eq!(s.release_ns(), 1_010);
         assert_eq!(s.advance(1_019), 0);
         assert_eq!(s.release_ns(), 1_020);
+    }
+
+    #[test]
+    fn a_shift_moves_every_later_release_and_keeps_the_period() {
+        let mut s = ReleaseSchedule::new(1_000, 10);
+        s.advance(1_001);
+        s.shift(-3);
+        assert_eq!(s.release_ns(), 1_007);
+        assert_eq!(s.advance(1_008), 0);
+        assert_eq!(s.release_ns(), 1_017);
     }
 
     #[test]

@@ -149,3 +149,78 @@ fn sustained_overruns_hold_the_robot_then_stop_the_loop() {
     assert_eq!(modes[18], Mode::Shutdown);
     assert!(!moves(ports.commands.last().unwrap()));
 }
+
+/// A driver on its own clock phase: one sample every period at `phase + n·PERIOD_NS`, seq
+/// numbered from 1 since its start. `runs` are (start, stop, phase): it publishes only then.
+struct PhasedDriver {
+    runs: Vec<(u64, u64, u64)>,
+    last_sent_ns: std::cell::Cell<Option<u64>>,
+}
+
+impl PhasedDriver {
+    fn new(runs: Vec<(u64, u64, u64)>) -> Self {
+        Self { runs, last_sent_ns: Default::default() }
+    }
+
+    /// The newest sample stamped at or before `t`: (seq, timestamp).
+    fn newest(&self, t: u64) -> Option<(u64, u64)> {
+        let (start, stop, phase) = self.runs.iter().rev().find(|(s, _, _)| *s <= t).copied()?;
+        let first = start + (phase + PERIOD_NS - start % PERIOD_NS) % PERIOD_NS;
+        let last_time = t.min(stop - 1);
+        (last_time >= first).then(|| {
+            let n = (last_time - first) / PERIOD_NS;
+            (n + 1, first + n * PERIOD_NS)
+        })
+    }
+
+    /// Publishes the newest sample, if it is one not sent before.
+    fn publish(&self, now_ns: u64, ports: &mut MemoryPorts) {
+        if let Some((seq, timestamp_ns)) = self.newest(now_ns)
+            && self.last_sent_ns.replace(Some(timestamp_ns)) != Some(timestamp_ns)
+        {
+            ports.ir.push(IrSample { seq, timestamp_ns, raw: [0; 6], reserved: 0 });
+            ports.pose.push(PoseSample { seq, timestamp_ns, x: 0.0, y: 0.0, theta: 0.0 });
+        }
+    }
+}
+
+#[test]
+fn the_loop_locks_to_the_drivers_phase_follows_its_restart_and_runs_free_when_it_stops() {
+    const LEAD_NS: u64 = 20_000;
+    let clock = FakeClock::starting_at(MS);
+    // 3.7 ms into each period for 1.5 s, silence for 0.1 s, restarted at 8.1 ms into each
+    // period (numbering from 1 again) until 3.5 s, then nothing.
+    let driver = PhasedDriver::new(vec![(0, 1_500 * MS, 3_700_000), (1_600 * MS, 3_500 * MS, 8_100_000)]);
+    let mut ports = ScriptedPorts::new(|_, ports| driver.publish(clock.peek_ns(), ports));
+    let mut control = control_loop("[loop]\nphase_lead_us = 20.0\n", Some(Point2::new(1.0, 0.0)));
+    run_for(&mut control, &clock, &mut ports, 400);
+    // With no cost charged, every command is stamped at its cycle's release.
+    let releases: Vec<u64> = ports.commands[..400].iter().map(|c| c.timestamp_ns).collect();
+    let after_sample = |release: u64| release - driver.newest(release).unwrap().1;
+    let locked = |range: std::ops::Range<usize>| {
+        releases[range].iter().all(|r| after_sample(*r).abs_diff(LEAD_NS) <= 3)
+    };
+    assert_eq!(releases[0] % PERIOD_NS, MS, "it starts free, one period after start-up");
+    assert!(!locked(0..40), "the driver's rate is verified before the loop follows it");
+    // Verification (32 intervals), a 2.7 ms shift at 1 % of the period per cycle and the
+    // filter's tail take about 130 cycles; from then on each release comes the lead after the
+    // sample. (The driver's last sample before its stop is at cycle 148.)
+    assert!(locked(130..148));
+    assert!(!locked(160..200), "the restarted driver has another phase");
+    assert!(locked(290..349), "and the loop follows it (its last sample is at cycle 348)");
+    let free = &releases[360..400];
+    assert!(free.windows(2).all(|w| w[1] - w[0] == PERIOD_NS), "without samples it runs free");
+    assert!((free[0] % PERIOD_NS).abs_diff(8_100_000 + LEAD_NS) <= 3, "on the phase it had");
+    assert!(releases.windows(2).all(|w| (w[1] - w[0]).abs_diff(PERIOD_NS) <= PERIOD_NS / 100));
+}
+
+#[test]
+fn with_the_lock_off_the_releases_keep_their_start_up_phase() {
+    let clock = FakeClock::starting_at(MS);
+    let driver = PhasedDriver::new(vec![(0, u64::MAX, 3_700_000)]);
+    let mut ports = ScriptedPorts::new(|_, ports| driver.publish(clock.peek_ns(), ports));
+    let mut control = control_loop("[loop]\nphase_lock = \"off\"\n", Some(Point2::new(1.0, 0.0)));
+    run_for(&mut control, &clock, &mut ports, 200);
+    let releases: Vec<u64> = ports.commands[..200].iter().map(|c| c.timestamp_ns).collect();
+    assert!(releases.iter().enumerate().all(|(k, r)| *r == MS + (k as u64 + 1) * PERIOD_NS));
+}
