@@ -90,8 +90,7 @@ impl PhaseLock {
             }
             return 0;
         };
-        self.track_rate(sample_ns);
-        if self.state != LockState::Locked {
+        if !self.track_rate(sample_ns) || self.state != LockState::Locked {
             return 0;
         }
         let target = sample_ns as i128 + i128::from(self.settings.lead_ns);
@@ -103,32 +102,27 @@ impl PhaseLock {
     /// Checks the interval to the previous sample and, every [`RATE_CHECK_SAMPLES`] periods,
     /// the mean interval: each must be within a quarter period of one period, or of two (the
     /// loop sees a sample skipped when its release crosses a sample's arrival, and a driver
-    /// may drop one), the mean within the slew bound of the period.
-    fn track_rate(&mut self, sample_ns: u64) {
+    /// may drop one), the mean within the slew bound of the period. An implausible interval
+    /// (a driver preempted, restarted, or at another rate) starts the check again without
+    /// releasing a lock: only the mean decides that. Returns whether the interval was plausible.
+    fn track_rate(&mut self, sample_ns: u64) -> bool {
         let period = self.settings.period_ns;
         let previous = self.last_ns.replace(sample_ns);
         let interval = previous.map(|p| sample_ns.saturating_sub(p));
         let periods = interval.map_or(0, |i| (i + period / 2) / period);
         let plausible = interval
             .is_some_and(|i| (1..=2).contains(&periods) && i.abs_diff(periods * period) <= period / 4);
-        if !plausible {
-            if self.state == LockState::Locked {
-                tracing::info!(
-                    interval_us = interval.unwrap_or(0) / 1000,
-                    "IR sample interval far from the loop's period: phase lock released"
-                );
-            }
-            self.state = if previous.is_some() { LockState::Free } else { LockState::Verifying };
-            self.restart_check(sample_ns);
-            return;
-        }
         if self.state == LockState::Free {
             self.state = LockState::Verifying;
+        }
+        if !plausible {
+            self.restart_check(sample_ns);
+            return false;
         }
         self.check_intervals += periods;
         self.check_skips += periods - 1;
         if self.check_intervals < RATE_CHECK_SAMPLES {
-            return;
+            return true;
         }
         let span = sample_ns - self.check_start_ns;
         let mean_error = span.abs_diff(period * self.check_intervals) / self.check_intervals;
@@ -151,6 +145,7 @@ impl PhaseLock {
             _ => {}
         }
         self.restart_check(sample_ns);
+        true
     }
 
     fn restart_check(&mut self, sample_ns: u64) {

@@ -21,9 +21,13 @@ struct Daemon {
 
 impl Daemon {
     fn start(sandbox: &Sandbox, namespace: &str, rate_hz: f64) -> Daemon {
+        Self::start_with(sandbox, namespace, &format!("[loop]\nrate_hz = {rate_hz}\nstatus_rate_hz = 10.0\n"))
+    }
+
+    /// A daemon with the configuration file `toml`.
+    fn start_with(sandbox: &Sandbox, namespace: &str, toml: &str) -> Daemon {
         let config = sandbox.root.join(format!("{namespace}.toml"));
-        std::fs::write(&config, format!("[loop]\nrate_hz = {rate_hz}\nstatus_rate_hz = 10.0\n"))
-            .expect("config written");
+        std::fs::write(&config, toml).expect("config written");
         let mut command = sandbox.command("detourd");
         command.arg("--namespace").arg(namespace).arg("--config").arg(&config);
         command.stdout(Stdio::null()).stderr(Stdio::null());
@@ -83,6 +87,11 @@ impl Driver {
         }
     }
 
+    /// A driver restart: sequence numbers start again from 1.
+    fn restart(&mut self) {
+        self.seq = 0;
+    }
+
     fn publish(&mut self) -> (u64, u64) {
         self.seq += 1;
         let t = monotonic_now_ns();
@@ -118,52 +127,139 @@ impl Driver {
     }
 }
 
-/// Figure 4: from an IR sample's timestamp to the moment the driver holds the first command
-/// computed from it. The driver spins on `wheel_cmd` and publishes slightly slower than the
-/// loop, so that over the run its samples arrive at every phase of the loop's period once, as
-/// an unsynchronised sensor's would.
-pub fn end_to_end(sandbox: &Sandbox, rate_hz: f64, seconds: f64, stop: &AtomicBool) -> Figure {
-    let namespace = format!("e2e-{}", rate_hz as u64);
-    let _daemon = Daemon::start(sandbox, &namespace, rate_hz);
-    let mut driver = Driver::attach(sandbox, &namespace);
-    driver.wait_for_daemon(&namespace);
-    let period = (1e9 / rate_hz) as u64;
-    let cycles = (rate_hz * seconds).max(1.0);
-    let publish_period = (period as f64 * (1.0 + 1.0 / cycles)) as u64;
+/// How the loop meets the samples in one end-to-end run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Sync {
+    /// `phase_lock = "off"`, the driver slightly slower than the loop: its samples arrive at
+    /// every phase of the period once, as an unsynchronised sensor's would (today's loop).
+    Free,
+    /// `phase_lock = "sensor"`, the driver at the loop's rate on a phase of its own.
+    Locked,
+}
+
+/// A latency at or below this, 50 samples in a row, counts as locked (convergence time).
+const LOCKED_BELOW_NS: u64 = 200_000;
+const LOCKED_RUN: usize = 50;
+
+/// The driver's loop for `seconds`: publishes every `publish_period` from `first`, spins on
+/// `wheel_cmd`, and returns (publish time, latency) of every sample a command answered.
+fn drive(
+    driver: &mut Driver,
+    first: u64,
+    publish_period: u64,
+    seconds: f64,
+    stop: &AtomicBool,
+) -> Vec<(u64, u64)> {
     let mut sent: std::collections::VecDeque<(u64, u64)> = std::collections::VecDeque::new();
-    let mut latencies = Vec::new();
-    let (start, mut next) = (monotonic_now_ns(), monotonic_now_ns());
+    let mut answered = Vec::new();
+    let (end, mut next) = (first + (seconds * 1e9) as u64, first);
     let mut last_seen = 0;
-    while monotonic_now_ns() - start < (seconds * 1e9) as u64 && !stop.load(Ordering::Relaxed) {
+    while monotonic_now_ns() < end && !stop.load(Ordering::Relaxed) {
         if monotonic_now_ns() >= next {
             sent.push_back(driver.publish());
             next += publish_period;
         }
         if let Ok(Some(c)) = driver.commands.latest()
-            && c.ir_seq > last_seen
+            && c.ir_seq != last_seen
         {
             let received = monotonic_now_ns();
             last_seen = c.ir_seq;
             while sent.front().is_some_and(|(seq, _)| *seq < c.ir_seq) {
                 sent.pop_front();
             }
-            if sent.front().is_some_and(|(seq, _)| *seq == c.ir_seq) {
-                latencies.push(received - c.ir_timestamp_ns);
+            if sent.front().is_some_and(|(seq, t)| *seq == c.ir_seq && *t == c.ir_timestamp_ns) {
+                answered.push((c.ir_timestamp_ns, received - c.ir_timestamp_ns));
             }
         }
         std::hint::spin_loop();
     }
+    answered
+}
+
+/// From `start` to the first of `LOCKED_RUN` latencies in a row at most `LOCKED_BELOW_NS`,
+/// and the latencies from then on.
+fn converge(answered: &[(u64, u64)], start: u64) -> (Option<u64>, Vec<u64>) {
+    let at =
+        answered.windows(LOCKED_RUN).position(|w| w.iter().all(|(_, latency)| *latency <= LOCKED_BELOW_NS));
+    match at {
+        Some(i) => (Some(answered[i].0 - start), answered[i..].iter().map(|(_, l)| *l).collect()),
+        None => (None, Vec::new()),
+    }
+}
+
+/// Figure 4: from an IR sample's timestamp to the moment the driver holds the first command
+/// computed from it, the driver spinning on `wheel_cmd`. Free: the whole run. Locked: after
+/// the lock converged; the driver then stops for 200 ms and restarts half a period later in
+/// phase, and the convergence after its start and after its restart are reported.
+pub fn end_to_end(
+    sandbox: &Sandbox,
+    rate_hz: f64,
+    sync: Sync,
+    fifo: bool,
+    seconds: f64,
+    stop: &AtomicBool,
+) -> Figure {
+    let policy = if fifo { "SCHED_FIFO 80" } else { "SCHED_OTHER" };
+    let namespace =
+        format!("e2e-{}-{sync:?}-{}", rate_hz as u64, if fifo { "fifo" } else { "other" }).to_lowercase();
+    let lock = if sync == Sync::Locked { "sensor" } else { "off" };
+    let realtime = if fifo { "[realtime]\npolicy = \"fifo\"\npriority = 80\n" } else { "" };
+    let _daemon = Daemon::start_with(
+        sandbox,
+        &namespace,
+        &format!("[loop]\nrate_hz = {rate_hz}\nstatus_rate_hz = 10.0\nphase_lock = \"{lock}\"\n{realtime}"),
+    );
+    let mut driver = Driver::attach(sandbox, &namespace);
+    driver.wait_for_daemon(&namespace);
+    let period = (1e9 / rate_hz) as u64;
+    let name = format!(
+        "sensor to actuator, {rate_hz} Hz, {policy}, {}",
+        if sync == Sync::Locked { "phase-locked" } else { "free" }
+    );
     let period_ms = 1e3 / rate_hz;
+    if sync == Sync::Free {
+        let cycles = (rate_hz * seconds).max(1.0);
+        let publish_period = (period as f64 * (1.0 + 1.0 / cycles)) as u64;
+        let answered = drive(&mut driver, monotonic_now_ns(), publish_period, seconds, stop);
+        let value = Distribution::from_u64(answered.into_iter().map(|(_, l)| l));
+        let extra =
+            json!({ "period_ms": period_ms, "p50_over_half_period": value.p50_ns / (period as f64 / 2.0) });
+        return Figure::new(
+            "e2e",
+            name,
+            format!(
+                "phase_lock = \"off\"; IR drifting once through the loop's phase; driver spins on wheel_cmd"
+            ),
+            value,
+        )
+        .with_extra(extra);
+    }
+    // Long enough for the lock to converge from any phase (it slews 1 % of a period per cycle).
+    let settle = 3.0 + 200.0 / rate_hz;
+    let start = monotonic_now_ns();
+    let first = drive(&mut driver, start, period, settle + seconds, stop);
+    let (start_convergence, latencies) = converge(&first, start);
+    // The driver stops, and restarts from sequence 1 half a period later in phase.
+    std::thread::sleep(Duration::from_millis(200));
+    driver.restart();
+    let restart = monotonic_now_ns() + period / 2;
+    let second = drive(&mut driver, restart, period, settle, stop);
+    let (restart_convergence, _) = converge(&second, restart);
+    let ms = |ns: Option<u64>| ns.map(|ns| ns as f64 / 1e6);
     let value = Distribution::from_u64(latencies);
-    let half_period =
-        json!({ "period_ms": period_ms, "p50_over_half_period": value.p50_ns / (period as f64 / 2.0) });
+    let extra = json!({
+        "period_ms": period_ms,
+        "convergence_after_start_ms": ms(start_convergence),
+        "convergence_after_restart_ms": ms(restart_convergence),
+        "locked_means": format!("{LOCKED_RUN} latencies in a row at most {} us", LOCKED_BELOW_NS / 1000),
+    });
     Figure::new(
         "e2e",
-        format!("sensor to actuator, {rate_hz} Hz"),
-        format!("loop at {rate_hz} Hz; IR drifting once through the loop's phase; driver spins on wheel_cmd"),
+        name,
+        "phase_lock = \"sensor\", default lead 20 us; driver at the loop's rate, spins on wheel_cmd; latencies once locked",
         value,
     )
-    .with_extra(half_period)
+    .with_extra(extra)
 }
 
 /// One point of figure 5.

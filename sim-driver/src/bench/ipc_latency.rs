@@ -31,12 +31,14 @@ pub enum Wait {
     Poll,
     /// Blocking wake-up: iceoryx2 event listener, or a blocking `recv`.
     Block,
+    /// No measurement: send every sample straight back (the ping-pong of [`super::ipc_pingpong`]).
+    Echo,
 }
 
 const EVENT: &str = "bench_wakeup";
 
 /// The IR sample as the 32 bytes of its `#[repr(C)]` layout (docs/interface.md).
-fn encode(sample: &IrSample) -> [u8; 32] {
+pub fn encode(sample: &IrSample) -> [u8; 32] {
     let mut bytes = [0u8; 32];
     bytes[0..8].copy_from_slice(&sample.seq.to_le_bytes());
     bytes[8..16].copy_from_slice(&sample.timestamp_ns.to_le_bytes());
@@ -50,12 +52,22 @@ fn timestamp_of(bytes: &[u8]) -> u64 {
     u64::from_le_bytes(bytes[8..16].try_into().expect("32-byte sample"))
 }
 
+/// The inverse of [`encode`].
+pub fn decode(bytes: &[u8]) -> IrSample {
+    let word = |i: usize| u64::from_le_bytes(bytes[i..i + 8].try_into().expect("32-byte sample"));
+    let raw = std::array::from_fn(|i| u16::from_le_bytes([bytes[16 + 2 * i], bytes[17 + 2 * i]]));
+    IrSample { seq: word(0), timestamp_ns: timestamp_of(bytes), raw, reserved: 0 }
+}
+
 /// Gives up on samples that never come (lost while the ports connected) after this long.
 const SILENCE_NS: u64 = 2_000_000_000;
 
 /// The receiving side, run in the child process. Prints `ready`, then one JSON array of
 /// latencies (ns) once the last of `count` samples arrived (or the sender fell silent).
 pub fn peer(transport: Transport, wait: Wait, count: usize, ipc: &IpcConfig, namespace: &str, socket: &Path) {
+    if wait == Wait::Echo {
+        return super::ipc_pingpong::echo(transport, count, ipc, namespace, socket);
+    }
     let mut latencies = Vec::with_capacity(count);
     let mut last_seq = 0u64;
     let mut last_arrival = monotonic_now_ns();
@@ -176,21 +188,23 @@ fn run(
 
 pub fn measure(sandbox: &Sandbox, count: usize, stop: &AtomicBool) -> Vec<Figure> {
     let interval = Duration::from_micros(200);
-    [Wait::Poll, Wait::Block]
-        .into_iter()
-        .map(|wait| {
-            let iceoryx2 = run(sandbox, Transport::Iceoryx2, wait, count, interval, stop);
-            let uds = run(sandbox, Transport::Uds, wait, count, interval, stop);
-            let (name, how) = match wait {
-                Wait::Poll => ("IPC one-way, busy polling", "receiver spins on receive()"),
-                Wait::Block => ("IPC one-way, blocking wake-up", "iceoryx2 event listener / blocking recv"),
-            };
-            let settings = format!("IrSample (32 B), one every {} us, {how}", interval.as_micros());
-            Figure::new("ipc", format!("{name}: iceoryx2"), settings, iceoryx2).with_baseline(
-                "Unix datagram socket",
-                uds,
-                Ratio::BaselineOverValue,
-            )
-        })
-        .collect()
+    let one_way = [Wait::Poll, Wait::Block].into_iter().map(|wait| {
+        let iceoryx2 = run(sandbox, Transport::Iceoryx2, wait, count, interval, stop);
+        let uds = run(sandbox, Transport::Uds, wait, count, interval, stop);
+        let (name, how) = match wait {
+            Wait::Poll => ("IPC one-way, busy polling", "receiver spins on receive()"),
+            Wait::Block | Wait::Echo => {
+                ("IPC one-way, blocking wake-up", "iceoryx2 event listener / blocking recv")
+            }
+        };
+        let settings = format!("IrSample (32 B), one every {} us, {how}", interval.as_micros());
+        Figure::new("ipc", format!("{name}: iceoryx2"), settings, iceoryx2).with_baseline(
+            "Unix datagram socket",
+            uds,
+            Ratio::BaselineOverValue,
+        )
+    });
+    let mut figures: Vec<Figure> = one_way.collect();
+    figures.push(super::ipc_pingpong::measure(sandbox, count, stop));
+    figures
 }

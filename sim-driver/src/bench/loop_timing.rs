@@ -32,22 +32,46 @@ impl Clock for RecordingClock {
     }
 }
 
-/// Fresh, valid samples every cycle: the loop does its full work.
-struct FreshPorts(u64);
+/// Fresh, valid samples every cycle: the loop does its full work. Free: each stamped when
+/// received. Locked: from a virtual driver at exactly the loop's period, on the phase half a
+/// period away from the loop's first wake-up (the farthest the lock has to move), stamped
+/// at its own instants.
+struct FreshPorts {
+    seq: u64,
+    driver_period_ns: Option<u64>,
+    grid_start_ns: Option<u64>,
+    last_ns: u64,
+}
+
+impl FreshPorts {
+    fn new(driver_period_ns: Option<u64>) -> Self {
+        Self { seq: 0, driver_period_ns, grid_start_ns: None, last_ns: 0 }
+    }
+
+    /// The newest sample's timestamp at `now`.
+    fn stamp(&mut self, now: u64) -> u64 {
+        let Some(period) = self.driver_period_ns else { return now };
+        let start = *self.grid_start_ns.get_or_insert(now - period / 2);
+        start + (now - start) / period * period
+    }
+}
 
 impl Ports for FreshPorts {
     fn receive_ir(&mut self, accept: &mut dyn FnMut(IrSample)) -> Result<(), IpcError> {
-        self.0 += 1;
-        accept(IrSample {
-            seq: self.0,
-            timestamp_ns: monotonic_now_ns(),
-            raw: [76, 76, 900, 2727, 76, 76],
-            reserved: 0,
-        });
+        let t = self.stamp(monotonic_now_ns());
+        if t != self.last_ns {
+            (self.seq, self.last_ns) = (self.seq + 1, t);
+            accept(IrSample {
+                seq: self.seq,
+                timestamp_ns: t,
+                raw: [76, 76, 900, 2727, 76, 76],
+                reserved: 0,
+            });
+        }
         Ok(())
     }
     fn receive_pose(&mut self, accept: &mut dyn FnMut(PoseSample)) -> Result<(), IpcError> {
-        accept(PoseSample { seq: self.0, timestamp_ns: monotonic_now_ns(), x: 0.1, y: 0.2, theta: 0.3 });
+        accept(PoseSample { seq: self.seq, timestamp_ns: self.last_ns, x: 0.1, y: 0.2, theta: 0.3 });
         Ok(())
     }
     fn receive_goal(&mut self, _: &mut dyn FnMut(Goal)) -> Result<(), IpcError> {
@@ -86,7 +110,11 @@ struct LoopRun {
     misses_per_million: f64,
 }
 
-fn run_loop(rate_hz: f64, cycles: u64, policy: Policy, stop: &AtomicBool) -> LoopRun {
+/// Cycles left out of every figure: long enough for the lock to converge from half a period
+/// off (verification, 50 cycles of slew at 1 % and the filter's tail).
+const SETTLE_CYCLES: usize = 200;
+
+fn run_loop(rate_hz: f64, cycles: u64, policy: Policy, locked: bool, stop: &AtomicBool) -> LoopRun {
     std::thread::scope(|scope| {
         scope
             .spawn(move || {
@@ -97,22 +125,33 @@ fn run_loop(rate_hz: f64, cycles: u64, policy: Policy, stop: &AtomicBool) -> Loo
                 let _ = set_scheduling(sched);
                 // As detourd does with its default `[realtime] timer_slack_ns = 1`.
                 let _ = detour_rt::set_timer_slack_ns(1);
-                let config = DaemonConfig::parse(&format!("[loop]\nrate_hz = {rate_hz}\n"), "bench")
-                    .expect("valid rate");
+                let lock = if locked { "sensor" } else { "off" };
+                let config = DaemonConfig::parse(
+                    &format!("[loop]\nrate_hz = {rate_hz}\nphase_lock = \"{lock}\"\n"),
+                    "bench",
+                )
+                .expect("valid rate");
                 let settings = LoopSettings::from_config(&config);
                 let mut control = ControlLoop::new(
                     config.controller().expect("valid"),
                     settings,
                     Some(Point2::new(5.0, 5.0)),
                 );
-                let clock = RecordingClock { wakes: RefCell::new(Vec::with_capacity(cycles as usize + 2)) };
+                let total = cycles + SETTLE_CYCLES as u64;
+                let clock = RecordingClock { wakes: RefCell::new(Vec::with_capacity(total as usize + 2)) };
                 let shutdown = AtomicBool::new(false);
-                control.run(&clock, &mut FreshPorts(0), &shutdown, |c| {
-                    if c.monitor().cycles >= cycles || stop.load(Ordering::Relaxed) {
+                let mut ports = FreshPorts::new(locked.then_some(settings.period_ns));
+                let mut misses_at_settle = 0;
+                control.run(&clock, &mut ports, &shutdown, |c| {
+                    if c.monitor().cycles == SETTLE_CYCLES as u64 {
+                        misses_at_settle = c.monitor().deadline_misses;
+                    }
+                    if c.monitor().cycles >= total || stop.load(Ordering::Relaxed) {
                         shutdown.store(true, Ordering::Relaxed);
                     }
                 });
                 let wakes = clock.wakes.into_inner();
+                let wakes = &wakes[SETTLE_CYCLES.min(wakes.len().saturating_sub(2))..];
                 let period = settings.period_ns as f64;
                 let lateness = Distribution::from_u64(wakes.iter().map(|(release, wake)| wake - release));
                 let period_error = Distribution::from_samples(
@@ -124,7 +163,8 @@ fn run_loop(rate_hz: f64, cycles: u64, policy: Policy, stop: &AtomicBool) -> Loo
                     lateness,
                     period_error,
                     mean_rate_hz: (wakes.len() - 1) as f64 * 1e9 / span,
-                    misses_per_million: monitor.deadline_misses as f64 * 1e6 / monitor.cycles as f64,
+                    misses_per_million: (monitor.deadline_misses - misses_at_settle) as f64 * 1e6
+                        / monitor.cycles.saturating_sub(SETTLE_CYCLES as u64).max(1) as f64,
                 }
             })
             .join()
@@ -191,28 +231,42 @@ pub fn measure(rates_and_cycles: &[(f64, u64)], fifo_permitted: bool, stop: &Ato
             if stop.load(Ordering::Relaxed) {
                 return figures;
             }
-            let run = run_loop(rate, cycles, policy, stop);
-            let settings = format!("{rate} Hz, {}, {cycles} cycles", policy.name());
-            let extra = json!({
-                "nominal_rate_hz": rate,
-                "mean_rate_hz": run.mean_rate_hz,
-                "rate_error_percent": (run.mean_rate_hz - rate) / rate * 100.0,
-                "deadline_misses_per_million": run.misses_per_million,
-            });
-            let name = format!("{rate} Hz, {}", policy.name());
-            let mut lateness =
-                Figure::new("loop", format!("release lateness, {name}"), &settings, run.lateness)
-                    .with_extra(extra);
-            match cyclictest(rate, cycles, policy) {
-                Ok(baseline) => {
-                    lateness =
-                        lateness.with_baseline("cyclictest latency", baseline, Ratio::ValueOverBaseline)
-                }
-                Err(e) => lateness = lateness.with_note(e),
+            let baseline = cyclictest(rate, cycles, policy);
+            for locked in [false, true] {
+                figures.extend(loop_figures(rate, cycles, policy, locked, &baseline, stop));
             }
-            figures.push(lateness);
-            figures.push(Figure::new("period", format!("period error, {name}"), &settings, run.period_error));
         }
     }
     figures
+}
+
+/// The lateness and period-error figures of one configuration.
+fn loop_figures(
+    rate: f64,
+    cycles: u64,
+    policy: Policy,
+    locked: bool,
+    baseline: &Result<Distribution, String>,
+    stop: &AtomicBool,
+) -> Vec<Figure> {
+    let run = run_loop(rate, cycles, policy, locked, stop);
+    let mode = if locked { "phase-locked" } else { "free" };
+    let settings = format!("{rate} Hz, {}, {mode}, {cycles} cycles after {SETTLE_CYCLES}", policy.name());
+    let extra = json!({
+        "nominal_rate_hz": rate,
+        "mean_rate_hz": run.mean_rate_hz,
+        "rate_error_percent": (run.mean_rate_hz - rate) / rate * 100.0,
+        "deadline_misses_per_million": run.misses_per_million,
+    });
+    let name = format!("{rate} Hz, {}, {mode}", policy.name());
+    let mut lateness =
+        Figure::new("loop", format!("release lateness, {name}"), &settings, run.lateness).with_extra(extra);
+    match baseline {
+        Ok(baseline) => {
+            lateness =
+                lateness.with_baseline("cyclictest latency", baseline.clone(), Ratio::ValueOverBaseline)
+        }
+        Err(e) => lateness = lateness.with_note(e.clone()),
+    }
+    vec![lateness, Figure::new("period", format!("period error, {name}"), &settings, run.period_error)]
 }

@@ -1,13 +1,15 @@
 //! `detour-sim bench`: how fast each stage is, every figure beside its baseline, in one run.
 //!
 //! 1. compute time of the core's `step` ([`compute`]);
-//! 2. IPC one-way latency, iceoryx2 against a Unix datagram socket ([`ipc_latency`]);
+//! 2. IPC one-way latency, iceoryx2 against a Unix datagram socket ([`ipc_latency`]), and
+//!    the same as iceoryx2's own benchmark measures it, round trip / 2 ([`ipc_pingpong`]);
 //! 3. timing of the real daemon loop against cyclictest ([`loop_timing`]);
 //! 4. end-to-end sensor-to-actuator latency and 5. cost as work grows ([`daemons`]).
 
 pub mod compute;
 pub mod daemons;
 pub mod ipc_latency;
+pub mod ipc_pingpong;
 pub mod loop_timing;
 pub mod machine;
 pub mod plot;
@@ -190,8 +192,13 @@ pub fn run(plan: Plan, stop: &AtomicBool) -> Option<Results> {
         [100.0, 1000.0, 2000.0].iter().map(|&r| (r, ((r * plan.loop_seconds) as u64).max(50))).collect();
     figures.extend(loop_timing::measure(&rates, machine.sched_fifo_permitted, stop));
     eprintln!("bench: 4/5 end-to-end latency");
+    let fifo = if machine.sched_fifo_permitted { vec![false, true] } else { vec![false] };
     for rate in [100.0, 1000.0] {
-        figures.push(daemons::end_to_end(&sandbox, rate, plan.e2e_seconds, stop));
+        for &fifo in &fifo {
+            for sync in [daemons::Sync::Free, daemons::Sync::Locked] {
+                figures.push(daemons::end_to_end(&sandbox, rate, sync, fifo, plan.e2e_seconds, stop));
+            }
+        }
     }
     eprintln!("bench: 5/5 cost as work grows");
     let mut cost = Vec::new();
