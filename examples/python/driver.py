@@ -62,6 +62,7 @@ PHYSICS_HZ = 200.0  # model integration and command polling rate
 PUBLISH_HZ = 100.0  # IR and pose rate (≥ 2× the daemon's 50 ms input timeouts' rate)
 GOAL_REPUBLISH_S = 1.0  # the goal is sent again this often, with a new seq
 COMMAND_TIMEOUT_S = 0.100  # stop the wheels when no new command arrived for this long
+COMMAND_POLL_S = 0.0002  # right after publishing, look for the answer this often
 ATTACH_TIMEOUT_S = 10.0  # give up when no daemon has commanded anything by then
 
 # --- End of run -------------------------------------------------------------------------------
@@ -337,6 +338,16 @@ class Driver:
                 log.warning("no new wheel command for %.0f ms: wheels stopped",
                             COMMAND_TIMEOUT_S * 1e3)
 
+    def wait_until(self, release_ns: int, poll: bool) -> None:
+        """Sleeps until ``release_ns``; with ``poll``, wakes every ``COMMAND_POLL_S`` to apply a
+        new command the moment it arrives (iceoryx2's Python subscriber has no wake-up of its
+        own, and the daemon's phase-locked loop answers within about 100 µs of a sample)."""
+        while (now_ns := time.monotonic_ns()) < release_ns:
+            remaining_s = (release_ns - now_ns) / 1e9
+            time.sleep(min(remaining_s, COMMAND_POLL_S) if poll else remaining_s)
+            if poll:
+                self.poll_commands(time.monotonic_ns())
+
     # --- the loop -----------------------------------------------------------------------------
 
     def run(self, timeout_s: float, stop: StopRequest) -> Report:
@@ -362,11 +373,12 @@ class Driver:
                 log.info("%s: stopping", stop.signal_name)
                 return self._report("interrupted")
 
-            # Sleep until the next release; when late, skip the missed releases.
+            # Sleep until the next release; when late, skip the missed releases. Right after
+            # publishing, the daemon's answer is due: take it as soon as it arrives.
             release_ns += dt_ns
             now_ns = time.monotonic_ns()
             if release_ns > now_ns:
-                time.sleep((release_ns - now_ns) / 1e9)
+                self.wait_until(release_ns, poll=tick > 0 and (tick - 1) % publish_every == 0)
             else:
                 release_ns = now_ns
             now_ns = time.monotonic_ns()

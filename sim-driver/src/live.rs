@@ -15,6 +15,10 @@ use crate::record::{LoopStats, Recorder};
 use crate::scenario::Scenario;
 use crate::simulation::{Report, Simulation};
 
+/// While a command is due (the tick after an IR sample went out), the driver polls for it
+/// this often, ns: it applies a command within this time of its arrival.
+const COMMAND_POLL_NS: u64 = 20_000;
+
 /// How long `run` waits for a daemon to start commanding before giving up, seconds.
 pub const ATTACH_TIMEOUT_S: f64 = 10.0;
 
@@ -90,8 +94,9 @@ impl DriverPorts {
 ///
 /// First the start pose, the readings and the goal are published with the robot held still,
 /// until the daemon's commands show it has them; then physics runs at the scenario's rate,
-/// IR and pose are published at theirs, and the wheels follow the newest command, or stop
-/// when none arrived for `physics.command_timeout_ms`.
+/// IR and pose are published at theirs, and the wheels follow the newest command from the
+/// moment it arrives (the physics step is split there), or stop when none arrived for
+/// `physics.command_timeout_ms`.
 pub fn run_live(
     ports: &mut DriverPorts,
     scenario: &Scenario,
@@ -117,22 +122,46 @@ pub fn run_live(
     let (mut last_command_s, mut last_command_seq, mut watchdog_tripped) = (0.0, 0, false);
     let mut watchdog_stops_ms = Vec::new();
     let mut status: Option<DaemonStatus> = None;
+    // Physics already integrated into the current tick (a command that arrived mid-tick).
+    let mut partial_s = 0.0;
+    let mut mid_tick_outcome = None;
     for tick in 0u64.. {
         if shutdown.load(Ordering::Relaxed) {
             return Err(LiveError::Interrupted);
         }
-        sleep_until_ns(schedule.release_ns()).map_err(LiveError::Clock)?;
-        let now = monotonic_now_ns();
-        if let Some(c) = ports.commands.latest()?
-            && c.seq != last_command_seq
-        {
-            last_command_seq = c.seq;
-            last_command_s = sim.time_s();
-            mode = Mode::from_wire(c.mode).unwrap_or(Mode::InvalidInput);
-            commanded = if c.wheel_rad_s.iter().all(|w| w.is_finite()) { c.wheel_rad_s } else { [0.0; 3] };
-            // Our own samples reached the daemon, and it has our goal: start the clock.
-            attached |= c.ir_seq > 0 && c.pose_seq > 0 && mode != Mode::Waiting;
+        let release = schedule.release_ns();
+        // After publishing IR the answer is due within microseconds: poll for it until the
+        // tick, and apply it from the moment it arrives. Otherwise one sleep to the tick.
+        let poll = tick > 0 && (tick - 1).is_multiple_of(ir_every);
+        loop {
+            let now = monotonic_now_ns();
+            if let Some(c) = ports.commands.latest()?
+                && c.seq != last_command_seq
+            {
+                if attached && mid_tick_outcome.is_none() {
+                    // The tick began one period before this release: the old command ran
+                    // until now, the new one runs from now.
+                    let into_tick = (now.min(release) + period_ns).saturating_sub(release) as f64 / 1e9;
+                    if into_tick > partial_s {
+                        mid_tick_outcome = sim.advance(&commanded, into_tick - partial_s);
+                        partial_s = into_tick;
+                    }
+                }
+                last_command_seq = c.seq;
+                last_command_s = sim.time_s();
+                mode = Mode::from_wire(c.mode).unwrap_or(Mode::InvalidInput);
+                commanded =
+                    if c.wheel_rad_s.iter().all(|w| w.is_finite()) { c.wheel_rad_s } else { [0.0; 3] };
+                // Our own samples reached the daemon, and it has our goal: start the clock.
+                attached |= c.ir_seq > 0 && c.pose_seq > 0 && mode != Mode::Waiting;
+            }
+            if now >= release {
+                break;
+            }
+            let wake = if poll { (now + COMMAND_POLL_NS).min(release) } else { release };
+            sleep_until_ns(wake).map_err(LiveError::Clock)?;
         }
+        let now = monotonic_now_ns();
         if !attached {
             if now > attach_deadline {
                 return Err(LiveError::NoDaemon { namespace: ports.namespace.clone() });
@@ -162,7 +191,11 @@ pub fn run_live(
             tracing::info!("wheel commands are back");
             watchdog_tripped = false;
         }
-        let outcome = sim.advance(&commanded, dt);
+        let outcome = match mid_tick_outcome.take() {
+            Some(outcome) => Some(outcome),
+            None => sim.advance(&commanded, (dt - partial_s).max(0.0)),
+        };
+        partial_s = 0.0;
         if tick.is_multiple_of(ir_every) {
             let raw = sim.read_ir();
             ports.send_ir(raw)?;
