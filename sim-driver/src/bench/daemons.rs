@@ -227,9 +227,7 @@ pub fn end_to_end(
         return Figure::new(
             "e2e",
             name,
-            format!(
-                "phase_lock = \"off\"; IR drifting once through the loop's phase; driver spins on wheel_cmd"
-            ),
+            "phase_lock = \"off\"; IR drifting once through the loop's phase; driver spins on wheel_cmd",
             value,
         )
         .with_extra(extra);

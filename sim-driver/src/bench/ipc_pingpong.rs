@@ -36,7 +36,7 @@ enum End {
     Iceoryx2 {
         publisher: detour_interface::ipc::Publisher<IrSample>,
         subscriber: detour_interface::ipc::Subscriber<IrSample>,
-        _links: (Link, Link),
+        _links: Box<(Link, Link)>,
     },
     Uds {
         socket: UnixDatagram,
@@ -54,7 +54,7 @@ impl End {
                 End::Iceoryx2 {
                     publisher: out.publisher().expect("publisher"),
                     subscriber: back.subscriber().expect("subscriber"),
-                    _links: (out, back),
+                    _links: Box::new((out, back)),
                 }
             }
             Transport::Uds => {
