@@ -143,6 +143,8 @@ const LOCKED_RUN: usize = 50;
 
 /// The driver's loop for `seconds`: publishes every `publish_period` from `first`, spins on
 /// `wheel_cmd`, and returns (publish time, latency) of every sample a command answered.
+/// (Spinning keeps its timestamps within a few µs of their schedule; a driver that sleeps to
+/// each sample stamps it with its own wake-up jitter, which the lead must then cover.)
 fn drive(
     driver: &mut Driver,
     first: u64,
@@ -169,6 +171,7 @@ fn drive(
             }
             if sent.front().is_some_and(|(seq, t)| *seq == c.ir_seq && *t == c.ir_timestamp_ns) {
                 answered.push((c.ir_timestamp_ns, received - c.ir_timestamp_ns));
+                sent.pop_front();
             }
         }
         std::hint::spin_loop();
@@ -177,14 +180,13 @@ fn drive(
 }
 
 /// From `start` to the first of `LOCKED_RUN` latencies in a row at most `LOCKED_BELOW_NS`,
-/// and the latencies from then on.
-fn converge(answered: &[(u64, u64)], start: u64) -> (Option<u64>, Vec<u64>) {
+/// and the latencies from then on; without such a run (a host too loaded for it), the
+/// latencies from `settled` on.
+fn converge(answered: &[(u64, u64)], start: u64, settled: u64) -> (Option<u64>, Vec<u64>) {
     let at =
         answered.windows(LOCKED_RUN).position(|w| w.iter().all(|(_, latency)| *latency <= LOCKED_BELOW_NS));
-    match at {
-        Some(i) => (Some(answered[i].0 - start), answered[i..].iter().map(|(_, l)| *l).collect()),
-        None => (None, Vec::new()),
-    }
+    let from = at.unwrap_or_else(|| answered.partition_point(|(t, _)| *t < settled));
+    (at.map(|i| answered[i].0 - start), answered[from..].iter().map(|(_, l)| *l).collect())
 }
 
 /// Figure 4: from an IR sample's timestamp to the moment the driver holds the first command
@@ -236,13 +238,14 @@ pub fn end_to_end(
     let settle = 3.0 + 200.0 / rate_hz;
     let start = monotonic_now_ns();
     let first = drive(&mut driver, start, period, settle + seconds, stop);
-    let (start_convergence, latencies) = converge(&first, start);
+    let settle_ns = (settle * 1e9) as u64;
+    let (start_convergence, latencies) = converge(&first, start, start + settle_ns);
     // The driver stops, and restarts from sequence 1 half a period later in phase.
     std::thread::sleep(Duration::from_millis(200));
     driver.restart();
     let restart = monotonic_now_ns() + period / 2;
     let second = drive(&mut driver, restart, period, settle, stop);
-    let (restart_convergence, _) = converge(&second, restart);
+    let (restart_convergence, _) = converge(&second, restart, restart + settle_ns);
     let ms = |ns: Option<u64>| ns.map(|ns| ns as f64 / 1e6);
     let value = Distribution::from_u64(latencies);
     let extra = json!({
@@ -250,6 +253,7 @@ pub fn end_to_end(
         "convergence_after_start_ms": ms(start_convergence),
         "convergence_after_restart_ms": ms(restart_convergence),
         "locked_means": format!("{LOCKED_RUN} latencies in a row at most {} us", LOCKED_BELOW_NS / 1000),
+        "latencies_from": if start_convergence.is_some() { "convergence" } else { "settle time (never converged)" },
     });
     Figure::new(
         "e2e",
