@@ -26,7 +26,14 @@ fn the_short_benchmark_produces_every_figure_and_its_baseline() {
     let baselines = |section: &str| {
         figures.iter().filter(|f| f["section"] == section && f["baseline"].is_object()).count()
     };
-    assert_eq!(baselines("ipc"), 2, "iceoryx2 against the socket, polling and blocking");
+    assert_eq!(baselines("ipc"), 3, "iceoryx2 against the socket: polling, blocking, ping-pong");
+    let e2e = |mode: &str| {
+        figures
+            .iter()
+            .filter(|f| f["section"] == "e2e" && f["name"].as_str().unwrap().ends_with(mode))
+            .count()
+    };
+    assert!(e2e("phase-locked") >= 2 && e2e("free") >= 2, "free and locked at 100 Hz and 1 kHz");
     assert!(baselines("loop") >= 3, "cyclictest beside the loop at every rate");
     assert_eq!(results["cost"].as_array().unwrap().len(), 6);
     assert!(!results["machine"]["cpu_model"].as_str().unwrap().is_empty());
