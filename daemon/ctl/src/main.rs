@@ -1,7 +1,9 @@
 //! `detourctl`: the operator's CLI. A running detourd's status, a new goal, and the fit of
-//! Eq. (4.15) to a measured IR table. See `detourctl --help`.
+//! Eq. (4.15) to a measured IR table. See `detourctl --help`. With `--connect ENDPOINT` the
+//! same requests go over Zenoh to a `detour-bridge` (`remote`), and `fleet` lists the robots.
 
 mod calibrate;
+mod remote;
 mod status;
 
 use std::path::{Path, PathBuf};
@@ -24,6 +26,12 @@ struct Cli {
     /// detourd's configuration file, for its `[ipc]` root path and prefix.
     #[arg(long, short, global = true)]
     config: Option<PathBuf>,
+    /// Ask over the network instead: a detour-bridge's Zenoh endpoint, e.g. tcp/192.0.2.7:7447.
+    #[arg(long, global = true, value_name = "ENDPOINT")]
+    connect: Option<String>,
+    /// With --connect: the robot's network name (`detourctl --connect … fleet` lists them).
+    #[arg(long, global = true, requires = "connect")]
+    robot: Option<String>,
     #[command(subcommand)]
     command: Command,
 }
@@ -43,6 +51,13 @@ enum Command {
         #[arg(allow_hyphen_values = true)]
         y: f64,
     },
+    /// With --connect: every robot the bridges' network knows, with mode, goal distance, loop
+    /// rate and deadline misses.
+    Fleet {
+        /// Print one JSON array instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Fit Eq. (4.15) to a measured IR table (CSV: V_raw,d in metres) and print the [ir] section.
     Calibrate {
         /// The table, e.g. shared/core/data/table_4_2.csv.
@@ -55,6 +70,9 @@ enum Command {
 
 fn main() -> ProcessExit {
     let cli = Cli::parse();
+    if let Some(endpoint) = &cli.connect {
+        return over_network(endpoint, cli.robot.as_deref(), &cli.command).into();
+    }
     let (config, namespace) = (cli.config.as_deref(), cli.namespace);
     match cli.command {
         Command::Calibrate { table, plot } => run_calibrate(&table, plot.as_deref()),
@@ -71,8 +89,58 @@ fn main() -> ProcessExit {
             println!("goal set to ({x}, {y})");
             Ok(())
         }),
+        Command::Fleet { .. } => {
+            eprintln!("detourctl: `fleet` asks the network: give the bridge's endpoint with --connect");
+            ExitCode::Usage
+        }
     }
     .into()
+}
+
+/// `--connect ENDPOINT`: `status` and `goal` of `--robot`, or `fleet`, through Zenoh.
+fn over_network(endpoint: &str, robot: Option<&str>, command: &Command) -> ExitCode {
+    let robot_named = || {
+        robot.ok_or("with --connect, `status` and `goal` need --robot NAME (`detourctl --connect … fleet` lists them)")
+    };
+    let result = match command {
+        Command::Calibrate { .. } => Err("`calibrate` runs locally; drop --connect"),
+        Command::Fleet { json } => Ok(remote::connect(endpoint).and_then(|session| {
+            let entries = remote::fleet(&session)?;
+            match json {
+                true => println!("{}", remote::fleet_json(&entries)),
+                false => print!("{}", remote::render_fleet(&entries)),
+            }
+            Ok(())
+        })),
+        Command::Status { json } => robot_named().map(|robot| {
+            remote::connect(endpoint).and_then(|session| {
+                let found = remote::read_status(&session, robot)?;
+                match json {
+                    true => println!("{}", to_json(&found.namespace, &found.status)),
+                    false => print!("{}", render(&found.namespace, &found.status)),
+                }
+                Ok(())
+            })
+        }),
+        Command::Goal { x, y } => robot_named().map(|robot| {
+            remote::connect(endpoint).and_then(|session| {
+                remote::set_goal(&session, robot, *x, *y)?;
+                println!("goal set to ({x}, {y})");
+                Ok(())
+            })
+        }),
+    };
+    match result {
+        Ok(Ok(())) => ExitCode::Ok,
+        Ok(Err(e)) => {
+            eprintln!("detourctl: {e}");
+            e.exit_code()
+        }
+        Err(usage) => {
+            eprintln!("detourctl: {usage}");
+            ExitCode::Usage
+        }
+    }
 }
 
 /// Attaches to the daemon's namespace (from `--namespace`, else `[ipc] namespace` of

@@ -68,7 +68,7 @@ pub fn set_goal(link: &Link, x: f64, y: f64) -> Result<DaemonStatus, CtlError> {
     Err(CtlError::GoalNotTaken(link.namespace().to_owned()))
 }
 
-fn mode_name(status: &DaemonStatus) -> &'static str {
+pub fn mode_name(status: &DaemonStatus) -> &'static str {
     Mode::from_wire(status.mode).map_or("unknown", Mode::name)
 }
 

@@ -218,8 +218,9 @@ impl DaemonConfig {
     }
 }
 
-/// The dotted key (`table.key`) of the line holding byte `offset` of a TOML text.
-fn key_at(text: &str, offset: usize) -> String {
+/// The dotted key (`table.key`) of the line holding byte `offset` of a TOML text (also used by
+/// `detour-bridge` for its own file).
+pub fn key_at(text: &str, offset: usize) -> String {
     let before = &text[..offset.min(text.len())];
     let line_start = before.rfind('\n').map_or(0, |i| i + 1);
     let line = text[line_start..].lines().next().unwrap_or("").trim();

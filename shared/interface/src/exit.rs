@@ -23,7 +23,8 @@ pub enum ExitCode {
     /// `detourd`: the deadline monitor's policy stopped the loop after sustained overruns
     /// (EX_TEMPFAIL: systemd's `Restart=on-failure` starts it again).
     Overrun = 75,
-    /// `detourd`: `realtime.strict` and a real-time setting could not be applied (EX_NOPERM).
+    /// `detourd`: `realtime.strict` and a real-time setting could not be applied;
+    /// `detourctl --connect … goal`: the robot's bridge refused the goal (EX_NOPERM).
     NoPermission = 77,
     /// The configuration is invalid (EX_CONFIG).
     Config = 78,

@@ -6,6 +6,7 @@
 //! - [`messages`]: the `#[repr(C)]` payloads with their iceoryx2 type names.
 //! - [`validation`]: which samples a consumer may use (ranges, finiteness, sequence, time).
 //! - [`ipc`]: channel names, QoS, root path and prefix, and the iceoryx2 link every peer opens.
+//! - [`remote`]: Zenoh key expressions and the payload encoding of `detour-bridge`.
 //! - [`sandbox`]: a private root path and prefix, removed when dropped (tests, benchmarks).
 //! - [`exit`]: the exit codes of every Detour binary.
 //!
@@ -18,5 +19,6 @@ pub mod exit;
 pub mod ipc;
 #[allow(unsafe_code)]
 pub mod messages;
+pub mod remote;
 pub mod sandbox;
 pub mod validation;

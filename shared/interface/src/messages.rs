@@ -14,9 +14,10 @@
 //! ```
 
 use iceoryx2::prelude::ZeroCopySend;
+use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 
 /// Six raw IR readings, published by the driver.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, IntoBytes, FromBytes, Immutable, KnownLayout)]
 #[repr(C)]
 #[type_name("detour::IrSample::v1")]
 pub struct IrSample {
@@ -28,7 +29,7 @@ pub struct IrSample {
 }
 
 /// The robot's posture in the base frame, published by the driver (odometry or ground truth).
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable, KnownLayout)]
 #[repr(C)]
 #[type_name("detour::PoseSample::v1")]
 pub struct PoseSample {
@@ -42,7 +43,7 @@ pub struct PoseSample {
 }
 
 /// A goal position in the base frame; the newest one wins.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable, KnownLayout)]
 #[repr(C)]
 #[type_name("detour::Goal::v1")]
 pub struct Goal {
@@ -55,7 +56,7 @@ pub struct Goal {
 
 /// Wheel angular velocities computed by `detourd`, with the provenance of its inputs so that
 /// sensor-to-actuator latency can be measured.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable, KnownLayout)]
 #[repr(C)]
 #[type_name("detour::WheelCommand::v1")]
 pub struct WheelCommand {
@@ -75,7 +76,7 @@ pub struct WheelCommand {
 }
 
 /// Summary statistics of a duration, nanoseconds.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, IntoBytes, FromBytes, Immutable, KnownLayout)]
 #[repr(C)]
 #[type_name("detour::DurationStats::v1")]
 pub struct DurationStats {
@@ -88,7 +89,7 @@ pub struct DurationStats {
 }
 
 /// The daemon's state and loop health, published at the status rate.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable, KnownLayout)]
 #[repr(C)]
 #[type_name("detour::DaemonStatus::v1")]
 pub struct DaemonStatus {
@@ -137,6 +138,14 @@ pub struct DaemonStatus {
     pub rejected_goal: u64,
     /// Times the inputs went stale.
     pub stale_events: u64,
+}
+
+/// The iceoryx2 type name of a payload (e.g. `detour::Goal::v1`): the network encoding tag of
+/// its bytes too, so a peer on another host knows the layout it receives.
+pub fn type_name<T: ZeroCopySend>() -> &'static str {
+    // SAFETY: `type_name` is unsafe only because a hand-written impl could lie about the type;
+    // every payload here derives it.
+    unsafe { <T as ZeroCopySend>::type_name() }
 }
 
 #[cfg(test)]
@@ -201,6 +210,7 @@ mod tests {
     #[test]
     fn type_names_carry_a_version() {
         use iceoryx2::prelude::ZeroCopySend;
+use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
         // SAFETY: `type_name` is unsafe only because implementors could lie; ours are derived.
         let names = unsafe {
             [

@@ -12,7 +12,7 @@ use nix::sys::signal::{Signal, kill};
 use nix::unistd::Pid;
 
 /// The workspace's binaries, which the end-to-end tests start as child processes.
-const BINARIES: [&str; 3] = ["detourd", "detourctl", "detour-sim"];
+const BINARIES: [&str; 4] = ["detourd", "detourctl", "detour-sim", "detour-bridge"];
 
 /// The path of a workspace binary, built from the current source in the profile of the
 /// running test. The first call builds the workspace's test targets, and with them every

@@ -1,0 +1,250 @@
+//! detour-bridge between two "hosts": two iceoryx2 sandboxes (root path and prefix each)
+//! joined only by Zenoh over explicit tcp/127.0.0.1 endpoints, multicast scouting off.
+
+use std::fs::File;
+use std::net::TcpListener;
+use std::path::PathBuf;
+use std::process::{Output, Stdio};
+use std::time::Duration;
+
+use detour_core::cycle::Mode;
+use detour_testkit::process::{Observer, Process, Sandbox, exit_code, last_json_line, repo_root, wait_for};
+use nix::sys::signal::Signal;
+
+/// A port nobody listens on now (the OS picks it; the bridge binds it right after).
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+fn endpoint(port: u16) -> String {
+    format!("tcp/127.0.0.1:{port}")
+}
+
+/// One host: its sandbox and the port its bridge listens on.
+struct Host {
+    sandbox: Sandbox,
+    port: u16,
+}
+
+impl Host {
+    fn new(name: &str) -> Self {
+        Self { sandbox: Sandbox::new(name), port: free_port() }
+    }
+
+    /// Starts this host's bridge serving its namespace as `robot`; its log goes to a file.
+    fn bridge(&self, robot: &str, allow_goals: bool, connect: Option<u16>, args: &[&str]) -> Process {
+        let connect = connect.map(|p| format!("\"{}\"", endpoint(p))).unwrap_or_default();
+        let config = format!(
+            "[zenoh]\nlisten = [\"{}\"]\nconnect = [{connect}]\n\n[[robot]]\nnamespace = \"{}\"\nname = \"{robot}\"\nallow_goals = {allow_goals}\n",
+            endpoint(self.port),
+            self.sandbox.namespace
+        );
+        let path = self.sandbox.root.join(format!("bridge-{robot}.toml"));
+        std::fs::write(&path, config).unwrap();
+        let log = File::create(self.log_path(robot)).unwrap();
+        let mut command = self.sandbox.command("detour-bridge");
+        command.arg("--config").arg(&path).args(args).stdout(Stdio::null()).stderr(log);
+        Process::from_child(command.spawn().expect("detour-bridge starts"))
+    }
+
+    fn log_path(&self, robot: &str) -> PathBuf {
+        self.sandbox.root.join(format!("bridge-{robot}.log"))
+    }
+
+    /// `detourctl` on this host, either local or `--connect`ed.
+    fn ctl(&self, args: &[&str]) -> Output {
+        let mut command = self.sandbox.command("detourctl");
+        command.arg("--namespace").arg(&self.sandbox.namespace).args(args);
+        command.output().expect("detourctl runs")
+    }
+
+    /// `detourctl --connect <this host's bridge> ARGS`.
+    fn remote_ctl(&self, args: &[&str]) -> Output {
+        let mut all = vec!["--connect".to_owned(), endpoint(self.port)];
+        all.extend(args.iter().map(|a| a.to_string()));
+        self.ctl(&all.iter().map(String::as_str).collect::<Vec<_>>())
+    }
+
+    fn demo_sim(&self) -> Process {
+        self.sandbox.sim(&repo_root().join("scenarios/lab-demo-free.toml"))
+    }
+
+    /// Removes what a killed process left in shared memory, then checks nothing is left.
+    fn assert_clean(&self) {
+        drop(self.sandbox.link("cleanup"));
+        assert_eq!(self.sandbox.shm_objects(), Vec::<String>::new(), "shared memory left behind");
+    }
+}
+
+fn stdout(output: &Output) -> String {
+    String::from_utf8_lossy(&output.stdout).into_owned()
+}
+
+/// Runs `detourctl` until it succeeds (a new session learns the network in a few round trips).
+fn ctl_until_ok(run: impl Fn() -> Output) -> Output {
+    wait_for(Duration::from_secs(20), || Some(run()).filter(|o| o.status.success()))
+        .unwrap_or_else(|| panic!("detourctl kept failing: {}", String::from_utf8_lossy(&run().stderr)))
+}
+
+#[test]
+fn a_goal_sent_on_host_b_drives_the_robot_on_host_a_there_and_b_reads_the_same_status() {
+    let (a, b) = (Host::new("bridge-goal-a"), Host::new("bridge-goal-b"));
+    let observer = Observer::new(&a.sandbox);
+    let daemon = a.sandbox.daemon(&[]);
+    let _bridge_a = a.bridge("alpha", true, None, &[]);
+    let _bridge_b = b.bridge("beta", false, Some(a.port), &[]);
+    let _sim = a.demo_sim();
+    observer
+        .status_where(Duration::from_secs(30), |s| s.mode == Mode::GoToGoal as u32)
+        .expect("the simulated robot drives toward its scenario's goal");
+
+    let sent = ctl_until_ok(|| b.remote_ctl(&["--robot", "alpha", "goal", "0.4", "0.5"]));
+    assert_eq!(stdout(&sent), "goal set to (0.4, 0.5)\n");
+    let reached = observer
+        .status_where(Duration::from_secs(60), |s| {
+            s.has_goal == 1 && (s.goal_x, s.goal_y) == (0.4, 0.5) && s.mode == Mode::GoalReached as u32
+        })
+        .expect("the robot on host A reaches the goal sent from host B");
+    assert!(reached.goal_distance_m <= 0.01, "{reached:?}");
+
+    // The robot stands still at the goal: both ends read the same state.
+    let on_a = last_json_line(&a.ctl(&["status", "--json"]));
+    let on_b = last_json_line(&ctl_until_ok(|| b.remote_ctl(&["--robot", "alpha", "status", "--json"])));
+    let keys = |v: &serde_json::Value| v.as_object().unwrap().keys().cloned().collect::<Vec<_>>();
+    assert_eq!(keys(&on_a), keys(&on_b));
+    for key in ["namespace", "mode", "goal", "target", "nominal_rate_hz", "rejected_ir", "rejected_goal"] {
+        assert_eq!(on_a[key], on_b[key], "{key}: A {on_a} B {on_b}");
+    }
+    let table_a = stdout(&a.ctl(&["status"]));
+    let table_b = stdout(&ctl_until_ok(|| b.remote_ctl(&["--robot", "alpha", "status"])));
+    let head = |t: &str| t.lines().take(5).map(str::to_owned).collect::<Vec<_>>();
+    assert_eq!(head(&table_a), head(&table_b), "A:\n{table_a}\nB:\n{table_b}");
+
+    // The fleet seen from B: both robots, alpha at its goal.
+    let fleet = wait_for(Duration::from_secs(20), || {
+        let out = stdout(&b.remote_ctl(&["fleet"]));
+        (out.contains("alpha") && out.contains("beta")).then_some(out)
+    })
+    .expect("fleet lists both robots");
+    let alpha = fleet.lines().find(|l| l.starts_with("alpha")).unwrap();
+    assert!(alpha.contains("goal_reached"), "{fleet}");
+    assert!(fleet.lines().any(|l| l.starts_with("beta") && l.contains("no status yet")), "{fleet}");
+    assert_eq!(exit_code(daemon.stop().status), 0);
+}
+
+#[test]
+fn a_goal_is_refused_counted_and_not_forwarded_when_the_robot_does_not_allow_goals() {
+    let a = Host::new("bridge-refuse");
+    let observer = Observer::new(&a.sandbox);
+    let daemon = a.sandbox.daemon(&[]);
+    let bridge = a.bridge("alpha", false, None, &[]);
+    ctl_until_ok(|| a.remote_ctl(&["--robot", "alpha", "status"]));
+
+    let refused = a.remote_ctl(&["--robot", "alpha", "goal", "0.4", "0.5"]);
+    assert_eq!(exit_code(refused.status), 77);
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(stderr.contains("not allowed for robot \"alpha\"") && stderr.contains("allow_goals = true"), "{stderr}");
+    let status = observer.status_where(Duration::from_secs(5), |_| true).expect("status");
+    assert_eq!((status.has_goal, status.rejected_goal), (0, 0), "nothing reached the daemon");
+    assert_eq!(exit_code(bridge.stop().status), 0);
+    let log = std::fs::read_to_string(a.log_path("alpha")).unwrap();
+    assert!(log.contains("goal from the network refused") && log.contains("refused=1"), "{log}");
+    assert_eq!(exit_code(daemon.stop().status), 0);
+    drop(observer);
+    a.assert_clean();
+}
+
+#[test]
+fn killing_the_bridge_leaves_the_robots_run_unaffected() {
+    let a = Host::new("bridge-kill");
+    let observer = Observer::new(&a.sandbox);
+    let daemon = a.sandbox.daemon(&[]);
+    let bridge = a.bridge("alpha", true, None, &[]);
+    let sim = a.demo_sim();
+    ctl_until_ok(|| a.remote_ctl(&["--robot", "alpha", "status"]));
+    observer
+        .status_where(Duration::from_secs(30), |s| s.mode == Mode::GoToGoal as u32)
+        .expect("the robot drives");
+    bridge.signal(Signal::SIGKILL);
+    drop(bridge);
+    let output = sim.wait_with_timeout(Duration::from_secs(120));
+    let report = last_json_line(&output);
+    assert_eq!(report["outcome"], "reached", "{report}");
+    assert_eq!(exit_code(output.status), 0);
+    let status = observer.status_where(Duration::from_secs(5), |_| true).expect("status");
+    assert_eq!(status.stale_events, 0, "the loop never went without its inputs");
+    assert_eq!(exit_code(daemon.stop().status), 0);
+    drop(observer);
+    a.assert_clean();
+}
+
+#[test]
+fn a_websocket_client_receives_the_advertised_foxglove_channels_and_messages() {
+    let a = Host::new("bridge-foxglove");
+    let port = free_port();
+    let daemon = a.sandbox.daemon(&[]);
+    let address = format!("127.0.0.1:{port}");
+    let _bridge = a.bridge("alpha", false, None, &["--foxglove", &address]);
+    let _sim = a.demo_sim();
+
+    let request = || {
+        let mut request =
+            tungstenite::client::IntoClientRequest::into_client_request(format!("ws://{address}")).unwrap();
+        request.headers_mut().insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
+        request
+    };
+    let (mut socket, _) = wait_for(Duration::from_secs(20), || tungstenite::connect(request()).ok())
+        .expect("the Foxglove server accepts a client");
+    let mut advertised = std::collections::BTreeMap::new();
+    let wanted = ["/tf", "/robot/pose", "/world", "/robot/scene", "/wheel_cmd", "/loop"];
+    while advertised.len() < wanted.len() {
+        if let tungstenite::Message::Text(text) = socket.read().unwrap() {
+            let message: serde_json::Value = serde_json::from_str(&text).unwrap();
+            if message["op"] == "advertise" {
+                for channel in message["channels"].as_array().unwrap() {
+                    assert_eq!(channel["encoding"], "json");
+                    assert_eq!(channel["schemaEncoding"], "jsonschema");
+                    let topic = channel["topic"].as_str().unwrap().to_owned();
+                    advertised.insert(topic, (channel["id"].as_u64().unwrap(), channel["schemaName"].clone()));
+                }
+            }
+        }
+    }
+    assert_eq!(advertised.keys().map(String::as_str).collect::<std::collections::BTreeSet<_>>(), wanted.into());
+    assert_eq!(advertised["/tf"].1, "foxglove.FrameTransform");
+    assert_eq!(advertised["/robot/scene"].1, "foxglove.SceneUpdate");
+    let subscriptions: Vec<_> = wanted
+        .iter()
+        .enumerate()
+        .map(|(i, topic)| serde_json::json!({"id": i, "channelId": advertised[*topic].0}))
+        .collect();
+    let subscribe = serde_json::json!({"op": "subscribe", "subscriptions": subscriptions}).to_string();
+    socket.send(tungstenite::Message::Text(subscribe.into())).unwrap();
+    let mut received = std::collections::BTreeMap::new();
+    while received.len() < wanted.len() {
+        if let tungstenite::Message::Binary(data) = socket.read().unwrap() {
+            assert_eq!(data[0], 1, "message data");
+            let subscription = u32::from_le_bytes(data[1..5].try_into().unwrap()) as usize;
+            let message: serde_json::Value = serde_json::from_slice(&data[13..]).unwrap();
+            received.entry(wanted[subscription]).or_insert(message);
+        }
+    }
+    assert_eq!(received["/tf"]["child_frame_id"], "base_link");
+    assert!(received["/wheel_cmd"]["wheel0_rad_s"].is_number());
+    let scene = received["/robot/scene"]["entities"].as_array().unwrap();
+    assert_eq!(scene.iter().map(|e| e["id"].as_str().unwrap()).collect::<Vec<_>>(), ["robot", "path", "target"]);
+    assert_eq!(scene[0]["lines"].as_array().unwrap().len(), 6, "six IR rays");
+    drop(socket);
+    assert_eq!(exit_code(daemon.stop().status), 0);
+}
+
+#[test]
+fn a_bad_bridge_config_exits_78_naming_the_key_and_line() {
+    let a = Host::new("bridge-bad-config");
+    let path = a.sandbox.root.join("bad.toml");
+    std::fs::write(&path, "[[robot]]\nnamespace = \"lab\"\nallow_goal = true\n").unwrap();
+    let output = a.sandbox.command("detour-bridge").arg("--config").arg(&path).output().unwrap();
+    assert_eq!(exit_code(output.status), 78);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("line 3") && stderr.contains("robot.allow_goal"), "{stderr}");
+}
