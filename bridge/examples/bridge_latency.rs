@@ -35,7 +35,12 @@ struct Args {
 
 type Ages = Arc<Mutex<Vec<u64>>>;
 
-fn remote<T: WirePayload>(session: &zenoh::Session, key: String, ages: &Ages, stamp: fn(&T) -> u64) -> zenoh::pubsub::Subscriber<()> {
+fn remote<T: WirePayload>(
+    session: &zenoh::Session,
+    key: String,
+    ages: &Ages,
+    stamp: fn(&T) -> u64,
+) -> zenoh::pubsub::Subscriber<()> {
     let ages = Arc::clone(ages);
     session
         .declare_subscriber(key)
@@ -99,8 +104,12 @@ fn main() {
     }
     let session = zenoh::open(config).wait().expect("the Zenoh session opens");
     let (remote_status, remote_cmd): (Ages, Ages) = Default::default();
-    let _s = remote::<DaemonStatus>(&session, key(&args.robot, Channel::Status), &remote_status, |s| s.timestamp_ns);
-    let _c = remote::<WheelCommand>(&session, key(&args.robot, Channel::WheelCmd), &remote_cmd, |c| c.timestamp_ns);
+    let _s = remote::<DaemonStatus>(&session, key(&args.robot, Channel::Status), &remote_status, |s| {
+        s.timestamp_ns
+    });
+    let _c = remote::<WheelCommand>(&session, key(&args.robot, Channel::WheelCmd), &remote_cmd, |c| {
+        c.timestamp_ns
+    });
     let link = Link::attach(&IpcConfig::default(), &args.namespace, "bridge-latency").expect("attach");
     let status = link.subscriber::<DaemonStatus>().unwrap();
     let commands = link.subscriber::<WheelCommand>().unwrap();

@@ -141,24 +141,33 @@ impl BridgeConfig {
             BridgeConfigError::Parse {
                 origin: origin.to_owned(),
                 line: text[..start.min(text.len())].matches('\n').count() + 1,
-                key: e.span().map_or_else(|| "(file)".into(), |_| detour_control::config::key_at(text, start)),
+                key: e
+                    .span()
+                    .map_or_else(|| "(file)".into(), |_| detour_control::config::key_at(text, start)),
                 message: e.message().to_owned(),
             }
         })?;
         if config.robot.is_empty() {
             config.robot.push(RobotConfig::default());
         }
-        config.validate().map_err(|source| BridgeConfigError::Invalid { origin: origin.to_owned(), source })?;
+        config
+            .validate()
+            .map_err(|source| BridgeConfigError::Invalid { origin: origin.to_owned(), source })?;
         Ok(config)
     }
 
     fn validate(&self) -> Result<(), ConfigError> {
         self.ipc.validate()?;
-        for (what, endpoints) in [("zenoh.listen", &self.zenoh.listen), ("zenoh.connect", &self.zenoh.connect)] {
-            if let Some(bad) = endpoints.iter().find(|e| !e.contains('/') || e.contains(char::is_whitespace)) {
+        for (what, endpoints) in
+            [("zenoh.listen", &self.zenoh.listen), ("zenoh.connect", &self.zenoh.connect)]
+        {
+            if let Some(bad) = endpoints.iter().find(|e| !e.contains('/') || e.contains(char::is_whitespace))
+            {
                 return Err(ConfigError::new(
                     what,
-                    format!("{bad:?} is not a Zenoh endpoint; write e.g. \"tcp/127.0.0.1:7447\" or \"tls/robot.lab:7447\""),
+                    format!(
+                        "{bad:?} is not a Zenoh endpoint; write e.g. \"tcp/127.0.0.1:7447\" or \"tls/robot.lab:7447\""
+                    ),
                 ));
             }
         }
@@ -177,7 +186,9 @@ impl BridgeConfig {
                 ));
             }
             let d = robot.decimate;
-            for (field, n) in [("status", d.status), ("wheel_cmd", d.wheel_cmd), ("ir", d.ir), ("pose", d.pose)] {
+            for (field, n) in
+                [("status", d.status), ("wheel_cmd", d.wheel_cmd), ("ir", d.ir), ("pose", d.pose)]
+            {
                 if !(1..=10_000).contains(&n) {
                     return Err(ConfigError::new(
                         key(&format!("decimate.{field}")),
@@ -232,21 +243,27 @@ mod tests {
     #[test]
     fn the_documented_example_is_the_default_configuration() {
         let example = include_str!("../../docs/detour-bridge.example.toml");
-        assert_eq!(BridgeConfig::parse(example, "example").unwrap(), BridgeConfig::parse("", "defaults").unwrap());
+        assert_eq!(
+            BridgeConfig::parse(example, "example").unwrap(),
+            BridgeConfig::parse("", "defaults").unwrap()
+        );
     }
 
     #[test]
     fn an_unknown_key_is_named_with_its_line() {
-        let err = BridgeConfig::parse("[[robot]]\nnamespace = \"lab\"\nallow_goal = true\n", "t").unwrap_err();
+        let err =
+            BridgeConfig::parse("[[robot]]\nnamespace = \"lab\"\nallow_goal = true\n", "t").unwrap_err();
         let message = err.to_string();
         assert!(message.contains("line 3") && message.contains("robot.allow_goal"), "{message}");
     }
 
     #[test]
     fn a_zero_decimation_and_a_duplicate_name_are_refused_by_key() {
-        let err = BridgeConfig::parse("[[robot]]\nnamespace = \"a\"\n[robot.decimate]\nir = 0\n", "t").unwrap_err();
+        let err =
+            BridgeConfig::parse("[[robot]]\nnamespace = \"a\"\n[robot.decimate]\nir = 0\n", "t").unwrap_err();
         assert!(err.to_string().contains("robot[0].decimate.ir"), "{err}");
-        let twice = "[[robot]]\nnamespace = \"a\"\nname = \"r\"\n[[robot]]\nnamespace = \"b\"\nname = \"r\"\n";
+        let twice =
+            "[[robot]]\nnamespace = \"a\"\nname = \"r\"\n[[robot]]\nnamespace = \"b\"\nname = \"r\"\n";
         assert!(BridgeConfig::parse(twice, "t").unwrap_err().to_string().contains("robot[1].name"));
     }
 

@@ -76,7 +76,10 @@ mod tests {
 
     #[test]
     fn non_finite_far_or_malformed_goals_are_refused_even_when_allowed() {
-        assert_eq!(gate(true).admit(&bytes(f64::NAN, 0.0), None, 1), Err(Refusal::Invalid(Rejection::NonFinite)));
+        assert_eq!(
+            gate(true).admit(&bytes(f64::NAN, 0.0), None, 1),
+            Err(Refusal::Invalid(Rejection::NonFinite))
+        );
         assert!(matches!(gate(true).admit(&bytes(1e6, 0.0), None, 1), Err(Refusal::TooFar { .. })));
         assert!(matches!(gate(true).admit(&[0; 5], None, 1), Err(Refusal::Malformed(_))));
         assert!(matches!(

@@ -42,11 +42,16 @@ pub struct LiveView {
 
 impl LiveView {
     /// Declares the robot's channels; `prefix` is "" for a bridge of one robot, `/<robot>` else.
-    pub fn new(prefix: &str, calibration: IrCalibration, geometry: RobotGeometry) -> Result<Self, FoxgloveError> {
+    pub fn new(
+        prefix: &str,
+        calibration: IrCalibration,
+        geometry: RobotGeometry,
+    ) -> Result<Self, FoxgloveError> {
         let channels = TOPICS
             .iter()
             .map(|(topic, name)| {
-                let schema = Schema::new(*name, SCHEMA_ENCODING, detour_viz::schema(name).to_string().into_bytes());
+                let schema =
+                    Schema::new(*name, SCHEMA_ENCODING, detour_viz::schema(name).to_string().into_bytes());
                 ChannelBuilder::new(format!("{prefix}{topic}"))
                     .message_encoding(MESSAGE_ENCODING)
                     .schema(schema)

@@ -47,7 +47,12 @@ struct Cli {
 fn main() -> ProcessExit {
     let cli = Cli::parse();
     let _log = detour_rt::process::init_logging("info");
-    let mut config = match cli.config.as_deref().map(BridgeConfig::load).unwrap_or_else(|| BridgeConfig::parse("", "(defaults)")) {
+    let mut config = match cli
+        .config
+        .as_deref()
+        .map(BridgeConfig::load)
+        .unwrap_or_else(|| BridgeConfig::parse("", "(defaults)"))
+    {
         Ok(config) => config,
         Err(e) => {
             tracing::error!("{e}");
@@ -97,13 +102,18 @@ fn run(config: &BridgeConfig) -> Result<(), Box<dyn std::error::Error>> {
                 (session.clone(), config.ipc.clone(), robot.clone(), Arc::clone(&shutdown));
             let view = match config.foxglove.listen {
                 Some(_) => {
-                    let prefix = if config.robot.len() == 1 { String::new() } else { format!("/{}", robot.network_name()) };
+                    let prefix = if config.robot.len() == 1 {
+                        String::new()
+                    } else {
+                        format!("/{}", robot.network_name())
+                    };
                     Some(LiveView::new(&prefix, config.foxglove.ir, config.foxglove.robot)?)
                 }
                 None => None,
             };
             Ok(std::thread::Builder::new().name(robot.network_name()).spawn(move || {
-                let served = RobotBridge::new(&session, &ipc, &robot, view).and_then(|bridge| bridge.run(&shutdown));
+                let served =
+                    RobotBridge::new(&session, &ipc, &robot, view).and_then(|bridge| bridge.run(&shutdown));
                 if served.is_err() {
                     // One robot failing stops the bridge: a supervisor restarts it whole.
                     shutdown.store(true, Ordering::Relaxed);

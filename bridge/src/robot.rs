@@ -68,7 +68,9 @@ impl<T: WirePayload> Forward<T> {
                     Ok(()) => {
                         counter.fetch_add(1, Ordering::Relaxed);
                     }
-                    Err(e) => tracing::warn!(key = %self.publisher.key_expr(), error = %e, "Zenoh put failed"),
+                    Err(e) => {
+                        tracing::warn!(key = %self.publisher.key_expr(), error = %e, "Zenoh put failed")
+                    }
                 }
             }
         })
@@ -107,7 +109,8 @@ impl RobotBridge {
     ) -> Result<Self, RobotError> {
         let name = robot.network_name();
         let ipc_err = |source| RobotError::Ipc { robot: name.clone(), source };
-        let zenoh_err = |what: &str, source| RobotError::Zenoh { robot: name.clone(), what: what.into(), source };
+        let zenoh_err =
+            |what: &str, source| RobotError::Zenoh { robot: name.clone(), what: what.into(), source };
         let link = Link::attach(ipc, &robot.namespace, "detour-bridge").map_err(ipc_err)?;
         let d = robot.decimate;
         macro_rules! forward {
@@ -131,8 +134,10 @@ impl RobotBridge {
         let ir = forward!(Channel::Ir, d.ir, IrSample);
         let pose = forward!(Channel::Pose, d.pose, PoseSample);
         let key_goal = remote::key(&name, Channel::Goal);
-        let goal_puts = session.declare_subscriber(key_goal.clone()).wait().map_err(|e| zenoh_err(&key_goal, e))?;
-        let goal_queries = session.declare_queryable(key_goal.clone()).wait().map_err(|e| zenoh_err(&key_goal, e))?;
+        let goal_puts =
+            session.declare_subscriber(key_goal.clone()).wait().map_err(|e| zenoh_err(&key_goal, e))?;
+        let goal_queries =
+            session.declare_queryable(key_goal.clone()).wait().map_err(|e| zenoh_err(&key_goal, e))?;
         let latest_status = Arc::new(Mutex::new(None));
         let status_queryable = {
             let latest = Arc::clone(&latest_status);
@@ -155,10 +160,18 @@ impl RobotBridge {
                 .wait()
                 .map_err(|e| zenoh_err("the bridge queryable", e))?
         };
-        let alive = session.liveliness().declare_token(alive_key(&name)).wait().map_err(|e| zenoh_err("the liveliness token", e))?;
+        let alive = session
+            .liveliness()
+            .declare_token(alive_key(&name))
+            .wait()
+            .map_err(|e| zenoh_err("the liveliness token", e))?;
         tracing::info!(robot = %name, namespace = %robot.namespace, allow_goals = robot.allow_goals, "serving robot");
         Ok(Self {
-            gate: GoalGate { robot: name.clone(), allowed: robot.allow_goals, max_distance_m: robot.max_goal_distance_m },
+            gate: GoalGate {
+                robot: name.clone(),
+                allowed: robot.allow_goals,
+                max_distance_m: robot.max_goal_distance_m,
+            },
             goal_publisher: robot.allow_goals.then(|| link.publisher()).transpose().map_err(ipc_err)?,
             name,
             key_goal,

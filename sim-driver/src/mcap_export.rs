@@ -48,7 +48,8 @@ fn world_scene(scenario: &Scenario) -> Value {
 /// Body and IR rays in `base_link`, path so far (at 10 Hz) and active target in `world`.
 fn robot_scene(t_ns: u64, rows: &[Row], geometry: &RobotGeometry) -> Value {
     let row = rows.last().expect("at least one row");
-    let path: Vec<(f64, f64)> = rows.iter().step_by(10).chain(rows.last()).map(|r| (r.pose.x, r.pose.y)).collect();
+    let path: Vec<(f64, f64)> =
+        rows.iter().step_by(10).chain(rows.last()).map(|r| (r.pose.x, r.pose.y)).collect();
     let scene = RobotScene {
         distances: row.distances,
         target: (row.target.x, row.target.y),
@@ -76,7 +77,10 @@ fn write_to<W: Write + Seek>(
     for (topic, name) in TOPICS {
         let schema_id =
             writer.add_schema(name, detour_viz::SCHEMA_ENCODING, schema(name).to_string().as_bytes())?;
-        channels.insert(topic, writer.add_channel(schema_id, topic, detour_viz::MESSAGE_ENCODING, &BTreeMap::new())?);
+        channels.insert(
+            topic,
+            writer.add_channel(schema_id, topic, detour_viz::MESSAGE_ENCODING, &BTreeMap::new())?,
+        );
     }
     let mut sequence = 0u32;
     let mut emit = |writer: &mut mcap::Writer<W>, topic: &str, t_ns: u64, message: Value| {
@@ -96,7 +100,8 @@ fn write_to<W: Write + Seek>(
         emit(&mut writer, "/robot/pose", t, detour_viz::pose_in_frame(t, &row.pose))?;
         emit(&mut writer, "/wheel_cmd", t, detour_viz::wheel_command(row.wheels, row.mode))?;
         if let Some(stats) = row.loop_stats {
-            let message = detour_viz::loop_stats(stats.deadline_misses, stats.lateness_p99_ns, stats.execution_p99_ns);
+            let message =
+                detour_viz::loop_stats(stats.deadline_misses, stats.lateness_p99_ns, stats.execution_p99_ns);
             emit(&mut writer, "/loop", t, message)?;
         }
         // The scene at 5 Hz with the path at 10 Hz resolution: enough to follow, and the file

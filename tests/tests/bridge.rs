@@ -143,7 +143,10 @@ fn a_goal_is_refused_counted_and_not_forwarded_when_the_robot_does_not_allow_goa
     let refused = a.remote_ctl(&["--robot", "alpha", "goal", "0.4", "0.5"]);
     assert_eq!(exit_code(refused.status), 77);
     let stderr = String::from_utf8_lossy(&refused.stderr);
-    assert!(stderr.contains("not allowed for robot \"alpha\"") && stderr.contains("allow_goals = true"), "{stderr}");
+    assert!(
+        stderr.contains("not allowed for robot \"alpha\"") && stderr.contains("allow_goals = true"),
+        "{stderr}"
+    );
     let status = observer.status_where(Duration::from_secs(5), |_| true).expect("status");
     assert_eq!((status.has_goal, status.rejected_goal), (0, 0), "nothing reached the daemon");
     assert_eq!(exit_code(bridge.stop().status), 0);
@@ -205,12 +208,16 @@ fn a_websocket_client_receives_the_advertised_foxglove_channels_and_messages() {
                     assert_eq!(channel["encoding"], "json");
                     assert_eq!(channel["schemaEncoding"], "jsonschema");
                     let topic = channel["topic"].as_str().unwrap().to_owned();
-                    advertised.insert(topic, (channel["id"].as_u64().unwrap(), channel["schemaName"].clone()));
+                    advertised
+                        .insert(topic, (channel["id"].as_u64().unwrap(), channel["schemaName"].clone()));
                 }
             }
         }
     }
-    assert_eq!(advertised.keys().map(String::as_str).collect::<std::collections::BTreeSet<_>>(), wanted.into());
+    assert_eq!(
+        advertised.keys().map(String::as_str).collect::<std::collections::BTreeSet<_>>(),
+        wanted.into()
+    );
     assert_eq!(advertised["/tf"].1, "foxglove.FrameTransform");
     assert_eq!(advertised["/robot/scene"].1, "foxglove.SceneUpdate");
     let subscriptions: Vec<_> = wanted
@@ -232,7 +239,10 @@ fn a_websocket_client_receives_the_advertised_foxglove_channels_and_messages() {
     assert_eq!(received["/tf"]["child_frame_id"], "base_link");
     assert!(received["/wheel_cmd"]["wheel0_rad_s"].is_number());
     let scene = received["/robot/scene"]["entities"].as_array().unwrap();
-    assert_eq!(scene.iter().map(|e| e["id"].as_str().unwrap()).collect::<Vec<_>>(), ["robot", "path", "target"]);
+    assert_eq!(
+        scene.iter().map(|e| e["id"].as_str().unwrap()).collect::<Vec<_>>(),
+        ["robot", "path", "target"]
+    );
     assert_eq!(scene[0]["lines"].as_array().unwrap().len(), 6, "six IR rays");
     drop(socket);
     assert_eq!(exit_code(daemon.stop().status), 0);

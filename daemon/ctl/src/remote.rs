@@ -23,7 +23,9 @@ const RETRY: Duration = Duration::from_millis(50);
 pub enum RemoteError {
     #[error("invalid `--connect {endpoint}`: {source} (write e.g. tcp/192.0.2.7:7447)")]
     Endpoint { endpoint: String, source: zenoh::Error },
-    #[error("cannot reach a bridge at {endpoint}: {source} (is detour-bridge listening there? see `[zenoh] listen` of its config)")]
+    #[error(
+        "cannot reach a bridge at {endpoint}: {source} (is detour-bridge listening there? see `[zenoh] listen` of its config)"
+    )]
     Connect { endpoint: String, source: zenoh::Error },
     #[error(
         "no bridge answered for robot {0:?} within 2 s: is its name right? `detourctl --connect … fleet` lists the robots"
@@ -71,7 +73,9 @@ pub fn connect(endpoint: &str) -> Result<Session, RemoteError> {
             .insert_json5(key, &value)
             .map_err(|source| RemoteError::Endpoint { endpoint: endpoint.to_owned(), source })?;
     }
-    zenoh::open(config).wait().map_err(|source| RemoteError::Connect { endpoint: endpoint.to_owned(), source })
+    zenoh::open(config)
+        .wait()
+        .map_err(|source| RemoteError::Connect { endpoint: endpoint.to_owned(), source })
 }
 
 /// Repeats `attempt` until it yields a value or `WAIT` passes: a session just opened learns
@@ -97,7 +101,10 @@ pub struct RemoteStatus {
 }
 
 /// Every status answering `selector` (one robot's key, or `detour/*/status`).
-fn statuses(session: &Session, selector: &str) -> Result<Vec<Result<RemoteStatus, RemoteError>>, RemoteError> {
+fn statuses(
+    session: &Session,
+    selector: &str,
+) -> Result<Vec<Result<RemoteStatus, RemoteError>>, RemoteError> {
     let replies = session.get(selector).timeout(WAIT).wait().map_err(RemoteError::Zenoh)?;
     let mut found = Vec::new();
     while let Ok(reply) = replies.recv() {
@@ -179,7 +186,8 @@ pub struct FleetEntry {
 /// Every robot with a presence token, and its status when its bridge has one.
 pub fn fleet(session: &Session) -> Result<Vec<FleetEntry>, RemoteError> {
     let mut robots = retry(|| {
-        let replies = session.liveliness().get(ALIVE_PATTERN).timeout(WAIT).wait().map_err(RemoteError::Zenoh)?;
+        let replies =
+            session.liveliness().get(ALIVE_PATTERN).timeout(WAIT).wait().map_err(RemoteError::Zenoh)?;
         let mut names = Vec::new();
         while let Ok(reply) = replies.recv() {
             if let Ok(sample) = reply.result()
@@ -194,7 +202,10 @@ pub fn fleet(session: &Session) -> Result<Vec<FleetEntry>, RemoteError> {
     robots.sort();
     robots.dedup();
     let mut known: Vec<RemoteStatus> =
-        statuses(session, &format!("{}/*/status", detour_interface::remote::KEY_ROOT))?.into_iter().flatten().collect();
+        statuses(session, &format!("{}/*/status", detour_interface::remote::KEY_ROOT))?
+            .into_iter()
+            .flatten()
+            .collect();
     Ok(robots
         .into_iter()
         .map(|robot| {
@@ -233,10 +244,10 @@ pub fn fleet_json(entries: &[FleetEntry]) -> serde_json::Value {
         entries
             .iter()
             .map(|e| {
-                let mut v = e
-                    .status
-                    .as_ref()
-                    .map_or_else(|| serde_json::json!({"status": null}), |r| crate::status::to_json(&r.namespace, &r.status));
+                let mut v = e.status.as_ref().map_or_else(
+                    || serde_json::json!({"status": null}),
+                    |r| crate::status::to_json(&r.namespace, &r.status),
+                );
                 v["robot"] = serde_json::json!(e.robot);
                 v
             })

@@ -17,7 +17,9 @@ use iceoryx2::prelude::ZeroCopySend;
 use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 
 /// Six raw IR readings, published by the driver.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, IntoBytes, FromBytes, Immutable, KnownLayout)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, IntoBytes, FromBytes, Immutable, KnownLayout,
+)]
 #[repr(C)]
 #[type_name("detour::IrSample::v1")]
 pub struct IrSample {
@@ -29,7 +31,9 @@ pub struct IrSample {
 }
 
 /// The robot's posture in the base frame, published by the driver (odometry or ground truth).
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable, KnownLayout)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable, KnownLayout,
+)]
 #[repr(C)]
 #[type_name("detour::PoseSample::v1")]
 pub struct PoseSample {
@@ -43,7 +47,9 @@ pub struct PoseSample {
 }
 
 /// A goal position in the base frame; the newest one wins.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable, KnownLayout)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable, KnownLayout,
+)]
 #[repr(C)]
 #[type_name("detour::Goal::v1")]
 pub struct Goal {
@@ -56,7 +62,9 @@ pub struct Goal {
 
 /// Wheel angular velocities computed by `detourd`, with the provenance of its inputs so that
 /// sensor-to-actuator latency can be measured.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable, KnownLayout)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable, KnownLayout,
+)]
 #[repr(C)]
 #[type_name("detour::WheelCommand::v1")]
 pub struct WheelCommand {
@@ -76,7 +84,9 @@ pub struct WheelCommand {
 }
 
 /// Summary statistics of a duration, nanoseconds.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, IntoBytes, FromBytes, Immutable, KnownLayout)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, IntoBytes, FromBytes, Immutable, KnownLayout,
+)]
 #[repr(C)]
 #[type_name("detour::DurationStats::v1")]
 pub struct DurationStats {
@@ -89,7 +99,9 @@ pub struct DurationStats {
 }
 
 /// The daemon's state and loop health, published at the status rate.
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable, KnownLayout)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable, KnownLayout,
+)]
 #[repr(C)]
 #[type_name("detour::DaemonStatus::v1")]
 pub struct DaemonStatus {
@@ -210,7 +222,6 @@ mod tests {
     #[test]
     fn type_names_carry_a_version() {
         use iceoryx2::prelude::ZeroCopySend;
-use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
         // SAFETY: `type_name` is unsafe only because implementors could lie; ours are derived.
         let names = unsafe {
             [

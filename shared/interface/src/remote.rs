@@ -74,7 +74,9 @@ pub fn encode<T: WirePayload>(value: &T) -> &[u8] {
 /// Why received bytes are not a payload of the expected type.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum WireError {
-    #[error("encoding tag {found:?} is not {expected:?}: the sender speaks another version of the Detour contract")]
+    #[error(
+        "encoding tag {found:?} is not {expected:?}: the sender speaks another version of the Detour contract"
+    )]
     Encoding { expected: &'static str, found: String },
     #[error("{len} bytes received where {expected_type} has {expected_len}")]
     Length { expected_type: &'static str, expected_len: usize, len: usize },

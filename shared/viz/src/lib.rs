@@ -134,8 +134,9 @@ pub fn loop_stats(deadline_misses: u64, lateness_p99_ns: u64, execution_p99_ns: 
 pub fn goal_entity(gx: f64, gy: f64, box_m: f64) -> Value {
     let green = colour(0.2, 0.7, 0.2, 1.0);
     let b = box_m;
-    let square =
-        [(-b, -b), (b, -b), (b, b), (-b, b), (-b, -b)].map(|(dx, dy)| point(gx + dx, gy + dy, 0.001)).to_vec();
+    let square = [(-b, -b), (b, -b), (b, b), (-b, b), (-b, -b)]
+        .map(|(dx, dy)| point(gx + dx, gy + dy, 0.001))
+        .to_vec();
     let goal = json!({"spheres": [{"pose": at(gx, gy, 0.0, 0.0), "size": point(0.02, 0.02, 0.02), "color": green}],
         "lines": [line(square, 0.002, green)]});
     entity(0, "world", "goal", goal)
