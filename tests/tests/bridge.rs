@@ -127,7 +127,7 @@ fn a_goal_sent_on_host_b_drives_the_robot_on_host_a_there_and_b_reads_the_same_s
     })
     .expect("fleet lists both robots");
     let alpha = fleet.lines().find(|l| l.starts_with("alpha")).unwrap();
-    assert!(alpha.contains("goal_reached"), "{fleet}");
+    assert!(alpha.contains(Mode::GoalReached.name()), "{fleet}");
     assert!(fleet.lines().any(|l| l.starts_with("beta") && l.contains("no status yet")), "{fleet}");
     assert_eq!(exit_code(daemon.stop().status), 0);
 }
