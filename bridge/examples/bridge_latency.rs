@@ -115,6 +115,9 @@ fn main() {
     let commands = link.subscriber::<WheelCommand>().unwrap();
     let (mut local_status, mut local_cmd) = (Vec::new(), Vec::new());
     std::thread::sleep(Duration::from_secs(2)); // connections settle before measuring
+    // What queued up meanwhile is old by the settling time: not a latency.
+    status.drain(|_| ()).unwrap();
+    commands.drain(|_| ()).unwrap();
     remote_status.lock().unwrap().clear();
     remote_cmd.lock().unwrap().clear();
     let before: Vec<(String, String, u64)> = args
