@@ -8,6 +8,7 @@
 //! - [`ipc`]: channel names, QoS, root path and prefix, and the iceoryx2 link every peer opens.
 //! - [`runtime_dir`]: the runtime directory, checked so no other local user can have planted it.
 //! - [`management_segment`]: iceoryx2's node-id segment, kept private and recreated if corrupt.
+//! - [`remote`]: Zenoh key expressions and the payload encoding of `detour-bridge`.
 //! - [`sandbox`]: a private root path and prefix, removed when dropped (tests, benchmarks).
 //! - [`exit`]: the exit codes of every Detour binary.
 //!
@@ -21,6 +22,7 @@ pub mod ipc;
 pub mod management_segment;
 #[allow(unsafe_code)]
 pub mod messages;
+pub mod remote;
 pub mod runtime_dir;
 pub mod sandbox;
 pub mod validation;
