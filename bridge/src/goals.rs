@@ -80,7 +80,11 @@ mod tests {
             gate(true).admit(&bytes(f64::NAN, 0.0), None, 1),
             Err(Refusal::Invalid(Rejection::NonFinite))
         );
-        assert!(matches!(gate(true).admit(&bytes(1e6, 0.0), None, 1), Err(Refusal::TooFar { .. })));
+        assert!(matches!(gate(true).admit(&bytes(100.0, 0.0), None, 1), Err(Refusal::TooFar { .. })));
+        assert!(matches!(
+            gate(true).admit(&bytes(1e6, 0.0), None, 1),
+            Err(Refusal::Invalid(Rejection::OutOfRange { .. }))
+        ));
         assert!(matches!(gate(true).admit(&[0; 5], None, 1), Err(Refusal::Malformed(_))));
         assert!(matches!(
             gate(true).admit(&bytes(0.1, 0.1), Some("detour::PoseSample::v1"), 1),

@@ -224,9 +224,10 @@ class Mode(enum.IntEnum):
     STALE = 5  # an input is older than its timeout: wheels zero
     INVALID_INPUT = 6  # a sample failed validation: wheels zero
     SHUTDOWN = 7  # the daemon's final command before it exits: wheels zero
-    FOLLOW_BOUNDARY = 8  # (guarded) keeping a boundary on one side until closer to the goal
-    SCAN = 9  # (guarded) cold start: turning in place to look around before translating
-    ARRIVE = 10  # (guarded) near the goal: holonomic position control, heading held
+    OVERRUN = 8  # deadlines missed monitor.hold_after_misses cycles in a row: wheels zero
+    FOLLOW_BOUNDARY = 9  # (guarded) keeping a boundary on one side until closer to the goal
+    SCAN = 10  # (guarded) cold start: turning in place to look around before translating
+    ARRIVE = 11  # (guarded) near the goal: holonomic position control, heading held
 
     @property
     def label(self) -> str:

@@ -1,5 +1,5 @@
 //! IR raw-to-distance model of Eq. (4.15), d = c1·exp(−c2·√V_raw), fitted by least squares to
-//! Table 4.2 (shipped as `shared/data/table_4_2.csv`).
+//! Table 4.2 (shipped as `shared/core/data/table_4_2.csv`).
 //!
 //! Two fits are offered: the closed-form log-linear fit (ln d = ln c1 − c2·√V is linear in
 //! (ln c1, c2)), and a Levenberg–Marquardt refinement that minimises the residuals in metres,
