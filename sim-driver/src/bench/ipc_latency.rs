@@ -4,10 +4,10 @@
 //! The bench process sends; a child (`detour-sim bench-peer`) receives and reports, for every
 //! sample, its receive time minus the timestamp the sender wrote into it (CLOCK_MONOTONIC).
 
-use std::io::{BufRead, BufReader};
+use std::io::{BufRead, BufReader, Lines};
 use std::os::unix::net::UnixDatagram;
-use std::path::Path;
-use std::process::Stdio;
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdout, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
@@ -128,6 +128,53 @@ pub fn peer(transport: Transport, wait: Wait, count: usize, ipc: &IpcConfig, nam
     println!("{}", serde_json::to_string(&latencies).expect("numbers serialise"));
 }
 
+/// A `detour-sim bench-peer` child process in the sandbox, started and ready.
+pub(super) struct Peer {
+    child: Child,
+    lines: Lines<BufReader<ChildStdout>>,
+    /// The Unix socket it receives on (for [`Transport::Uds`]).
+    pub socket: PathBuf,
+}
+
+impl Peer {
+    /// Starts the peer for `transport` and `wait` on `namespace` and waits for its "ready".
+    pub(super) fn start(
+        sandbox: &Sandbox,
+        transport: Transport,
+        wait: Wait,
+        count: usize,
+        namespace: &str,
+    ) -> Self {
+        let socket = sandbox.root.join(format!("{namespace}.sock"));
+        let mut child = sandbox
+            .command("detour-sim")
+            .arg("bench-peer")
+            .arg("--transport")
+            .arg(format!("{transport:?}").to_lowercase())
+            .arg("--wait")
+            .arg(format!("{wait:?}").to_lowercase())
+            .arg("--count")
+            .arg(count.to_string())
+            .arg("--namespace")
+            .arg(namespace)
+            .arg("--socket")
+            .arg(&socket)
+            .stdout(Stdio::piped())
+            .spawn()
+            .expect("the benchmark peer starts");
+        let mut lines = BufReader::new(child.stdout.take().expect("piped stdout")).lines();
+        assert_eq!(lines.next().and_then(Result::ok).as_deref(), Some("ready"), "the peer did not start");
+        Self { child, lines, socket }
+    }
+
+    /// Reads the peer's last line (its report) and reaps it.
+    pub(super) fn finish(mut self) -> Option<String> {
+        let report = self.lines.next().and_then(Result::ok);
+        let _ = self.child.wait();
+        report
+    }
+}
+
 /// Sends `count` samples, one every `interval`, and collects the peer's measurements.
 fn run(
     sandbox: &Sandbox,
@@ -138,25 +185,8 @@ fn run(
     stop: &AtomicBool,
 ) -> Distribution {
     let namespace = format!("ipc-{transport:?}-{wait:?}").to_lowercase();
-    let socket = sandbox.root.join(format!("{namespace}.sock"));
-    let mut child = sandbox
-        .command("detour-sim")
-        .arg("bench-peer")
-        .arg("--transport")
-        .arg(format!("{transport:?}").to_lowercase())
-        .arg("--wait")
-        .arg(format!("{wait:?}").to_lowercase())
-        .arg("--count")
-        .arg(count.to_string())
-        .arg("--namespace")
-        .arg(&namespace)
-        .arg("--socket")
-        .arg(&socket)
-        .stdout(Stdio::piped())
-        .spawn()
-        .expect("the benchmark peer starts");
-    let mut lines = BufReader::new(child.stdout.take().expect("piped stdout")).lines();
-    assert_eq!(lines.next().and_then(Result::ok).as_deref(), Some("ready"), "the peer did not start");
+    let peer = Peer::start(sandbox, transport, wait, count, &namespace);
+    let socket = peer.socket.clone();
     let link = Link::attach(&sandbox.ipc(), &namespace, "bench-sender").expect("sender attaches");
     let (publisher, notifier) =
         (link.publisher::<IrSample>().expect("publisher"), link.notifier(EVENT).expect("event notifier"));
@@ -181,8 +211,7 @@ fn run(
             }
         }
     }
-    let json = lines.next().and_then(Result::ok).expect("the peer reports");
-    let _ = child.wait();
+    let json = peer.finish().expect("the peer reports");
     Distribution::from_u64(serde_json::from_str::<Vec<u64>>(&json).expect("latencies"))
 }
 

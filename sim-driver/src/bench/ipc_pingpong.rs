@@ -6,17 +6,15 @@
 //! The bench process pings on namespace `<ns>` (iceoryx2) or socket `<ns>.sock`; the child
 //! (`detour-sim bench-peer --wait echo`) sends every sample straight back on `<ns>-back`.
 
-use std::io::{BufRead, BufReader};
 use std::os::unix::net::UnixDatagram;
 use std::path::Path;
-use std::process::Stdio;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use detour_interface::ipc::{IpcConfig, Link};
 use detour_interface::messages::IrSample;
 use detour_rt::monotonic_now_ns;
 
-use super::ipc_latency::{Transport, decode, encode};
+use super::ipc_latency::{Peer, Transport, Wait, decode, encode};
 use super::stats::Distribution;
 use super::{Figure, Ratio, Sandbox};
 
@@ -117,22 +115,7 @@ pub fn echo(transport: Transport, count: usize, ipc: &IpcConfig, namespace: &str
 /// Half of each of `count` round trips, ns.
 fn run(sandbox: &Sandbox, transport: Transport, count: usize, stop: &AtomicBool) -> Distribution {
     let namespace = format!("pingpong-{transport:?}").to_lowercase();
-    let socket = sandbox.root.join(format!("{namespace}.sock"));
-    let mut child = sandbox
-        .command("detour-sim")
-        .args(["bench-peer", "--wait", "echo", "--transport"])
-        .arg(format!("{transport:?}").to_lowercase())
-        .arg("--count")
-        .arg(count.to_string())
-        .arg("--namespace")
-        .arg(&namespace)
-        .arg("--socket")
-        .arg(&socket)
-        .stdout(Stdio::piped())
-        .spawn()
-        .expect("the benchmark peer starts");
-    let mut lines = BufReader::new(child.stdout.take().expect("piped stdout")).lines();
-    assert_eq!(lines.next().and_then(Result::ok).as_deref(), Some("ready"), "the peer did not start");
+    let peer = Peer::start(sandbox, transport, Wait::Echo, count, &namespace);
     let end = End::open(transport, &sandbox.ipc(), &namespace, &back_name(&namespace), &sandbox.root);
     let mut halves = Vec::with_capacity(count);
     for seq in 1..=WARM_UP + count as u64 {
@@ -156,8 +139,7 @@ fn run(sandbox: &Sandbox, transport: Transport, count: usize, stop: &AtomicBool)
             halves.push((back - sent) / 2);
         }
     }
-    let _ = lines.next();
-    let _ = child.wait();
+    peer.finish();
     Distribution::from_u64(halves)
 }
 
