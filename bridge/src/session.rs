@@ -50,3 +50,32 @@ pub fn open(config: &ZenohConfig) -> Result<Session, SessionError> {
         source,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn docs(file: &str) -> std::path::PathBuf {
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs").join(file)
+    }
+
+    #[test]
+    fn the_documented_tls_and_access_control_file_is_valid_zenoh_configuration_for_the_bridge() {
+        let config = ZenohConfig {
+            listen: vec!["tls/127.0.0.1:7447".into()],
+            config_file: Some(docs("zenoh-tls.example.json5")),
+            ..ZenohConfig::default()
+        };
+        let z = zenoh_config(&config).unwrap();
+        assert_eq!(z.get_json("listen/endpoints").unwrap(), r#"["tls/127.0.0.1:7447"]"#);
+        assert_eq!(z.get_json("access_control/enabled").unwrap(), "true");
+        assert_eq!(z.get_json("transport/link/tls/enable_mtls").unwrap(), "true");
+        assert_eq!(z.get_json("scouting/multicast/enabled").unwrap(), "false");
+    }
+
+    #[test]
+    fn the_documented_client_file_is_valid_zenoh_configuration() {
+        let z = zenoh::Config::from_file(docs("zenoh-tls-client.example.json5")).unwrap();
+        assert_eq!(z.get_json("transport/auth/usrpwd/user").unwrap(), r#""operator""#);
+    }
+}

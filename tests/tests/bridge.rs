@@ -11,6 +11,10 @@ use detour_core::cycle::Mode;
 use detour_testkit::process::{Observer, Process, Sandbox, exit_code, last_json_line, repo_root, wait_for};
 use nix::sys::signal::Signal;
 
+/// TLS links, client certificates and access control, as documented.
+#[path = "bridge/tls.rs"]
+mod tls;
+
 /// A port nobody listens on now (the OS picks it; the bridge binds it right after).
 fn free_port() -> u16 {
     TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
@@ -34,9 +38,14 @@ impl Host {
     /// Starts this host's bridge serving its namespace as `robot`; its log goes to a file.
     fn bridge(&self, robot: &str, allow_goals: bool, connect: Option<u16>, args: &[&str]) -> Process {
         let connect = connect.map(|p| format!("\"{}\"", endpoint(p))).unwrap_or_default();
+        let zenoh = format!("listen = [\"{}\"]\nconnect = [{connect}]\n", endpoint(self.port));
+        self.bridge_with(robot, allow_goals, &zenoh, args)
+    }
+
+    /// Starts this host's bridge with `zenoh` as the body of its `[zenoh]` section.
+    fn bridge_with(&self, robot: &str, allow_goals: bool, zenoh: &str, args: &[&str]) -> Process {
         let config = format!(
-            "[zenoh]\nlisten = [\"{}\"]\nconnect = [{connect}]\n\n[[robot]]\nnamespace = \"{}\"\nname = \"{robot}\"\nallow_goals = {allow_goals}\n",
-            endpoint(self.port),
+            "[zenoh]\n{zenoh}\n[[robot]]\nnamespace = \"{}\"\nname = \"{robot}\"\nallow_goals = {allow_goals}\n",
             self.sandbox.namespace
         );
         let path = self.sandbox.root.join(format!("bridge-{robot}.toml"));

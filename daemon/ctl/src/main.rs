@@ -32,6 +32,10 @@ struct Cli {
     /// With --connect: the robot's network name (`detourctl --connect … fleet` lists them).
     #[arg(long, global = true, requires = "connect")]
     robot: Option<String>,
+    /// With --connect: a Zenoh configuration file (JSON5) for the link, e.g. the TLS client
+    /// certificates and user/password of docs/zenoh-tls-client.example.json5.
+    #[arg(long, global = true, requires = "connect", value_name = "FILE")]
+    zenoh_config: Option<PathBuf>,
     #[command(subcommand)]
     command: Command,
 }
@@ -71,7 +75,8 @@ enum Command {
 fn main() -> ProcessExit {
     let cli = Cli::parse();
     if let Some(endpoint) = &cli.connect {
-        return over_network(endpoint, cli.robot.as_deref(), &cli.command).into();
+        let network = remote::Network { endpoint, zenoh_config: cli.zenoh_config.as_deref() };
+        return over_network(&network, cli.robot.as_deref(), &cli.command).into();
     }
     let (config, namespace) = (cli.config.as_deref(), cli.namespace);
     match cli.command {
@@ -104,13 +109,13 @@ fn main() -> ProcessExit {
 }
 
 /// `--connect ENDPOINT`: `status` and `goal` of `--robot`, or `fleet`, through Zenoh.
-fn over_network(endpoint: &str, robot: Option<&str>, command: &Command) -> ExitCode {
+fn over_network(network: &remote::Network, robot: Option<&str>, command: &Command) -> ExitCode {
     let robot_named = || {
         robot.ok_or("with --connect, `status` and `goal` need --robot NAME (`detourctl --connect … fleet` lists them)")
     };
     let result = match command {
         Command::Calibrate { .. } => Err("`calibrate` runs locally; drop --connect"),
-        Command::Fleet { json } => Ok(remote::connect(endpoint).and_then(|session| {
+        Command::Fleet { json } => Ok(network.connect().and_then(|session| {
             let entries = remote::fleet(&session)?;
             match json {
                 true => println!("{}", remote::fleet_json(&entries)),
@@ -119,7 +124,7 @@ fn over_network(endpoint: &str, robot: Option<&str>, command: &Command) -> ExitC
             Ok(())
         })),
         Command::Status { json } => robot_named().map(|robot| {
-            remote::connect(endpoint).and_then(|session| {
+            network.connect().and_then(|session| {
                 let found = remote::read_status(&session, robot)?;
                 match json {
                     true => println!("{}", to_json(&found.namespace, &found.status)),
@@ -129,7 +134,7 @@ fn over_network(endpoint: &str, robot: Option<&str>, command: &Command) -> ExitC
             })
         }),
         Command::Goal { x, y } => robot_named().map(|robot| {
-            remote::connect(endpoint).and_then(|session| {
+            network.connect().and_then(|session| {
                 remote::set_goal(&session, robot, *x, *y)?;
                 println!("goal set to ({x}, {y})");
                 Ok(())

@@ -2,6 +2,7 @@
 //! on the robot's host (or anywhere in the bridges' network). `status` renders exactly as on
 //! the robot (`crate::status`); `fleet` lists every robot whose bridge holds a presence token.
 
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 use detour_interface::exit::ExitCode;
@@ -24,7 +25,11 @@ pub enum RemoteError {
     #[error("invalid `--connect {endpoint}`: {source} (write e.g. tcp/192.0.2.7:7447)")]
     Endpoint { endpoint: String, source: zenoh::Error },
     #[error(
-        "cannot reach a bridge at {endpoint}: {source} (is detour-bridge listening there? see `[zenoh] listen` of its config)"
+        "cannot read the Zenoh config file {path}: {source} (JSON5, as in docs/zenoh-tls-client.example.json5)"
+    )]
+    ZenohConfig { path: String, source: zenoh::Error },
+    #[error(
+        "cannot reach a bridge at {endpoint}: {source} (is detour-bridge listening there? see `[zenoh] listen` of its config; over tls/, --zenoh-config must give the CA and, with mTLS, a certificate the bridge accepts)"
     )]
     Connect { endpoint: String, source: zenoh::Error },
     #[error(
@@ -45,6 +50,7 @@ impl RemoteError {
     pub fn exit_code(&self) -> ExitCode {
         match self {
             RemoteError::Endpoint { .. } => ExitCode::Usage,
+            RemoteError::ZenohConfig { .. } => ExitCode::Config,
             RemoteError::Connect { .. } | RemoteError::NoRobot(_) | RemoteError::GoalNotTaken(_) => {
                 ExitCode::Unavailable
             }
@@ -55,27 +61,42 @@ impl RemoteError {
     }
 }
 
-/// Joins the network through `endpoint` as a peer that listens nowhere, with multicast
-/// scouting off: it reaches only the bridge named and the peers that bridge knows.
-pub fn connect(endpoint: &str) -> Result<Session, RemoteError> {
-    let mut config = zenoh::Config::default();
-    let endpoints = serde_json::to_string(&[endpoint]).expect("a string serialises");
-    let settings = [
-        ("mode", "\"peer\"".to_owned()),
-        ("listen/endpoints", "[]".to_owned()),
-        ("connect/endpoints", endpoints),
-        ("connect/timeout_ms", WAIT.as_millis().to_string()),
-        ("connect/exit_on_failure", "true".to_owned()),
-        ("scouting/multicast/enabled", "false".to_owned()),
-    ];
-    for (key, value) in settings {
-        config
-            .insert_json5(key, &value)
-            .map_err(|source| RemoteError::Endpoint { endpoint: endpoint.to_owned(), source })?;
+/// Where and how `detourctl` joins the network: `--connect` and `--zenoh-config`.
+pub struct Network<'a> {
+    pub endpoint: &'a str,
+    /// A Zenoh JSON5 file read first (TLS client certificates, user/password); the endpoint,
+    /// listening nowhere and scouting off are set on top, so the file cannot widen them.
+    pub zenoh_config: Option<&'a Path>,
+}
+
+impl Network<'_> {
+    /// Joins the network through `endpoint` as a peer that listens nowhere, with multicast
+    /// scouting off: it reaches only the bridge named and the peers that bridge knows.
+    pub fn connect(&self) -> Result<Session, RemoteError> {
+        let endpoint = self.endpoint;
+        let mut config = match self.zenoh_config {
+            Some(path) => zenoh::Config::from_file(path)
+                .map_err(|source| RemoteError::ZenohConfig { path: path.display().to_string(), source })?,
+            None => zenoh::Config::default(),
+        };
+        let endpoints = serde_json::to_string(&[endpoint]).expect("a string serialises");
+        let settings = [
+            ("mode", "\"peer\"".to_owned()),
+            ("listen/endpoints", "[]".to_owned()),
+            ("connect/endpoints", endpoints),
+            ("connect/timeout_ms", WAIT.as_millis().to_string()),
+            ("connect/exit_on_failure", "true".to_owned()),
+            ("scouting/multicast/enabled", "false".to_owned()),
+        ];
+        for (key, value) in settings {
+            config
+                .insert_json5(key, &value)
+                .map_err(|source| RemoteError::Endpoint { endpoint: endpoint.to_owned(), source })?;
+        }
+        zenoh::open(config)
+            .wait()
+            .map_err(|source| RemoteError::Connect { endpoint: endpoint.to_owned(), source })
     }
-    zenoh::open(config)
-        .wait()
-        .map_err(|source| RemoteError::Connect { endpoint: endpoint.to_owned(), source })
 }
 
 /// Repeats `attempt` until it yields a value or `WAIT` passes: a session just opened learns
