@@ -9,9 +9,7 @@ use std::process::Output;
 use std::time::Duration;
 
 use detour_testkit::process::{Observer, Process, exit_code, last_json_line};
-use rcgen::{
-    BasicConstraints, CertificateParams, CertifiedIssuer, DnType, IsCa, KeyPair, KeyUsagePurpose,
-};
+use rcgen::{BasicConstraints, CertificateParams, CertifiedIssuer, DnType, IsCa, KeyPair, KeyUsagePurpose};
 
 use super::{Host, ctl_until_ok, stdout};
 
@@ -78,7 +76,8 @@ impl TlsRobot {
             ca.issue(&tls, name);
         }
         Ca::new("Another CA").issue(&tls, "intruder");
-        let users: String = ["operator", "viewer", "intruder"].iter().map(|u| format!("{u}:{PASSWORD}\n")).collect();
+        let users: String =
+            ["operator", "viewer", "intruder"].iter().map(|u| format!("{u}:{PASSWORD}\n")).collect();
         std::fs::write(etc.join("zenoh-users.txt"), users).unwrap();
         let zenoh_file = etc.join("zenoh.json5");
         std::fs::write(&zenoh_file, documented("zenoh-tls.example.json5", &etc)).unwrap();
@@ -139,7 +138,12 @@ fn over_tls_a_client_with_a_certificate_of_the_ca_reads_the_status_as_on_the_rob
     }
 
     let sent = robot.ctl(&operator, &["goal", "0.4", "0.5"]);
-    assert_eq!((exit_code(sent.status), stdout(&sent)), (0, "goal set to (0.4, 0.5)\n".into()), "{}", stderr(&sent));
+    assert_eq!(
+        (exit_code(sent.status), stdout(&sent)),
+        (0, "goal set to (0.4, 0.5)\n".into()),
+        "{}",
+        stderr(&sent)
+    );
     let status = robot
         .observer
         .status_where(Duration::from_secs(5), |s| s.has_goal == 1)
@@ -183,5 +187,8 @@ fn the_documented_access_control_lets_a_viewer_read_the_status_and_denies_its_go
     let status = robot.observer.status_where(Duration::from_secs(5), |s| s.has_goal == 1).expect("status");
     assert_eq!((status.goal_x, status.goal_y), (0.3, 0.2), "only the operator's goal reached the daemon");
     let log = robot.stop();
-    assert!(!log.contains("goal from the network refused"), "the viewer's goal never reached the bridge: {log}");
+    assert!(
+        !log.contains("goal from the network refused"),
+        "the viewer's goal never reached the bridge: {log}"
+    );
 }
