@@ -158,8 +158,9 @@ fn over_tls_a_client_without_the_ca_or_with_a_certificate_of_another_ca_is_refus
     let operator = robot.client("operator", |t| t);
     ctl_until_ok(|| robot.ctl(&operator, &["status"]));
 
-    let without_ca =
-        robot.client("operator", |t| t.lines().filter(|l| !l.contains("root_ca_certificate")).collect());
+    let without_ca = robot.client("operator", |t| {
+        t.lines().filter(|l| !l.contains("root_ca_certificate")).map(|l| format!("{l}\n")).collect()
+    });
     let intruder = robot.client("intruder", |t| t);
     for (who, client) in [("without the CA", without_ca), ("with another CA's certificate", intruder)] {
         let refused = robot.ctl(&client, &["status"]);
