@@ -233,10 +233,26 @@ const IN_PROCESS_START_NS: u64 = 1_000_000_000;
 pub fn run_in_process(
     scenario: &Scenario,
     config: &DaemonConfig,
+    recorder: Option<&mut Recorder>,
+) -> Result<Report, detour_core::config::ConfigError> {
+    run_in_process_with_restarts(scenario, config, recorder, &[])
+}
+
+/// [`run_in_process`] with the daemon restarted at each of `restarts_s` (simulated seconds): the
+/// loop and everything it remembered (controller state, obstacle memory, inputs) are thrown away
+/// and a fresh [`ControlLoop`] takes over from the robot's pose, as a restarted `detourd` does.
+/// Its ports start empty but for the goal, which a restarted daemon receives again from the
+/// channel's history (the driver that published it is still attached).
+pub fn run_in_process_with_restarts(
+    scenario: &Scenario,
+    config: &DaemonConfig,
     mut recorder: Option<&mut Recorder>,
+    restarts_s: &[f64],
 ) -> Result<Report, detour_core::config::ConfigError> {
     let mut sim = Simulation::new(scenario, config.robot)?;
-    let mut control = ControlLoop::new(config.controller()?, LoopSettings::from_config(config), None);
+    let controller = config.controller()?;
+    let fresh_loop = || ControlLoop::new(controller.clone(), LoopSettings::from_config(config), None);
+    let mut control = fresh_loop();
     let mut ports = MemoryPorts::default();
     let physics_hz = scenario.physics.rate_hz;
     let every = |rate_hz: f64| ((physics_hz / rate_hz).round() as u64).max(1);
@@ -248,10 +264,17 @@ pub fn run_in_process(
     let record_every = every(100.0);
     let dt = 1.0 / physics_hz;
     let goal = sim.goal();
-    ports.goal.push(Goal { seq: 1, timestamp_ns: IN_PROCESS_START_NS, x: goal.x, y: goal.y });
+    let published_goal = Goal { seq: 1, timestamp_ns: IN_PROCESS_START_NS, x: goal.x, y: goal.y };
+    ports.goal.push(published_goal);
+    let restart_ticks: Vec<u64> = restarts_s.iter().map(|t| (t * physics_hz).round() as u64).collect();
     let (mut wheels, mut mode, mut target) = ([0.0; 3], Mode::Waiting, goal);
     for tick in 0u64.. {
         let now_ns = IN_PROCESS_START_NS + (tick as f64 * 1e9 / physics_hz).round() as u64;
+        if tick > 0 && restart_ticks.contains(&tick) {
+            control = fresh_loop();
+            ports = MemoryPorts::default();
+            ports.goal.push(published_goal);
+        }
         let seq = |every: u64| tick / every + 1;
         if tick.is_multiple_of(ir_every) {
             ports.ir.push(IrSample {
