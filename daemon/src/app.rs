@@ -7,7 +7,8 @@ use std::sync::atomic::AtomicBool;
 use detour_control::config::DaemonConfig;
 use detour_control::control_loop::{ControlLoop, LoopEnd, LoopSettings, MonotonicClock, Ports};
 use detour_interface::exit::ExitCode;
-use detour_interface::ipc::{AnnouncementError, Channel, IpcError, Link, Publisher, Subscriber};
+use detour_interface::goal_intake::{GoalInbox, GoalIntake};
+use detour_interface::ipc::{AnnouncementError, Channel, IpcConfig, IpcError, Link, Publisher, Subscriber};
 use detour_interface::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
 use nalgebra::Point2;
 
@@ -39,28 +40,31 @@ impl RunError {
     }
 }
 
-/// The daemon's channels over iceoryx2.
+/// The daemon's channels over iceoryx2. Goals come from the [`GoalIntake`] thread: any local
+/// user who may open the namespace can publish one, and a publisher whose memory cannot be
+/// mapped would hold up the subscriber's `receive`. IR and pose have the robot's driver as
+/// their publisher, and the command and status publishers connect to new subscribers inside
+/// `send`: those stay on the loop, where each wait for a peer's memory is bounded to
+/// [`REALTIME_PEER_TIMEOUT`](detour_interface::ipc::REALTIME_PEER_TIMEOUT) (a command sent
+/// from another thread would reach the wheels later every cycle, not once per new peer).
 pub struct IpcPorts {
     ir: Subscriber<IrSample>,
     pose: Subscriber<PoseSample>,
-    goal: Subscriber<Goal>,
+    goal: GoalInbox,
     command: Publisher<WheelCommand>,
     status: Publisher<DaemonStatus>,
 }
 
 impl IpcPorts {
     /// Opens the channels; the command publisher first, so a second daemon is refused before
-    /// it touches anything else.
-    pub fn open(link: &Link) -> Result<Self, IpcError> {
+    /// it touches anything else. Goals arrive through a [`GoalIntake`] started on `ipc` and
+    /// the link's namespace, which runs until the returned handle is stopped or dropped.
+    pub fn open(link: &Link, ipc: &IpcConfig) -> Result<(Self, GoalIntake), IpcError> {
         let command = link.publisher()?;
         let status = link.publisher()?;
-        Ok(Self {
-            ir: link.subscriber()?,
-            pose: link.subscriber()?,
-            goal: link.subscriber()?,
-            command,
-            status,
-        })
+        let (ir, pose) = (link.subscriber()?, link.subscriber()?);
+        let (intake, goal) = GoalIntake::start(ipc, link.namespace())?;
+        Ok((Self { ir, pose, goal, command, status }, intake))
     }
 }
 
@@ -72,7 +76,8 @@ impl Ports for IpcPorts {
         self.pose.drain(accept)
     }
     fn receive_goal(&mut self, accept: &mut dyn FnMut(Goal)) -> Result<(), IpcError> {
-        self.goal.drain(accept)
+        self.goal.drain(accept);
+        Ok(())
     }
     fn publish_command(&mut self, command: &WheelCommand) -> Result<(), IpcError> {
         self.command.send(*command)
@@ -86,10 +91,11 @@ impl Ports for IpcPorts {
 /// runtime directory disappears.
 pub fn run(config: &DaemonConfig, namespace: &str, shutdown: &AtomicBool) -> Result<LoopEnd, RunError> {
     let controller = config.controller().expect("validated when the configuration was loaded");
-    // Every wait for a peer's shared memory is bounded: iceoryx2 sets up connections to new
-    // peers inside the loop's `receive` and `send`.
+    // Every wait for a peer's shared memory on the loop's thread is bounded: iceoryx2 sets up
+    // connections to new peers inside `receive` and `send`. Goals come in on a thread of their
+    // own (started here, before the loop takes its real-time settings).
     let link = Link::attach_realtime(&config.ipc, namespace, "detourd")?;
-    let mut ports = IpcPorts::open(&link)?;
+    let (mut ports, goal_intake) = IpcPorts::open(&link, &config.ipc)?;
     let announcement = link.announcement(Channel::WheelCmd)?;
     std::thread::scope(|scope| {
         // Threads started from here on inherit the loop's real-time settings: start the
@@ -122,6 +128,7 @@ pub fn run(config: &DaemonConfig, namespace: &str, shutdown: &AtomicBool) -> Res
             })
         });
         goal_saver.stop();
+        goal_intake.stop();
         supervisor.stop();
         match watch.stop() {
             Some(lost) => Err(RunError::from(lost)),

@@ -37,6 +37,11 @@ fn main() -> ProcessExit {
             return ExitCode::Config.into();
         }
     };
+    // DETOUR_IPC_ROOT and DETOUR_IPC_PREFIX override `[ipc]`: held to the same limits.
+    if let Err(e) = config.ipc.resolved() {
+        eprintln!("detourd: {e}");
+        return ExitCode::Config.into();
+    }
     let namespace =
         cli.namespace.or_else(|| config.ipc.namespace.clone()).unwrap_or_else(|| "default".into());
     if let Err(reason) = detour_interface::ipc::validate_namespace(&namespace) {

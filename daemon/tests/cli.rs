@@ -130,3 +130,19 @@ fn a_config_that_is_no_file_is_refused_without_reading_it_all() {
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(stderr.contains("larger than") && stderr.contains("/dev/zero"), "{stderr}");
 }
+
+#[test]
+fn overlong_ipc_overrides_in_the_environment_exit_78_naming_the_variable() {
+    let long_root = format!("/{}", "r".repeat(5000));
+    let long_prefix = "p".repeat(300);
+    for (variable, value) in
+        [("DETOUR_IPC_ROOT", long_root.as_str()), ("DETOUR_IPC_PREFIX", long_prefix.as_str())]
+    {
+        for args in [&["--check-config"][..], &["--namespace", "env-check"][..]] {
+            let output = detourd().args(args).env(variable, value).output().unwrap();
+            let stderr = String::from_utf8_lossy(&output.stderr);
+            assert_eq!(output.status.code(), Some(78), "{variable} {args:?}: {stderr}");
+            assert!(stderr.contains(&format!("`{variable}`")), "{variable} {args:?}: {stderr}");
+        }
+    }
+}

@@ -61,7 +61,7 @@ fn the_loop_thread_does_not_allocate_after_start_up() {
     // 2. The cycle over real iceoryx2 ports, fed by publishers in this process.
     let sandbox = Sandbox::new("alloc");
     let daemon_link = sandbox.link("detourd");
-    let mut ports = IpcPorts::open(&daemon_link).unwrap();
+    let (mut ports, _goal_intake) = IpcPorts::open(&daemon_link, &sandbox.ipc()).unwrap();
     let driver = sandbox.link("driver");
     let (ir, pose) = (driver.publisher::<IrSample>().unwrap(), driver.publisher::<PoseSample>().unwrap());
     let mut control = control_loop(&config);

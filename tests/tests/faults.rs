@@ -173,3 +173,21 @@ fn bad_driver_input_is_rejected_counted_and_never_moves_the_robot() {
     assert!(daemon.is_running(), "the daemon survived");
     assert_eq!(exit_code(daemon.stop().status), 0);
 }
+
+#[test]
+fn every_binary_refuses_an_overlong_ipc_override_in_the_environment_with_78() {
+    let sandbox = Sandbox::new("env-override");
+    let long_prefix = "p".repeat(300);
+    let scenario = demo_scenario();
+    let runs: [(&str, Vec<&str>); 2] = [
+        ("detourctl", vec!["--namespace", "env", "status"]),
+        ("detour-sim", vec!["run", scenario.to_str().unwrap(), "--namespace", "env"]),
+    ];
+    for (binary, args) in runs {
+        let output =
+            sandbox.command(binary).args(&args).env("DETOUR_IPC_PREFIX", &long_prefix).output().unwrap();
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(exit_code(output.status), 78, "{binary}: {stderr}");
+        assert!(stderr.contains("`DETOUR_IPC_PREFIX`"), "{binary}: {stderr}");
+    }
+}

@@ -190,12 +190,12 @@ fn a_root_daemon_does_not_follow_a_planted_symbolic_link() {
 }
 
 #[test]
-fn a_peer_whose_memory_cannot_be_mapped_does_not_stall_the_loop() {
+fn goal_publishers_whose_memory_cannot_be_mapped_cost_the_loop_nothing() {
     let sandbox = Sandbox::new("unmappable");
     let observer = Observer::new(&sandbox);
     let daemon = sandbox.daemon(&[]);
     let before = observer.status_where(Duration::from_secs(10), |s| s.cycles > 10).expect("the daemon runs");
-    let link = sandbox.link("unmappable-peer");
+    let hostile = sandbox.link("unmappable-peer");
     let listed = || -> Vec<String> {
         std::fs::read_dir("/dev/shm")
             .unwrap()
@@ -204,12 +204,15 @@ fn a_peer_whose_memory_cannot_be_mapped_does_not_stall_the_loop() {
             .filter(|n| n.starts_with(&sandbox.prefix))
             .collect()
     };
-    // Hold the daemon while the peer appears, so that it first sees the peer with its shared
+    // Hold the daemon while the peers appear, so that it first sees them with their shared
     // memory already unreadable (mode 0000, which iceoryx2 takes for "not yet initialised").
+    // Three of the goal channel's four publishers: the daemon's goal intake waits iceoryx2's
+    // full second for each, on its own thread.
     daemon.signal(Signal::SIGSTOP);
     let stopped = Instant::now();
     let existing = listed();
-    let publisher = link.publisher::<Goal>().expect("the peer publishes goals");
+    let publishers: Vec<_> =
+        (0..3).map(|_| hostile.publisher::<Goal>().expect("the peer publishes goals")).collect();
     for name in listed().into_iter().filter(|n| !existing.contains(n)) {
         std::fs::set_permissions(Path::new("/dev/shm").join(name), std::fs::Permissions::from_mode(0o000))
             .unwrap();
@@ -217,17 +220,32 @@ fn a_peer_whose_memory_cannot_be_mapped_does_not_stall_the_loop() {
     let held = stopped.elapsed();
     daemon.signal(Signal::SIGCONT);
     let after = observer
-        .status_where(Duration::from_secs(20), |s| s.cycles > before.cycles + 300)
+        .status_where(Duration::from_secs(20), |s| s.cycles > before.cycles + 500)
         .expect("the daemon keeps running");
-    // The stop itself skips the releases it covered; a stall inside iceoryx2's connection
-    // set-up (1 s before the fix: about 100 more per unmappable segment) would add to them.
+    // The stop itself skips the releases it covered. Goals on the loop's thread would add a
+    // stall inside iceoryx2's connection set-up: 1 s per unmappable peer with iceoryx2's
+    // default (about 300 releases here), a few milliseconds with the loop's own bound.
     let covered_by_stop = held.as_nanos() as u64 / before.period_ns + 1;
     let missed = after.missed_releases - before.missed_releases;
     assert!(
-        missed <= covered_by_stop + 30,
+        missed <= covered_by_stop + 5,
         "{missed} releases missed; the stop covered {covered_by_stop} ({held:?})"
     );
-    drop(publisher);
+    // Commands kept flowing, one per cycle.
+    let flowing = observer.command_where(Duration::from_secs(2), |c| c.seq >= after.cycles);
+    assert!(flowing.is_some(), "no wheel command after {} cycles", after.cycles);
+    // And goals still arrive from a peer that can be mapped, once the intake is past the others.
+    let operator_link = sandbox.link("operator");
+    let operator = operator_link.publisher::<Goal>().expect("a fourth goal publisher");
+    let goal = Goal { seq: 1, timestamp_ns: detour_rt::monotonic_now_ns(), x: 0.25, y: -0.5 };
+    let taken = wait_for(Duration::from_secs(20), || {
+        operator.update_connections();
+        operator.send(goal).unwrap();
+        std::thread::sleep(Duration::from_millis(50));
+        observer.status.latest().unwrap().filter(|s| s.has_goal == 1 && s.goal_x == 0.25)
+    });
+    assert!(taken.is_some(), "the daemon never took the operator's goal");
+    drop(publishers);
     assert_eq!(exit_code(daemon.stop().status), 0);
 }
 

@@ -35,6 +35,32 @@ fn the_unit_file_passes_systemd_analyze_verify() {
     assert!(output.stderr.is_empty(), "warnings: {}", String::from_utf8_lossy(&output.stderr));
 }
 
+/// The `[Service]` settings of the shipped unit, as `key=value` lines (comments dropped).
+fn unit_settings() -> Vec<(String, String)> {
+    let unit = std::fs::read_to_string(repo_root().join("daemon/systemd/detourd.service")).unwrap();
+    unit.lines()
+        .filter(|l| !l.starts_with('#'))
+        .filter_map(|l| l.split_once('='))
+        .map(|(k, v)| (k.trim().to_owned(), v.trim().to_owned()))
+        .collect()
+}
+
+#[test]
+fn the_unit_keeps_the_runtime_directory_and_shared_memory_across_a_restart() {
+    // The restarted daemon resumes the operator's goal from `/run/detour/<namespace>.goal`, and
+    // drivers stay attached through the service files in `/run/detour/` and the segments in
+    // `/dev/shm`. systemd removes a RuntimeDirectory= whenever the service stops, automatic
+    // restarts included, unless RuntimeDirectoryPreserve= is `yes` or `restart`; RemoveIPC=yes
+    // would remove the shared memory of the service user.
+    let settings = unit_settings();
+    let value = |key: &str| settings.iter().find(|(k, _)| k == key).map(|(_, v)| v.as_str());
+    assert_eq!(value("RuntimeDirectory"), Some("detour"));
+    assert!(matches!(value("RuntimeDirectoryPreserve"), Some("yes" | "restart")), "{settings:?}");
+    assert_eq!(value("RemoveIPC"), Some("no"));
+    assert_eq!(value("Restart"), Some("on-failure"));
+    assert_eq!(detour_interface::ipc::SERVICE_ROOT, "/run/detour/");
+}
+
 /// Receives sd_notify datagrams until one contains `needle` or the timeout passes.
 fn expect_notification(socket: &UnixDatagram, needle: &str, timeout: Duration) -> String {
     let deadline = Instant::now() + timeout;

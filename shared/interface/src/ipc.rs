@@ -141,18 +141,30 @@ impl IpcConfig {
     }
 
     /// Root path and prefix in force: environment, then this config, then the per-user default.
-    pub fn resolved(&self) -> (String, String) {
+    /// An override in the environment is held to the limits of the key it replaces; the error
+    /// names the variable.
+    pub fn resolved(&self) -> Result<(String, String), ConfigError> {
         let uid = current_uid();
-        let root = std::env::var(ROOT_ENV)
-            .ok()
-            .or_else(|| self.root_path.clone())
-            .unwrap_or_else(|| default_root(uid));
-        let prefix = std::env::var(PREFIX_ENV)
-            .ok()
-            .or_else(|| self.prefix.clone())
-            .unwrap_or_else(|| format!("detour{uid}_"));
-        (root, prefix)
+        let (env_root, env_prefix) = environment_overrides()?;
+        let root = env_root.or_else(|| self.root_path.clone()).unwrap_or_else(|| default_root(uid));
+        let prefix = env_prefix.or_else(|| self.prefix.clone()).unwrap_or_else(|| format!("detour{uid}_"));
+        Ok((root, prefix))
     }
+}
+
+/// `DETOUR_IPC_ROOT` and `DETOUR_IPC_PREFIX` if set, checked like `ipc.root_path` and
+/// `ipc.prefix`: an overlong value would otherwise reach iceoryx2, which panics on it.
+fn environment_overrides() -> Result<(Option<String>, Option<String>), ConfigError> {
+    let read = |variable: &'static str, check: fn(&str) -> Result<(), String>| match std::env::var(variable) {
+        Ok(value) => check(&value)
+            .map(|()| Some(value))
+            .map_err(|reason| ConfigError::new(variable, format!("(environment variable) {reason}"))),
+        Err(std::env::VarError::NotPresent) => Ok(None),
+        Err(std::env::VarError::NotUnicode(_)) => {
+            Err(ConfigError::new(variable, "(environment variable) must be valid UTF-8"))
+        }
+    };
+    Ok((read(ROOT_ENV, validate_root_path)?, read(PREFIX_ENV, validate_prefix)?))
 }
 
 /// The longest `root_path` accepted, bytes. iceoryx2 0.10 builds its file and socket names
@@ -215,6 +227,8 @@ pub enum IpcError {
     Setting { what: &'static str, value: String, source: SemanticStringError },
     #[error("invalid service name {service:?}: {source}")]
     ServiceName { service: String, source: ServiceNameError },
+    #[error("{0}; fix or unset it")]
+    Environment(ConfigError),
     #[error(transparent)]
     RuntimeDir(#[from] RuntimeDirError),
     #[error(transparent)]
@@ -253,6 +267,7 @@ impl IpcError {
         use crate::exit::ExitCode;
         match self {
             IpcError::Owned { .. } => ExitCode::Unavailable,
+            IpcError::Environment(_) => ExitCode::Config,
             IpcError::RuntimeDir(_) | IpcError::ManagementSegment(_) => ExitCode::Insecure,
             _ => ExitCode::Software,
         }
@@ -292,7 +307,7 @@ impl Link {
         // iceoryx2 logs through `tracing` (its "tracing" feature); it is chatty below warn.
         static LOG_LEVEL: std::sync::Once = std::sync::Once::new();
         LOG_LEVEL.call_once(|| set_log_level_from_env_or(LogLevel::Warn));
-        let (root, prefix) = ipc.resolved();
+        let (root, prefix) = ipc.resolved().map_err(IpcError::Environment)?;
         let runtime_dir = RuntimeDir::secure(FsPath::new(&root))?;
         let mut config = IceoryxConfig::default();
         let root_path = iceoryx2::prelude::Path::new(root.as_bytes())
@@ -494,6 +509,8 @@ pub struct Announcement {
 /// Why a namespace is no longer announced.
 #[derive(Debug, thiserror::Error)]
 pub enum AnnouncementError {
+    #[error("{0}; fix or unset it")]
+    Environment(ConfigError),
     #[error(transparent)]
     RuntimeDir(#[from] RuntimeDirError),
     #[error("the service {service} is no longer announced under {root} (its files were removed)")]

@@ -6,6 +6,8 @@
 //! - [`messages`]: the `#[repr(C)]` payloads with their iceoryx2 type names.
 //! - [`validation`]: which samples a consumer may use (ranges, finiteness, sequence, time).
 //! - [`ipc`]: channel names, QoS, root path and prefix, and the iceoryx2 link every peer opens.
+//! - [`goal_intake`]: goals received off the real-time thread, handed over through a lock-free
+//!   queue.
 //! - [`runtime_dir`]: the runtime directory, checked so no other local user can have planted it.
 //! - [`management_segment`]: iceoryx2's node-id segment, kept private and recreated if corrupt.
 //! - [`remote`]: Zenoh key expressions and the payload encoding of `detour-bridge`.
@@ -18,6 +20,7 @@
 //! only [`messages`] allows it, for those derives.
 
 pub mod exit;
+pub mod goal_intake;
 pub mod ipc;
 pub mod management_segment;
 #[allow(unsafe_code)]

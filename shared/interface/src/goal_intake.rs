@@ -1,0 +1,183 @@
+//! Goals received on a thread of their own, so a real-time loop never waits on a goal peer.
+//!
+//! Anyone who may open the namespace can publish a goal (drivers, `detourctl`, a bridge), and
+//! iceoryx2 sets up the connection to a new publisher inside the subscriber's `receive`: a
+//! publisher whose shared memory cannot be mapped (another user's, a chmod-000 segment) makes
+//! that call wait for iceoryx2's `creation_timeout`. [`GoalIntake`] therefore owns its own
+//! iceoryx2 node and goal subscriber on a non-real-time thread (iceoryx2's ipc ports cannot
+//! move between threads), and hands every goal it receives to the loop through a lock-free
+//! queue allocated once ([`GoalInbox`]). The queue holds as many goals as the channel's
+//! subscriber buffer and, like the subscriber with safe overflow, drops the oldest when full.
+//! The intake neither validates nor chooses: the loop does both, as for goals in memory.
+//!
+//! ```no_run
+//! use detour_interface::goal_intake::GoalIntake;
+//! use detour_interface::ipc::IpcConfig;
+//!
+//! let (intake, inbox) = GoalIntake::start(&IpcConfig::default(), "lab").unwrap();
+//! // on the loop's thread, every cycle: never blocks, never allocates
+//! inbox.drain(&mut |goal| println!("goal ({}, {})", goal.x, goal.y));
+//! intake.stop();
+//! ```
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::sync_channel;
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use crossbeam_queue::ArrayQueue;
+
+use crate::ipc::{Channel, IpcConfig, IpcError, Link};
+use crate::messages::Goal;
+
+/// How often the intake looks for new goals: a goal takes at most this long (plus a cycle) to
+/// reach the loop, which is nothing next to the seconds a robot takes to drive to it.
+pub const POLL_INTERVAL: Duration = Duration::from_millis(5);
+/// The intake's iceoryx2 node name.
+pub const NODE_NAME: &str = "detourd-goals";
+
+/// The loop's end: the goals received since the last [`GoalInbox::drain`], oldest first.
+#[derive(Debug, Clone)]
+pub struct GoalInbox {
+    queue: Arc<ArrayQueue<Goal>>,
+}
+
+impl GoalInbox {
+    /// A queue with room for the goal channel's subscriber buffer.
+    fn new() -> Self {
+        Self { queue: Arc::new(ArrayQueue::new(Channel::Goal.qos().subscriber_buffer_size)) }
+    }
+
+    /// Hands every waiting goal to `accept`, oldest first; lock-free, no allocation, no wait.
+    pub fn drain(&self, accept: &mut dyn FnMut(Goal)) {
+        while let Some(goal) = self.queue.pop() {
+            accept(goal);
+        }
+    }
+
+    /// Delivers a goal, dropping the oldest waiting one when the queue is full.
+    fn push(&self, goal: Goal) {
+        let _dropped = self.queue.force_push(goal);
+    }
+}
+
+/// The intake thread; [`GoalIntake::stop`] (or dropping it) ends and joins it.
+pub struct GoalIntake {
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl GoalIntake {
+    /// Attaches a node of its own to `namespace`, opens the goal subscriber and starts
+    /// forwarding goals. Returns once the subscriber is open, or with the error that kept it
+    /// from opening. The thread inherits the caller's scheduling: start it before the loop
+    /// takes a real-time priority or a pinned CPU.
+    pub fn start(ipc: &IpcConfig, namespace: &str) -> Result<(GoalIntake, GoalInbox), IpcError> {
+        let inbox = GoalInbox::new();
+        let stop = Arc::new(AtomicBool::new(false));
+        let (opened, result) = sync_channel(1);
+        let (ipc, namespace) = (ipc.clone(), namespace.to_owned());
+        let (thread_inbox, thread_stop) = (inbox.clone(), Arc::clone(&stop));
+        let thread = std::thread::Builder::new()
+            .name("goal-intake".into())
+            .spawn(move || {
+                // iceoryx2's own patience for a peer's memory (1 s): on this thread a peer that
+                // cannot be mapped delays goals only, and the loop keeps its period.
+                let subscriber = Link::attach(&ipc, &namespace, NODE_NAME)
+                    .and_then(|link| link.subscriber::<Goal>().map(|s| (link, s)));
+                let (_link, subscriber) = match subscriber {
+                    Ok(opened_ports) => {
+                        let _ = opened.send(Ok(()));
+                        opened_ports
+                    }
+                    Err(e) => {
+                        let _ = opened.send(Err(e));
+                        return;
+                    }
+                };
+                forward(&subscriber, &thread_inbox, &thread_stop);
+            })
+            .expect("the goal-intake thread starts");
+        let intake = GoalIntake { stop, thread: Some(thread) };
+        match result.recv() {
+            Ok(Ok(())) => Ok((intake, inbox)),
+            Ok(Err(e)) => Err(e),
+            Err(_) => panic!("the goal-intake thread ended before opening its subscriber"),
+        }
+    }
+
+    /// Stops the thread and waits for it.
+    pub fn stop(mut self) {
+        self.end();
+    }
+
+    fn end(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+impl Drop for GoalIntake {
+    fn drop(&mut self) {
+        self.end();
+    }
+}
+
+/// Moves goals from the subscriber to the inbox until `stop` is set.
+fn forward(subscriber: &crate::ipc::Subscriber<Goal>, inbox: &GoalInbox, stop: &AtomicBool) {
+    let mut failing = false;
+    while !stop.load(Ordering::Relaxed) {
+        match subscriber.drain(|goal| inbox.push(goal)) {
+            Ok(()) => failing = false,
+            Err(error) if !failing => {
+                failing = true;
+                tracing::warn!(%error, "cannot receive goals; retrying");
+            }
+            Err(_) => {}
+        }
+        std::thread::sleep(POLL_INTERVAL);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sandbox::Sandbox;
+
+    #[test]
+    fn the_inbox_drops_the_oldest_goal_when_full_like_the_subscriber() {
+        let inbox = GoalInbox::new();
+        let capacity = Channel::Goal.qos().subscriber_buffer_size as u64;
+        for seq in 1..=capacity + 2 {
+            inbox.push(Goal { seq, timestamp_ns: seq, x: 0.0, y: 0.0 });
+        }
+        let mut received = Vec::new();
+        inbox.drain(&mut |g| received.push(g.seq));
+        assert_eq!(received, (3..=capacity + 2).collect::<Vec<_>>());
+        inbox.drain(&mut |_| panic!("drained twice"));
+    }
+
+    #[test]
+    fn goals_published_on_the_channel_reach_the_inbox() {
+        let sandbox = Sandbox::new("gi");
+        let (intake, inbox) = GoalIntake::start(&sandbox.ipc(), "intake").unwrap();
+        let link = Link::attach(&sandbox.ipc(), "intake", "publisher").unwrap();
+        let publisher = link.publisher::<Goal>().unwrap();
+        let goal = Goal { seq: 7, timestamp_ns: 42, x: 0.5, y: -0.2 };
+        let mut received = None;
+        for _ in 0..2000 {
+            publisher.update_connections();
+            publisher.send(goal).unwrap();
+            inbox.drain(&mut |g| received = Some(g));
+            if received.is_some() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        assert_eq!(received.map(|g| (g.seq, g.x, g.y)), Some((7, 0.5, -0.2)));
+        intake.stop();
+    }
+}
