@@ -168,7 +168,13 @@ fn with_daemon(
         eprintln!("detourctl: invalid `--namespace`: {reason}");
         return ExitCode::Usage;
     }
-    let (root, prefix) = ipc.resolved();
+    let (root, prefix) = match ipc.resolved() {
+        Ok(resolved) => resolved,
+        Err(e) => {
+            eprintln!("detourctl: {e}");
+            return ExitCode::Config;
+        }
+    };
     let not_permitted = |e: CtlError| match (&e, permission_problem(&root, &prefix)) {
         (CtlError::Ipc(_), Some(reason)) => CtlError::NotPermitted { namespace: namespace.clone(), reason },
         _ => e,
