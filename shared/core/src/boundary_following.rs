@@ -76,6 +76,20 @@ pub fn free_distance(
     free
 }
 
+/// Whether the disc can move `needed_m` along `direction`: `free_distance(..) >= needed_m`,
+/// but it stops at the first point that blocks. The direction search asks this a few dozen
+/// times a cycle, and most directions it tries are blocked by one of the first points it looks
+/// at, so the full minimum over every point is paid only for the few free ones.
+pub fn is_free(offsets: &[Vector2<f64>], direction: &Vector2<f64>, half_width_m: f64, needed_m: f64) -> bool {
+    let w2 = half_width_m * half_width_m;
+    offsets.iter().all(|q| {
+        let along = q.dot(direction);
+        let lateral = q.perp(direction);
+        let inside = w2 - lateral * lateral;
+        !(along > 0.0 && inside > 0.0) || (along - inside.sqrt()).max(0.0) >= needed_m
+    })
+}
+
 fn unit(angle: f64) -> Vector2<f64> {
     Vector2::new(angle.cos(), angle.sin())
 }
@@ -93,7 +107,7 @@ pub fn first_free_direction(
     needed_m: f64,
 ) -> Option<f64> {
     let sign = side.sweep_sign();
-    let is_free = |angle: f64| free_distance(offsets, &unit(angle), half_width_m, needed_m) >= needed_m;
+    let is_free = |angle: f64| is_free(offsets, &unit(angle), half_width_m, needed_m);
     if is_free(start_rad) {
         return Some(start_rad);
     }
@@ -139,6 +153,22 @@ mod tests {
             free_distance(&[Vector2::new(-0.3, 0.0), Vector2::new(0.3, 0.11)], &Vector2::x(), 0.1, 1.0),
             1.0
         );
+    }
+
+    #[test]
+    fn is_free_agrees_with_free_distance_on_every_direction() {
+        let points: Vec<_> =
+            wall_ahead(0.18).into_iter().chain([Vector2::new(-0.05, 0.12), Vector2::new(0.0, 0.0)]).collect();
+        for k in 0..720 {
+            let direction = unit(k as f64 * PI / 360.0);
+            for needed in [0.0, 0.02, 0.05, 0.1, 0.3] {
+                assert_eq!(
+                    is_free(&points, &direction, 0.11, needed),
+                    free_distance(&points, &direction, 0.11, needed) >= needed,
+                    "direction {k}/720 π, needed {needed}"
+                );
+            }
+        }
     }
 
     #[test]

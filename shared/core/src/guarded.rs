@@ -255,6 +255,8 @@ pub struct GuardedState {
 struct Situation<'a> {
     /// Remembered points near the robot, relative to its centre.
     near: &'a [Vector2<f64>],
+    /// The nearest of them.
+    nearest: Option<Vector2<f64>>,
     /// The heading sway to add this cycle, radians.
     sway_rad: f64,
     /// The pose, with the estimated position.
@@ -322,7 +324,7 @@ pub fn step(
         let phase = next.memory.cycle() as f64 * dt / g.sway_period_s;
         g.sway_amplitude_rad * (2.0 * PI * phase).sin()
     };
-    let at = Situation { near: near.offsets(), sway_rad, pose: &here, goal };
+    let at = Situation { near: near.offsets(), nearest: near.nearest(), sway_rad, pose: &here, goal };
     let intent = plan(controller, s, &at);
     s.last_theta = Some(pose.theta);
 
@@ -416,7 +418,7 @@ fn plan(controller: &Controller, s: &mut GuardedState, at: &Situation<'_>) -> In
             let start = s.travel_rad - side.sweep_sign() * FOLLOW_TURN_IN_RAD;
             return match first_free_direction(near, start, side, 1.9 * PI, follow, g.follow_look_ahead_m) {
                 Some(angle) => travel(controller, s, at, Mode::FollowBoundary, angle, g.max_speed_m_s),
-                None => escape(controller, near, goal),
+                None => escape(controller, at),
             };
         }
     }
@@ -444,7 +446,7 @@ fn plan(controller: &Controller, s: &mut GuardedState, at: &Situation<'_>) -> In
             s.deflection_side = side;
             plan(controller, s, at)
         }
-        None => escape(controller, near, goal),
+        None => escape(controller, at),
     }
 }
 
@@ -468,14 +470,13 @@ fn travel(
 ) -> Intent {
     let g = &controller.config().avoidance.guarded;
     s.travel_rad = angle;
-    s.lead = lead(at.near, angle, s.lead);
+    s.lead = lead(at.nearest, angle, s.lead);
     let heading_error = wrap_angle(angle - s.lead.sensor_angle_rad() - at.pose.theta);
     let swayed = heading_error + at.sway_rad;
     let omega = (g.turn_gain_per_s * swayed).clamp(-g.max_turn_rate_rad_s, g.max_turn_rate_rad_s);
     let slow = (FRAC_PI_2 - heading_error.abs()) / (FRAC_PI_2 - FULL_SPEED_HEADING_ERROR_RAD);
     let speed = speed * slow.clamp(MIN_TURNING_SPEED_FRACTION, 1.0);
-    let nearest = at.near.iter().map(|q| q.norm()).fold(f64::INFINITY, f64::min)
-        - controller.config().robot.body_radius_m;
+    let nearest = at.nearest.map_or(f64::INFINITY, |q| q.norm()) - controller.config().robot.body_radius_m;
     let speed = if nearest < g.close_clearance_m { speed.min(g.close_speed_m_s) } else { speed };
     let target = if mode == Mode::GoToGoal {
         *at.goal
@@ -487,8 +488,7 @@ fn travel(
 
 /// The sensor to lead with along `angle`: the side of the nearest point within
 /// [`SIDE_DECIDING_RANGE_M`]; the previous one while that point is ahead or behind.
-fn lead(near: &[Vector2<f64>], angle: f64, previous: Lead) -> Lead {
-    let nearest = near.iter().min_by(|a, b| a.norm_squared().total_cmp(&b.norm_squared()));
+fn lead(nearest: Option<Vector2<f64>>, angle: f64, previous: Lead) -> Lead {
     match nearest.filter(|q| q.norm() <= SIDE_DECIDING_RANGE_M) {
         None => Lead::Middle,
         Some(q) => {
@@ -508,11 +508,10 @@ fn lead(near: &[Vector2<f64>], angle: f64, previous: Lead) -> Lead {
 const SIDE_ZONE_MIN_RAD: f64 = PI / 18.0;
 
 /// No direction is free: back away from the nearest point, slowly, turning to look around.
-fn escape(controller: &Controller, near: &[Vector2<f64>], goal: &Point2<f64>) -> Intent {
+fn escape(controller: &Controller, at: &Situation<'_>) -> Intent {
     let g = &controller.config().avoidance.guarded;
-    let nearest = near.iter().min_by(|a, b| a.norm_squared().total_cmp(&b.norm_squared()));
-    let away = nearest.map_or(Vector2::zeros(), |q| -q.normalize());
-    let probe = free_distance(near, &away, controller.config().robot.body_radius_m, g.follow_look_ahead_m);
+    let away = at.nearest.map_or(Vector2::zeros(), |q| -q.normalize());
+    let probe = free_distance(at.near, &away, controller.config().robot.body_radius_m, g.follow_look_ahead_m);
     let velocity = if probe > 0.0 { away * (0.25 * g.max_speed_m_s) } else { Vector2::zeros() };
-    Intent { mode: Mode::Escape, velocity, omega: g.max_turn_rate_rad_s, target: *goal }
+    Intent { mode: Mode::Escape, velocity, omega: g.max_turn_rate_rad_s, target: *at.goal }
 }

@@ -172,7 +172,10 @@ impl ObstacleMemory {
             (iso * frames.origin(i), Vector2::new(angle.cos(), angle.sin()))
         });
         let half = cfg.beam_half_angle_deg.to_radians();
-        let mut hits = [None; SENSOR_COUNT * ARC_POINTS];
+        // The hits of this cycle, packed at the front: most cycles have none or a few, and every
+        // live point is compared with each of them.
+        let mut hits = [Point2::origin(); SENSOR_COUNT * ARC_POINTS];
+        let mut hit_count = 0;
         for (i, &(origin, axis)) in beams.iter().enumerate() {
             if distances[i] < cfg.max_hit_distance_m {
                 // At or below the sensor's shortest range the surface may be anywhere closer:
@@ -182,11 +185,14 @@ impl ObstacleMemory {
                     let spread =
                         if ARC_POINTS > 1 { 2.0 * k as f64 / (ARC_POINTS - 1) as f64 - 1.0 } else { 0.0 };
                     let direction = Rotation2::new(spread * half) * axis;
-                    hits[i * ARC_POINTS + k] = Some(origin + direction * d);
+                    hits[hit_count] = origin + direction * d;
+                    hit_count += 1;
                 }
             }
         }
+        let hits = &hits[..hit_count];
         let mut merged = [false; SENSOR_COUNT * ARC_POINTS];
+        let merge = cfg.merge_radius_m * cfg.merge_radius_m;
         let mut i = 0;
         while i < self.len {
             let p = self.points[i];
@@ -205,11 +211,8 @@ impl ObstacleMemory {
                 self.points[i] = self.points[self.len];
                 continue;
             }
-            for (k, hit) in hits.iter().enumerate() {
-                if let Some(h) = hit
-                    && !merged[k]
-                    && (h - p.position).norm_squared() <= cfg.merge_radius_m * cfg.merge_radius_m
-                {
+            for (k, h) in hits.iter().enumerate() {
+                if !merged[k] && (h - p.position).norm_squared() <= merge {
                     // Refresh the stamps but keep the position: moving it to the new hit would
                     // let a point walk along a surface as the robot passes it.
                     merged[k] = true;
@@ -219,12 +222,10 @@ impl ObstacleMemory {
             i += 1;
         }
         let first_new = self.len;
-        for (hit, _) in hits.iter().zip(merged).filter(|(_, m)| !m) {
-            let merge = cfg.merge_radius_m * cfg.merge_radius_m;
-            if let Some(h) = hit
-                && self.points[first_new.min(self.len)..self.len]
-                    .iter()
-                    .all(|p| (h - p.position).norm_squared() > merge)
+        for (h, _) in hits.iter().zip(merged).filter(|(_, m)| !m) {
+            if self.points[first_new.min(self.len)..self.len]
+                .iter()
+                .all(|p| (h - p.position).norm_squared() > merge)
             {
                 self.insert(*h);
             }
@@ -252,19 +253,27 @@ impl ObstacleMemory {
 
 /// The remembered points near the robot, as offsets from its centre: computed once a cycle,
 /// then used by the strategy and the safety layer.
+/// The nearest point is found in the same pass, so the strategy's several questions about it
+/// (which side it is on, how close, which way is away) cost nothing more.
 #[derive(Debug, Clone, Copy)]
 pub struct Neighbourhood {
     offsets: [Vector2<f64>; MEMORY_CAPACITY],
     len: usize,
+    /// Index of the nearest offset and its squared distance.
+    nearest: Option<(usize, f64)>,
 }
 
 impl Neighbourhood {
     /// The points of `memory` within `radius_m` of `centre`.
     pub fn around(memory: &ObstacleMemory, centre: &Point2<f64>, radius_m: f64) -> Self {
-        let mut near = Self { offsets: [Vector2::zeros(); MEMORY_CAPACITY], len: 0 };
+        let mut near = Self { offsets: [Vector2::zeros(); MEMORY_CAPACITY], len: 0, nearest: None };
         for p in memory.points() {
             let q = p.position - centre;
-            if q.norm_squared() <= radius_m * radius_m {
+            let r2 = q.norm_squared();
+            if r2 <= radius_m * radius_m {
+                if near.nearest.is_none_or(|(_, best)| r2 < best) {
+                    near.nearest = Some((near.len, r2));
+                }
                 near.offsets[near.len] = q;
                 near.len += 1;
             }
@@ -274,6 +283,11 @@ impl Neighbourhood {
 
     pub fn offsets(&self) -> &[Vector2<f64>] {
         &self.offsets[..self.len]
+    }
+
+    /// The offset of the nearest point, if any.
+    pub fn nearest(&self) -> Option<Vector2<f64>> {
+        self.nearest.map(|(i, _)| self.offsets[i])
     }
 }
 
@@ -377,6 +391,11 @@ mod tests {
         let near = Neighbourhood::around(&memory, &Point2::new(1.0, 1.0), 0.5);
         assert_eq!(near.offsets().len(), 1);
         assert!((near.offsets()[0] - Vector2::new(0.2, 0.0)).norm() < 1e-12);
+        assert_eq!(near.nearest(), Some(near.offsets()[0]));
+        memory.insert(Point2::new(0.9, 1.1));
+        let near = Neighbourhood::around(&memory, &Point2::new(1.0, 1.0), 0.5);
+        assert!((near.nearest().unwrap() - Vector2::new(-0.1, 0.1)).norm() < 1e-12, "the nearest of two");
+        assert_eq!(Neighbourhood::around(&ObstacleMemory::default(), &Point2::origin(), 0.5).nearest(), None);
     }
 
     #[test]
