@@ -118,9 +118,9 @@ pub struct GuardedConfig {
     /// Rotation in place after a cold start, before the first translation, radians
     /// (default π/2: the largest angle between two beams).
     pub cold_start_scan_rad: f64,
-    /// Near remembered obstacles the heading sways this far either side of the lead sensor's
-    /// ideal, radians (default π/12 = 15°), so the beams sweep the 10° gaps between them and
-    /// the wider ones beside; 0 turns the sway off.
+    /// While translating, the heading sways this far either side of the lead sensor's ideal,
+    /// radians (default π/12 = 15°), so the beams sweep the 10° gaps between them and the wider
+    /// ones beside; 0 turns the sway off.
     pub sway_amplitude_rad: f64,
     /// Period of the sway, seconds (default 0.6).
     pub sway_period_s: f64,
@@ -251,14 +251,34 @@ pub struct GuardedState {
     pub lead: Lead,
 }
 
+/// The heading's oscillation about the lead sensor's ideal while translating: the beams sweep
+/// the sectors between them, so what lies ahead between two beams is seen before the body gets
+/// there (a wall's end a few centimetres beside the direction of travel is between S_3's cone
+/// and its neighbours' for the whole approach without it).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct Sway {
+    /// Offset from the ideal heading, radians.
+    offset_rad: f64,
+    /// Its rate of change, rad/s.
+    rate_rad_s: f64,
+}
+
+impl Sway {
+    fn at(g: &GuardedConfig, time_s: f64) -> Self {
+        let w = 2.0 * PI / g.sway_period_s;
+        let phase = w * time_s;
+        Self { offset_rad: g.sway_amplitude_rad * phase.sin(), rate_rad_s: g.sway_amplitude_rad * w * phase.cos() }
+    }
+}
+
 /// What the strategy sees this cycle.
 struct Situation<'a> {
     /// Remembered points near the robot, relative to its centre.
     near: &'a [Vector2<f64>],
     /// The nearest of them.
     nearest: Option<Vector2<f64>>,
-    /// The heading sway to add this cycle, radians.
-    sway_rad: f64,
+    /// The heading sway to add this cycle.
+    sway: Sway,
     /// The pose, with the estimated position.
     pose: &'a Pose,
     goal: &'a Point2<f64>,
@@ -318,13 +338,8 @@ pub fn step(
         body + g.look_ahead_m.max(cfg.avoidance.safety.reach_m(g.max_speed_m_s)) + g.follow_clearance_m;
     let near = Neighbourhood::around(&next.memory, &position, radius);
 
-    let sway_rad = if near.offsets().is_empty() {
-        0.0
-    } else {
-        let phase = next.memory.cycle() as f64 * dt / g.sway_period_s;
-        g.sway_amplitude_rad * (2.0 * PI * phase).sin()
-    };
-    let at = Situation { near: near.offsets(), nearest: near.nearest(), sway_rad, pose: &here, goal };
+    let sway = Sway::at(g, next.memory.cycle() as f64 * dt);
+    let at = Situation { near: near.offsets(), nearest: near.nearest(), sway, pose: &here, goal };
     let intent = plan(controller, s, &at);
     s.last_theta = Some(pose.theta);
 
@@ -472,8 +487,11 @@ fn travel(
     s.travel_rad = angle;
     s.lead = lead(at.nearest, angle, s.lead);
     let heading_error = wrap_angle(angle - s.lead.sensor_angle_rad() - at.pose.theta);
-    let swayed = heading_error + at.sway_rad;
-    let omega = (g.turn_gain_per_s * swayed).clamp(-g.max_turn_rate_rad_s, g.max_turn_rate_rad_s);
+    let swayed = heading_error + at.sway.offset_rad;
+    // The sway's own rate is fed forward: through the heading gain alone the heading would lag
+    // the sway and swing through about half of it.
+    let omega = (g.turn_gain_per_s * swayed + at.sway.rate_rad_s)
+        .clamp(-g.max_turn_rate_rad_s, g.max_turn_rate_rad_s);
     let slow = (FRAC_PI_2 - heading_error.abs()) / (FRAC_PI_2 - FULL_SPEED_HEADING_ERROR_RAD);
     let speed = speed * slow.clamp(MIN_TURNING_SPEED_FRACTION, 1.0);
     let nearest = at.nearest.map_or(f64::INFINITY, |q| q.norm()) - controller.config().robot.body_radius_m;
