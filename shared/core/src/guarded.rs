@@ -267,7 +267,10 @@ impl Sway {
     fn at(g: &GuardedConfig, time_s: f64) -> Self {
         let w = 2.0 * PI / g.sway_period_s;
         let phase = w * time_s;
-        Self { offset_rad: g.sway_amplitude_rad * phase.sin(), rate_rad_s: g.sway_amplitude_rad * w * phase.cos() }
+        Self {
+            offset_rad: g.sway_amplitude_rad * phase.sin(),
+            rate_rad_s: g.sway_amplitude_rad * w * phase.cos(),
+        }
     }
 }
 

@@ -6,7 +6,7 @@ use common::{PHYSICS_DT_S, STEPS_PER_CYCLE, advance, clearance, readings, wall};
 use detour_core::config::CoreConfig;
 use detour_core::cycle::{Controller, ControllerState, Mode, step};
 use detour_core::frames::Pose;
-use nalgebra::Point2;
+use nalgebra::{Point2, Vector2};
 
 /// One closed-loop run: the pose and mode at every control cycle, and the closest approach.
 struct Run {
@@ -115,4 +115,19 @@ fn a_gap_eight_centimetres_wider_than_the_body_is_no_trap() {
     let r = run(&points, Pose::default(), goal, 30.0);
     assert!(r.min_clearance_m > 0.0, "touched a wall: {}", r.min_clearance_m);
     assert!(held_at(&r, &goal, 1.0), "last pose {:?}", r.trace.last());
+}
+
+#[test]
+fn a_wall_end_a_few_centimetres_beside_the_way_is_seen_and_passed() {
+    // The end sits 4 to 7 cm right of the straight line to the goal and the wall recedes to the
+    // right: without the sway the end stays between S_3's cone and S_4's all the way in, and the
+    // body runs into it (sweep seed 1000243).
+    for (beside, recede_rad) in [(0.04, -0.2), (0.05, -0.2), (0.05, -0.4), (0.07, -0.4)] {
+        let end = Point2::new(0.5, -beside);
+        let points = wall(end, end + Vector2::new(f64::cos(recede_rad), f64::sin(recede_rad)) * 0.4);
+        let goal = Point2::new(1.2, 0.0);
+        let r = run(&points, Pose::new(0.0, 0.0, -std::f64::consts::FRAC_PI_3), goal, 15.0);
+        assert!(r.min_clearance_m > 0.0, "{beside} m beside: touched the wall's end, {}", r.min_clearance_m);
+        assert!(held_at(&r, &goal, 1.0), "{beside} m beside: last pose {:?}", r.trace.last());
+    }
 }
