@@ -106,15 +106,29 @@ pub fn first_free_direction(
     half_width_m: f64,
     needed_m: f64,
 ) -> Option<f64> {
+    first_free_direction_by(offsets, start_rad, side, max_sweep_rad, half_width_m, needed_m, SWEEP_STEP_RAD)
+}
+
+/// [`first_free_direction`] in coarse steps of `step_rad`: a way barely wider than the body is
+/// free over a few degrees only, which steps of [`SWEEP_STEP_RAD`] jump over.
+pub fn first_free_direction_by(
+    offsets: &[Vector2<f64>],
+    start_rad: f64,
+    side: Side,
+    max_sweep_rad: f64,
+    half_width_m: f64,
+    needed_m: f64,
+    step_rad: f64,
+) -> Option<f64> {
     let sign = side.sweep_sign();
     let is_free = |angle: f64| is_free(offsets, &unit(angle), half_width_m, needed_m);
     if is_free(start_rad) {
         return Some(start_rad);
     }
-    let steps = (max_sweep_rad / SWEEP_STEP_RAD).ceil() as usize;
+    let steps = (max_sweep_rad / step_rad).ceil() as usize;
     let (mut blocked, mut free) = (0.0, None);
     for k in 1..=steps {
-        let sweep = (k as f64 * SWEEP_STEP_RAD).min(max_sweep_rad);
+        let sweep = (k as f64 * step_rad).min(max_sweep_rad);
         if is_free(start_rad + sign * sweep) {
             free = Some(sweep);
             break;

@@ -34,7 +34,9 @@ use nalgebra::{Point2, Rotation2, Vector2};
 use serde::{Deserialize, Serialize};
 
 use crate::avoidance::Distances;
-use crate::boundary_following::{Side, first_free_direction, free_distance};
+use crate::boundary_following::{
+    SWEEP_STEP_RAD, Side, first_free_direction, first_free_direction_by, free_distance,
+};
 use crate::config::{ConfigError, require_positive_at_most};
 use crate::controller::PolarError;
 use crate::cycle::{Controller, ControllerState, Diagnostics, Mode, Step};
@@ -87,6 +89,11 @@ pub const MIN_TURNING_SPEED_FRACTION: f64 = 0.2;
 pub const FOLLOW_TURN_IN_RAD: f64 = PI / 3.0;
 /// The deflection side changes only when the other side is better by this much, radians.
 pub const SIDE_HYSTERESIS_RAD: f64 = PI / 9.0;
+/// Squeezing through a narrow way must save at least this much deflection, radians (30°).
+pub const SQUEEZE_GAIN_RAD: f64 = FRAC_PI_6;
+/// A narrow way is looked for in steps of 2.5°, up to 45° either side of the goal.
+pub const SQUEEZE_STEP_RAD: f64 = PI / 72.0;
+pub const SQUEEZE_MAX_DEFLECTION_RAD: f64 = PI / 4.0;
 /// A following episode may leave only for a deflection this much smaller than the largest.
 pub const LEAVE_HYSTERESIS_RAD: f64 = PI / 12.0;
 
@@ -129,6 +136,9 @@ pub struct GuardedConfig {
     /// Clearance each side of the body the way to the goal must leave, metres (default 0.035),
     /// narrowing to `avoidance.safety.stop_margin_m` over the last `look_ahead_m` to the goal.
     pub pass_margin_m: f64,
+    /// Clearance each side of the body when squeezing through a way too narrow for
+    /// `pass_margin_m`, metres (default 0.015; at least `avoidance.safety.stop_margin_m`).
+    pub squeeze_margin_m: f64,
     /// Clearance kept to a followed boundary, metres (default 0.04).
     pub follow_clearance_m: f64,
     /// How far ahead the way along a boundary must be free, metres (default 0.12).
@@ -160,6 +170,7 @@ impl Default for GuardedConfig {
             sway_period_s: 0.6,
             look_ahead_m: 0.20,
             pass_margin_m: 0.035,
+            squeeze_margin_m: 0.015,
             follow_clearance_m: 0.05,
             follow_look_ahead_m: 0.12,
             max_deflection_rad: 5.0 * PI / 12.0,
@@ -183,6 +194,7 @@ impl GuardedConfig {
             ("max_turn_rate_rad_s", self.max_turn_rate_rad_s),
             ("look_ahead_m", self.look_ahead_m),
             ("pass_margin_m", self.pass_margin_m),
+            ("squeeze_margin_m", self.squeeze_margin_m),
             ("follow_clearance_m", self.follow_clearance_m),
             ("follow_look_ahead_m", self.follow_look_ahead_m),
             ("progress_margin_m", self.progress_margin_m),
@@ -415,20 +427,39 @@ fn plan(controller: &Controller, s: &mut GuardedState, at: &Situation<'_>) -> In
     let pass =
         body_half_width(controller, stop + (g.pass_margin_m - stop).max(0.0) * horizon / g.look_ahead_m);
     let preferred_side = s.deflection_side;
-    let deflection = |side: Side, max_sweep_rad: f64| {
-        first_free_direction(near, goal_rad, side, max_sweep_rad, pass, horizon)
+    let deflection = |half_width_m: f64, side: Side, max_sweep_rad: f64, step_rad: f64| {
+        first_free_direction_by(near, goal_rad, side, max_sweep_rad, half_width_m, horizon, step_rad)
             .map(|a| (side, wrap_angle(a - goal_rad).abs(), a))
     };
     // The other side wins only by SIDE_HYSTERESIS_RAD, so it is searched no further than that.
-    let towards_goal = || match deflection(preferred_side, PI) {
+    let comfortable = |side: Side, sweep: f64| deflection(pass, side, sweep, SWEEP_STEP_RAD);
+    let comfortable = || match comfortable(preferred_side, PI) {
         Some(p) if p.1 <= SIDE_HYSTERESIS_RAD => Some(p),
-        Some(p) => deflection(preferred_side.other(), p.1 - SIDE_HYSTERESIS_RAD).or(Some(p)),
-        None => deflection(preferred_side.other(), PI),
+        Some(p) => comfortable(preferred_side.other(), p.1 - SIDE_HYSTERESIS_RAD).or(Some(p)),
+        None => comfortable(preferred_side.other(), PI),
+    };
+    // A gap a few centimetres wider than the body fails the comfortable margin, all the more as
+    // the beams' arcs make it look narrower from afar: when squeezing through it saves at least
+    // SQUEEZE_GAIN_RAD of deflection, the robot takes it, slowly, with `squeeze_margin_m` a side.
+    let squeeze = body_half_width(controller, g.squeeze_margin_m.min(pass - cfg.robot.body_radius_m));
+    let towards_goal = || {
+        let way = comfortable();
+        let deviation = way.map_or(PI, |p| p.1);
+        if deviation <= SQUEEZE_GAIN_RAD {
+            return way.map(|p| (p, false));
+        }
+        let sweep = (deviation - SQUEEZE_GAIN_RAD).min(SQUEEZE_MAX_DEFLECTION_RAD);
+        let tight = |side: Side| deflection(squeeze, side, sweep, SQUEEZE_STEP_RAD);
+        let tight = tight(preferred_side)
+            .into_iter()
+            .chain(tight(preferred_side.other()))
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        tight.map(|p| (p, true)).or(way.map(|p| (p, false)))
     };
 
     if let Phase::FollowBoundary { side, hit_distance_m } = s.phase {
         let progressed = rho < hit_distance_m - g.progress_margin_m;
-        let open = towards_goal().filter(|d| d.1 <= g.max_deflection_rad - LEAVE_HYSTERESIS_RAD);
+        let open = towards_goal().filter(|d| d.0.1 <= g.max_deflection_rad - LEAVE_HYSTERESIS_RAD);
         if near.is_empty() || (progressed && open.is_some()) {
             s.phase = Phase::GoToGoal;
         } else {
@@ -442,11 +473,12 @@ fn plan(controller: &Controller, s: &mut GuardedState, at: &Situation<'_>) -> In
     }
 
     match towards_goal() {
-        Some((side, deviation, angle)) if deviation <= g.max_deflection_rad => {
+        Some(((side, deviation, angle), squeezed)) if deviation <= g.max_deflection_rad => {
             if deviation > 0.0 {
                 s.deflection_side = side;
             }
-            let speed = g.max_speed_m_s.min(g.arrive_gain_per_s * rho);
+            let limit = if squeezed { g.close_speed_m_s } else { g.max_speed_m_s };
+            let speed = limit.min(g.arrive_gain_per_s * rho);
             if rho <= g.arrive_radius_m {
                 s.travel_rad = angle;
                 return Intent {
@@ -458,7 +490,7 @@ fn plan(controller: &Controller, s: &mut GuardedState, at: &Situation<'_>) -> In
             }
             travel(controller, s, at, Mode::GoToGoal, angle, speed)
         }
-        Some((side, _, _)) => {
+        Some(((side, _, _), _)) => {
             // The boundary is on the side away from the sweep that found the way round.
             s.phase = Phase::FollowBoundary { side, hit_distance_m: rho };
             s.deflection_side = side;

@@ -108,13 +108,15 @@ fn a_gap_sixteen_centimetres_wider_than_the_body_is_driven_through() {
 }
 
 #[test]
-fn a_gap_eight_centimetres_wider_than_the_body_is_no_trap() {
-    // Narrower than the way-to-goal margins allow once the beams' arcs are counted: the robot
-    // follows the wall round its end instead, and still arrives (no cycle at the gap).
+fn a_gap_eight_centimetres_wider_than_the_body_is_driven_through_when_it_is_the_way() {
+    // 4 cm each side of the body: the way to the goal, straight ahead.
     let (points, goal) = (gap(0.28), Point2::new(1.0, 0.0));
-    let r = run(&points, Pose::default(), goal, 30.0);
+    let r = run(&points, Pose::default(), goal, 20.0);
     assert!(r.min_clearance_m > 0.0, "touched a wall: {}", r.min_clearance_m);
     assert!(held_at(&r, &goal, 1.0), "last pose {:?}", r.trace.last());
+    let crossing =
+        r.trace.windows(2).find(|w| w[0].0.x < 0.5 && w[1].0.x >= 0.5).expect("it crosses x = 0.5");
+    assert!(crossing[1].0.y.abs() < 0.14, "through the gap, not around the walls: {:?}", crossing[1].0);
 }
 
 #[test]
