@@ -94,6 +94,11 @@ pub const SQUEEZE_GAIN_RAD: f64 = FRAC_PI_6;
 /// A narrow way is looked for in steps of 2.5°, up to 45° either side of the goal.
 pub const SQUEEZE_STEP_RAD: f64 = PI / 72.0;
 pub const SQUEEZE_MAX_DEFLECTION_RAD: f64 = PI / 4.0;
+/// A beam this close to a narrow way's direction must see through it, radians (20°).
+pub const SQUEEZE_SEEN_RAD: f64 = PI / 9.0;
+/// A narrow way must be free for this many body diameters beyond the look-ahead (or to the
+/// goal): through a gap between two walls it is, into a dead end it is not.
+pub const SQUEEZE_THROUGH_BODIES: f64 = 2.0;
 /// A following episode may leave only for a deflection this much smaller than the largest.
 pub const LEAVE_HYSTERESIS_RAD: f64 = PI / 12.0;
 
@@ -292,6 +297,8 @@ struct Situation<'a> {
     near: &'a [Vector2<f64>],
     /// The nearest of them.
     nearest: Option<Vector2<f64>>,
+    /// This cycle's readings.
+    distances: &'a Distances,
     /// The heading sway to add this cycle.
     sway: Sway,
     /// The pose, with the estimated position.
@@ -354,7 +361,7 @@ pub fn step(
     let near = Neighbourhood::around(&next.memory, &position, radius);
 
     let sway = Sway::at(g, next.memory.cycle() as f64 * dt);
-    let at = Situation { near: near.offsets(), nearest: near.nearest(), sway, pose: &here, goal };
+    let at = Situation { near: near.offsets(), nearest: near.nearest(), distances, sway, pose: &here, goal };
     let intent = plan(controller, s, &at);
     s.last_theta = Some(pose.theta);
 
@@ -427,12 +434,12 @@ fn plan(controller: &Controller, s: &mut GuardedState, at: &Situation<'_>) -> In
     let pass =
         body_half_width(controller, stop + (g.pass_margin_m - stop).max(0.0) * horizon / g.look_ahead_m);
     let preferred_side = s.deflection_side;
-    let deflection = |half_width_m: f64, side: Side, max_sweep_rad: f64, step_rad: f64| {
-        first_free_direction_by(near, goal_rad, side, max_sweep_rad, half_width_m, horizon, step_rad)
+    let deflection = |half_width_m: f64, needed_m: f64, side: Side, max_sweep_rad: f64, step_rad: f64| {
+        first_free_direction_by(near, goal_rad, side, max_sweep_rad, half_width_m, needed_m, step_rad)
             .map(|a| (side, wrap_angle(a - goal_rad).abs(), a))
     };
     // The other side wins only by SIDE_HYSTERESIS_RAD, so it is searched no further than that.
-    let comfortable = |side: Side, sweep: f64| deflection(pass, side, sweep, SWEEP_STEP_RAD);
+    let comfortable = |side: Side, sweep: f64| deflection(pass, horizon, side, sweep, SWEEP_STEP_RAD);
     let comfortable = || match comfortable(preferred_side, PI) {
         Some(p) if p.1 <= SIDE_HYSTERESIS_RAD => Some(p),
         Some(p) => comfortable(preferred_side.other(), p.1 - SIDE_HYSTERESIS_RAD).or(Some(p)),
@@ -442,6 +449,9 @@ fn plan(controller: &Controller, s: &mut GuardedState, at: &Situation<'_>) -> In
     // the beams' arcs make it look narrower from afar: when squeezing through it saves at least
     // SQUEEZE_GAIN_RAD of deflection, the robot takes it, slowly, with `squeeze_margin_m` a side.
     let squeeze = body_half_width(controller, g.squeeze_margin_m.min(pass - cfg.robot.body_radius_m));
+    // A narrow way counts only if it leads through: free for a body length beyond the look-ahead
+    // (or to the goal), as a gap between two walls is, and the way into a pocket is not.
+    let through = rho.min(g.look_ahead_m + SQUEEZE_THROUGH_BODIES * 2.0 * cfg.robot.body_radius_m);
     let towards_goal = || {
         let way = comfortable();
         let deviation = way.map_or(PI, |p| p.1);
@@ -449,12 +459,15 @@ fn plan(controller: &Controller, s: &mut GuardedState, at: &Situation<'_>) -> In
             return way.map(|p| (p, false));
         }
         let sweep = (deviation - SQUEEZE_GAIN_RAD).min(SQUEEZE_MAX_DEFLECTION_RAD);
-        let tight = |side: Side| deflection(squeeze, side, sweep, SQUEEZE_STEP_RAD);
+        let tight = |side: Side| deflection(squeeze, through, side, sweep, SQUEEZE_STEP_RAD);
         let tight = tight(preferred_side)
             .into_iter()
             .chain(tight(preferred_side.other()))
             .min_by(|a, b| a.1.total_cmp(&b.1));
-        tight.map(|p| (p, true)).or(way.map(|p| (p, false)))
+        tight
+            .filter(|p| seen_open(at, p.2, cfg.avoidance.memory.max_hit_distance_m))
+            .map(|p| (p, true))
+            .or(way.map(|p| (p, false)))
     };
 
     if let Phase::FollowBoundary { side, hit_distance_m } = s.phase {
@@ -465,7 +478,12 @@ fn plan(controller: &Controller, s: &mut GuardedState, at: &Situation<'_>) -> In
         } else {
             let follow = body_half_width(controller, g.follow_clearance_m);
             let start = s.travel_rad - side.sweep_sign() * FOLLOW_TURN_IN_RAD;
-            return match first_free_direction(near, start, side, 1.9 * PI, follow, g.follow_look_ahead_m) {
+            let along = |half_width_m: f64| {
+                first_free_direction(near, start, side, 1.9 * PI, half_width_m, g.follow_look_ahead_m)
+            };
+            // Inside a pocket narrower than the following clearance allows (a U a few centimetres
+            // wider than the body), follow at the squeeze margin rather than stop.
+            return match along(follow).or_else(|| along(squeeze)) {
                 Some(angle) => travel(controller, s, at, Mode::FollowBoundary, angle, g.max_speed_m_s),
                 None => escape(controller, at),
             };
@@ -498,6 +516,15 @@ fn plan(controller: &Controller, s: &mut GuardedState, at: &Situation<'_>) -> In
         }
         None => escape(controller, at),
     }
+}
+
+/// Whether a beam within [`SQUEEZE_SEEN_RAD`] of `angle` (base frame) reads beyond `range_m`
+/// this cycle: a narrow way is taken only while the robot sees through it, so the mouth of a
+/// pocket whose far side is in view is not mistaken for a gap.
+fn seen_open(at: &Situation<'_>, angle: f64, range_m: f64) -> bool {
+    SENSOR_ANGLES_RAD.iter().zip(at.distances).any(|(sensor, &d)| {
+        d >= range_m && wrap_angle(at.pose.theta + sensor - angle).abs() <= SQUEEZE_SEEN_RAD
+    })
 }
 
 fn unit(angle: f64) -> Vector2<f64> {
