@@ -34,7 +34,9 @@ use nalgebra::{Point2, Rotation2, Vector2};
 use serde::{Deserialize, Serialize};
 
 use crate::avoidance::Distances;
-use crate::boundary_following::{Side, first_free_direction, free_distance};
+use crate::boundary_following::{
+    SWEEP_STEP_RAD, Side, first_free_direction, first_free_direction_by, free_distance,
+};
 use crate::config::{ConfigError, require_positive_at_most};
 use crate::controller::PolarError;
 use crate::cycle::{Controller, ControllerState, Diagnostics, Mode, Step};
@@ -87,6 +89,16 @@ pub const MIN_TURNING_SPEED_FRACTION: f64 = 0.2;
 pub const FOLLOW_TURN_IN_RAD: f64 = PI / 3.0;
 /// The deflection side changes only when the other side is better by this much, radians.
 pub const SIDE_HYSTERESIS_RAD: f64 = PI / 9.0;
+/// Squeezing through a narrow way must save at least this much deflection, radians (30°).
+pub const SQUEEZE_GAIN_RAD: f64 = FRAC_PI_6;
+/// A narrow way is looked for in steps of 2.5°, up to 45° either side of the goal.
+pub const SQUEEZE_STEP_RAD: f64 = PI / 72.0;
+pub const SQUEEZE_MAX_DEFLECTION_RAD: f64 = PI / 4.0;
+/// A beam this close to a narrow way's direction must see through it, radians (20°).
+pub const SQUEEZE_SEEN_RAD: f64 = PI / 9.0;
+/// A narrow way must be free for this many body diameters beyond the look-ahead (or to the
+/// goal): through a gap between two walls it is, into a dead end it is not.
+pub const SQUEEZE_THROUGH_BODIES: f64 = 2.0;
 /// A following episode may leave only for a deflection this much smaller than the largest.
 pub const LEAVE_HYSTERESIS_RAD: f64 = PI / 12.0;
 
@@ -118,9 +130,9 @@ pub struct GuardedConfig {
     /// Rotation in place after a cold start, before the first translation, radians
     /// (default π/2: the largest angle between two beams).
     pub cold_start_scan_rad: f64,
-    /// Near remembered obstacles the heading sways this far either side of the lead sensor's
-    /// ideal, radians (default π/12 = 15°), so the beams sweep the 10° gaps between them and
-    /// the wider ones beside; 0 turns the sway off.
+    /// While translating, the heading sways this far either side of the lead sensor's ideal,
+    /// radians (default π/12 = 15°), so the beams sweep the 10° gaps between them and the wider
+    /// ones beside; 0 turns the sway off.
     pub sway_amplitude_rad: f64,
     /// Period of the sway, seconds (default 0.6).
     pub sway_period_s: f64,
@@ -129,6 +141,9 @@ pub struct GuardedConfig {
     /// Clearance each side of the body the way to the goal must leave, metres (default 0.035),
     /// narrowing to `avoidance.safety.stop_margin_m` over the last `look_ahead_m` to the goal.
     pub pass_margin_m: f64,
+    /// Clearance each side of the body when squeezing through a way too narrow for
+    /// `pass_margin_m`, metres (default 0.015; at least `avoidance.safety.stop_margin_m`).
+    pub squeeze_margin_m: f64,
     /// Clearance kept to a followed boundary, metres (default 0.04).
     pub follow_clearance_m: f64,
     /// How far ahead the way along a boundary must be free, metres (default 0.12).
@@ -160,6 +175,7 @@ impl Default for GuardedConfig {
             sway_period_s: 0.6,
             look_ahead_m: 0.20,
             pass_margin_m: 0.035,
+            squeeze_margin_m: 0.015,
             follow_clearance_m: 0.05,
             follow_look_ahead_m: 0.12,
             max_deflection_rad: 5.0 * PI / 12.0,
@@ -183,6 +199,7 @@ impl GuardedConfig {
             ("max_turn_rate_rad_s", self.max_turn_rate_rad_s),
             ("look_ahead_m", self.look_ahead_m),
             ("pass_margin_m", self.pass_margin_m),
+            ("squeeze_margin_m", self.squeeze_margin_m),
             ("follow_clearance_m", self.follow_clearance_m),
             ("follow_look_ahead_m", self.follow_look_ahead_m),
             ("progress_margin_m", self.progress_margin_m),
@@ -251,12 +268,39 @@ pub struct GuardedState {
     pub lead: Lead,
 }
 
+/// The heading's oscillation about the lead sensor's ideal while translating: the beams sweep
+/// the sectors between them, so what lies ahead between two beams is seen before the body gets
+/// there (a wall's end a few centimetres beside the direction of travel is between S_3's cone
+/// and its neighbours' for the whole approach without it).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct Sway {
+    /// Offset from the ideal heading, radians.
+    offset_rad: f64,
+    /// Its rate of change, rad/s.
+    rate_rad_s: f64,
+}
+
+impl Sway {
+    fn at(g: &GuardedConfig, time_s: f64) -> Self {
+        let w = 2.0 * PI / g.sway_period_s;
+        let phase = w * time_s;
+        Self {
+            offset_rad: g.sway_amplitude_rad * phase.sin(),
+            rate_rad_s: g.sway_amplitude_rad * w * phase.cos(),
+        }
+    }
+}
+
 /// What the strategy sees this cycle.
 struct Situation<'a> {
     /// Remembered points near the robot, relative to its centre.
     near: &'a [Vector2<f64>],
-    /// The heading sway to add this cycle, radians.
-    sway_rad: f64,
+    /// The nearest of them.
+    nearest: Option<Vector2<f64>>,
+    /// This cycle's readings.
+    distances: &'a Distances,
+    /// The heading sway to add this cycle.
+    sway: Sway,
     /// The pose, with the estimated position.
     pose: &'a Pose,
     goal: &'a Point2<f64>,
@@ -316,13 +360,8 @@ pub fn step(
         body + g.look_ahead_m.max(cfg.avoidance.safety.reach_m(g.max_speed_m_s)) + g.follow_clearance_m;
     let near = Neighbourhood::around(&next.memory, &position, radius);
 
-    let sway_rad = if near.offsets().is_empty() {
-        0.0
-    } else {
-        let phase = next.memory.cycle() as f64 * dt / g.sway_period_s;
-        g.sway_amplitude_rad * (2.0 * PI * phase).sin()
-    };
-    let at = Situation { near: near.offsets(), sway_rad, pose: &here, goal };
+    let sway = Sway::at(g, next.memory.cycle() as f64 * dt);
+    let at = Situation { near: near.offsets(), nearest: near.nearest(), distances, sway, pose: &here, goal };
     let intent = plan(controller, s, &at);
     s.last_theta = Some(pose.theta);
 
@@ -395,38 +434,69 @@ fn plan(controller: &Controller, s: &mut GuardedState, at: &Situation<'_>) -> In
     let pass =
         body_half_width(controller, stop + (g.pass_margin_m - stop).max(0.0) * horizon / g.look_ahead_m);
     let preferred_side = s.deflection_side;
-    let deflection = |side: Side, max_sweep_rad: f64| {
-        first_free_direction(near, goal_rad, side, max_sweep_rad, pass, horizon)
+    let deflection = |half_width_m: f64, needed_m: f64, side: Side, max_sweep_rad: f64, step_rad: f64| {
+        first_free_direction_by(near, goal_rad, side, max_sweep_rad, half_width_m, needed_m, step_rad)
             .map(|a| (side, wrap_angle(a - goal_rad).abs(), a))
     };
     // The other side wins only by SIDE_HYSTERESIS_RAD, so it is searched no further than that.
-    let towards_goal = || match deflection(preferred_side, PI) {
+    let comfortable = |side: Side, sweep: f64| deflection(pass, horizon, side, sweep, SWEEP_STEP_RAD);
+    let comfortable = || match comfortable(preferred_side, PI) {
         Some(p) if p.1 <= SIDE_HYSTERESIS_RAD => Some(p),
-        Some(p) => deflection(preferred_side.other(), p.1 - SIDE_HYSTERESIS_RAD).or(Some(p)),
-        None => deflection(preferred_side.other(), PI),
+        Some(p) => comfortable(preferred_side.other(), p.1 - SIDE_HYSTERESIS_RAD).or(Some(p)),
+        None => comfortable(preferred_side.other(), PI),
+    };
+    // A gap a few centimetres wider than the body fails the comfortable margin, all the more as
+    // the beams' arcs make it look narrower from afar: when squeezing through it saves at least
+    // SQUEEZE_GAIN_RAD of deflection, the robot takes it, slowly, with `squeeze_margin_m` a side.
+    let squeeze = body_half_width(controller, g.squeeze_margin_m.min(pass - cfg.robot.body_radius_m));
+    // A narrow way counts only if it leads through: free for a body length beyond the look-ahead
+    // (or to the goal), as a gap between two walls is, and the way into a pocket is not.
+    let through = rho.min(g.look_ahead_m + SQUEEZE_THROUGH_BODIES * 2.0 * cfg.robot.body_radius_m);
+    let towards_goal = || {
+        let way = comfortable();
+        let deviation = way.map_or(PI, |p| p.1);
+        if deviation <= SQUEEZE_GAIN_RAD {
+            return way.map(|p| (p, false));
+        }
+        let sweep = (deviation - SQUEEZE_GAIN_RAD).min(SQUEEZE_MAX_DEFLECTION_RAD);
+        let tight = |side: Side| deflection(squeeze, through, side, sweep, SQUEEZE_STEP_RAD);
+        let tight = tight(preferred_side)
+            .into_iter()
+            .chain(tight(preferred_side.other()))
+            .min_by(|a, b| a.1.total_cmp(&b.1));
+        tight
+            .filter(|p| seen_open(at, p.2, cfg.avoidance.memory.max_hit_distance_m))
+            .map(|p| (p, true))
+            .or(way.map(|p| (p, false)))
     };
 
     if let Phase::FollowBoundary { side, hit_distance_m } = s.phase {
         let progressed = rho < hit_distance_m - g.progress_margin_m;
-        let open = towards_goal().filter(|d| d.1 <= g.max_deflection_rad - LEAVE_HYSTERESIS_RAD);
+        let open = towards_goal().filter(|d| d.0.1 <= g.max_deflection_rad - LEAVE_HYSTERESIS_RAD);
         if near.is_empty() || (progressed && open.is_some()) {
             s.phase = Phase::GoToGoal;
         } else {
             let follow = body_half_width(controller, g.follow_clearance_m);
             let start = s.travel_rad - side.sweep_sign() * FOLLOW_TURN_IN_RAD;
-            return match first_free_direction(near, start, side, 1.9 * PI, follow, g.follow_look_ahead_m) {
+            let along = |half_width_m: f64| {
+                first_free_direction(near, start, side, 1.9 * PI, half_width_m, g.follow_look_ahead_m)
+            };
+            // Inside a pocket narrower than the following clearance allows (a U a few centimetres
+            // wider than the body), follow at the squeeze margin rather than stop.
+            return match along(follow).or_else(|| along(squeeze)) {
                 Some(angle) => travel(controller, s, at, Mode::FollowBoundary, angle, g.max_speed_m_s),
-                None => escape(controller, near, goal),
+                None => escape(controller, at),
             };
         }
     }
 
     match towards_goal() {
-        Some((side, deviation, angle)) if deviation <= g.max_deflection_rad => {
+        Some(((side, deviation, angle), squeezed)) if deviation <= g.max_deflection_rad => {
             if deviation > 0.0 {
                 s.deflection_side = side;
             }
-            let speed = g.max_speed_m_s.min(g.arrive_gain_per_s * rho);
+            let limit = if squeezed { g.close_speed_m_s } else { g.max_speed_m_s };
+            let speed = limit.min(g.arrive_gain_per_s * rho);
             if rho <= g.arrive_radius_m {
                 s.travel_rad = angle;
                 return Intent {
@@ -438,14 +508,23 @@ fn plan(controller: &Controller, s: &mut GuardedState, at: &Situation<'_>) -> In
             }
             travel(controller, s, at, Mode::GoToGoal, angle, speed)
         }
-        Some((side, _, _)) => {
+        Some(((side, _, _), _)) => {
             // The boundary is on the side away from the sweep that found the way round.
             s.phase = Phase::FollowBoundary { side, hit_distance_m: rho };
             s.deflection_side = side;
             plan(controller, s, at)
         }
-        None => escape(controller, near, goal),
+        None => escape(controller, at),
     }
+}
+
+/// Whether a beam within [`SQUEEZE_SEEN_RAD`] of `angle` (base frame) reads beyond `range_m`
+/// this cycle: a narrow way is taken only while the robot sees through it, so the mouth of a
+/// pocket whose far side is in view is not mistaken for a gap.
+fn seen_open(at: &Situation<'_>, angle: f64, range_m: f64) -> bool {
+    SENSOR_ANGLES_RAD.iter().zip(at.distances).any(|(sensor, &d)| {
+        d >= range_m && wrap_angle(at.pose.theta + sensor - angle).abs() <= SQUEEZE_SEEN_RAD
+    })
 }
 
 fn unit(angle: f64) -> Vector2<f64> {
@@ -468,14 +547,16 @@ fn travel(
 ) -> Intent {
     let g = &controller.config().avoidance.guarded;
     s.travel_rad = angle;
-    s.lead = lead(at.near, angle, s.lead);
+    s.lead = lead(at.nearest, angle, s.lead);
     let heading_error = wrap_angle(angle - s.lead.sensor_angle_rad() - at.pose.theta);
-    let swayed = heading_error + at.sway_rad;
-    let omega = (g.turn_gain_per_s * swayed).clamp(-g.max_turn_rate_rad_s, g.max_turn_rate_rad_s);
+    let swayed = heading_error + at.sway.offset_rad;
+    // The sway's own rate is fed forward: through the heading gain alone the heading would lag
+    // the sway and swing through about half of it.
+    let omega = (g.turn_gain_per_s * swayed + at.sway.rate_rad_s)
+        .clamp(-g.max_turn_rate_rad_s, g.max_turn_rate_rad_s);
     let slow = (FRAC_PI_2 - heading_error.abs()) / (FRAC_PI_2 - FULL_SPEED_HEADING_ERROR_RAD);
     let speed = speed * slow.clamp(MIN_TURNING_SPEED_FRACTION, 1.0);
-    let nearest = at.near.iter().map(|q| q.norm()).fold(f64::INFINITY, f64::min)
-        - controller.config().robot.body_radius_m;
+    let nearest = at.nearest.map_or(f64::INFINITY, |q| q.norm()) - controller.config().robot.body_radius_m;
     let speed = if nearest < g.close_clearance_m { speed.min(g.close_speed_m_s) } else { speed };
     let target = if mode == Mode::GoToGoal {
         *at.goal
@@ -487,8 +568,7 @@ fn travel(
 
 /// The sensor to lead with along `angle`: the side of the nearest point within
 /// [`SIDE_DECIDING_RANGE_M`]; the previous one while that point is ahead or behind.
-fn lead(near: &[Vector2<f64>], angle: f64, previous: Lead) -> Lead {
-    let nearest = near.iter().min_by(|a, b| a.norm_squared().total_cmp(&b.norm_squared()));
+fn lead(nearest: Option<Vector2<f64>>, angle: f64, previous: Lead) -> Lead {
     match nearest.filter(|q| q.norm() <= SIDE_DECIDING_RANGE_M) {
         None => Lead::Middle,
         Some(q) => {
@@ -508,11 +588,10 @@ fn lead(near: &[Vector2<f64>], angle: f64, previous: Lead) -> Lead {
 const SIDE_ZONE_MIN_RAD: f64 = PI / 18.0;
 
 /// No direction is free: back away from the nearest point, slowly, turning to look around.
-fn escape(controller: &Controller, near: &[Vector2<f64>], goal: &Point2<f64>) -> Intent {
+fn escape(controller: &Controller, at: &Situation<'_>) -> Intent {
     let g = &controller.config().avoidance.guarded;
-    let nearest = near.iter().min_by(|a, b| a.norm_squared().total_cmp(&b.norm_squared()));
-    let away = nearest.map_or(Vector2::zeros(), |q| -q.normalize());
-    let probe = free_distance(near, &away, controller.config().robot.body_radius_m, g.follow_look_ahead_m);
+    let away = at.nearest.map_or(Vector2::zeros(), |q| -q.normalize());
+    let probe = free_distance(at.near, &away, controller.config().robot.body_radius_m, g.follow_look_ahead_m);
     let velocity = if probe > 0.0 { away * (0.25 * g.max_speed_m_s) } else { Vector2::zeros() };
-    Intent { mode: Mode::Escape, velocity, omega: g.max_turn_rate_rad_s, target: *goal }
+    Intent { mode: Mode::Escape, velocity, omega: g.max_turn_rate_rad_s, target: *at.goal }
 }
