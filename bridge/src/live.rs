@@ -14,7 +14,7 @@ use detour_core::frames::{Pose, SENSOR_ANGLES_RAD, SENSOR_COUNT};
 use detour_core::ir_calibration::IrCalibration;
 use detour_core::kinematics::RobotGeometry;
 use detour_interface::messages::{DaemonStatus, IrSample, PoseSample, WheelCommand};
-use detour_viz::{MESSAGE_ENCODING, RobotScene, SCHEMA_ENCODING, TOPICS};
+use detour_viz::{ControllerView, MESSAGE_ENCODING, RobotScene, SCHEMA_ENCODING, TOPICS};
 use foxglove::{ChannelBuilder, FoxgloveError, RawChannel, Schema};
 use serde_json::{Value, json};
 
@@ -124,14 +124,21 @@ impl LiveView {
         self.log("/loop", || {
             detour_viz::loop_stats(status.deadline_misses, status.lateness.p99_ns, status.execution.p99_ns)
         });
+        if let Some(view) = ControllerView::from_status(status) {
+            self.log("/controller", || detour_viz::controller(&view));
+        }
     }
 
     fn robot_scene(&self, t: u64) -> Value {
         let path: Vec<(f64, f64)> = self.path.iter().copied().chain(self.pose.map(|p| (p.x, p.y))).collect();
         let (target, avoiding) = self.status.map_or(((0.0, 0.0), false), |s| {
-            ((s.target_x, s.target_y), s.mode == Mode::Avoid as u32 || s.mode == Mode::Escape as u32)
+            let avoiding = Mode::from_wire(s.mode)
+                .is_some_and(|m| matches!(m, Mode::Avoid | Mode::Escape | Mode::FollowBoundary));
+            ((s.target_x, s.target_y), avoiding)
         });
-        let scene = RobotScene { distances: self.distances, target, avoiding, path: &path };
+        // The daemon does not publish its obstacle memory: the view shows the points seen.
+        let scene =
+            RobotScene { distances: self.distances, target, avoiding, path: &path, memory: &[], memory_max_age_s: 1.0 };
         detour_viz::robot_scene(t, &scene, &self.geometry)
     }
 

@@ -1,11 +1,16 @@
-//! Demo 4.1 in one command: start `detourd` on a fresh namespace, run the no-obstacle and the
-//! obstacle scenario against it, draw both paths, stop and reap the daemon.
+//! Demo 4.1 in one command: start `detourd` on a fresh namespace, run the no-obstacle scenario
+//! with the configured strategy and the obstacle scenario with both strategies (a daemon per
+//! strategy), draw every path, stop and reap the daemons.
+//!
+//! The handout strategy's obstacle run reproduces the lab: it is reported with its real
+//! outcome, and the demo's success does not depend on it. Every other run must reach its goal.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::atomic::AtomicBool;
 
 use detour_control::config::DaemonConfig;
+use detour_core::avoidance::Strategy;
 use detour_interface::ipc::Link;
 
 use crate::child::DaemonChild;
@@ -40,78 +45,144 @@ pub enum DemoError {
     Daemon { status: std::process::ExitStatus, log: String },
 }
 
+/// One run of the demo: a scenario and the strategy that drives it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DemoCase {
+    /// Index into [`DEMO_SCENARIOS`].
+    pub scenario: usize,
+    pub strategy: Strategy,
+    /// Whether the demo fails when this run does not reach its goal.
+    pub must_reach: bool,
+}
+
+impl DemoCase {
+    /// The name of its outputs: the scenario's, with the strategy for the obstacle runs.
+    pub fn name(&self) -> String {
+        let scenario = DEMO_SCENARIOS[self.scenario].0;
+        if self.scenario == 0 { scenario.to_owned() } else { format!("{scenario}-{}", self.strategy.name()) }
+    }
+}
+
+/// The demo's runs in table order: the free scene with the configured strategy, then the
+/// obstacle scene with the handout's (the lab's reproduction, reported whatever its outcome)
+/// and with the guarded strategy.
+pub fn demo_cases(configured: Strategy) -> [DemoCase; 3] {
+    [
+        DemoCase { scenario: 0, strategy: configured, must_reach: true },
+        DemoCase { scenario: 1, strategy: Strategy::Handout, must_reach: false },
+        DemoCase { scenario: 1, strategy: Strategy::Guarded, must_reach: true },
+    ]
+}
+
 /// One finished demo run.
 pub struct DemoRun {
+    pub case: DemoCase,
     pub report: Report,
     pub plot: PathBuf,
     pub csv: PathBuf,
 }
 
-/// Starts `detourd` on `namespace`, its log into `log`.
-fn spawn_daemon(
-    daemon: &Path,
-    namespace: &str,
-    config: Option<&Path>,
-    log: &Path,
-) -> Result<DaemonChild, DemoError> {
+/// Whether the demo succeeded: every run that must reach its goal did.
+pub fn passed(runs: &[DemoRun]) -> bool {
+    runs.iter().all(|r| !r.case.must_reach || r.report.outcome == Outcome::Reached)
+}
+
+/// Starts `detourd` on `namespace` with the configuration file `config`, its log into `log`.
+fn spawn_daemon(daemon: &Path, namespace: &str, config: &Path, log: &Path) -> Result<DaemonChild, DemoError> {
     let log_file = std::fs::File::create(log)
         .map_err(|source| DemoError::Output { path: log.display().to_string(), source })?;
     let mut command = Command::new(daemon);
-    command.arg("--namespace").arg(namespace).stdin(Stdio::null()).stdout(Stdio::null()).stderr(log_file);
-    if let Some(config) = config {
-        command.arg("--config").arg(config);
-    }
+    command
+        .arg("--namespace")
+        .arg(namespace)
+        .arg("--config")
+        .arg(config)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(log_file);
     DaemonChild::spawn(&mut command)
         .map_err(|source| DemoError::Spawn { path: daemon.display().to_string(), source })
 }
 
-/// Runs Demo 4.1 and writes `<scenario>.svg` and `<scenario>.csv` into `out_dir`.
+fn output_error(path: &Path) -> impl FnOnce(std::io::Error) -> DemoError {
+    let path = path.display().to_string();
+    move |source| DemoError::Output { path, source }
+}
+
+/// Runs Demo 4.1 and writes `<run>.svg` and `<run>.csv` for each run into `out_dir`, with
+/// each daemon's configuration (`detourd-<strategy>.toml`: `config_path`'s, or the defaults,
+/// with that strategy) and log (`detourd-<strategy>.log`).
 pub fn run_demo(
     daemon: &Path,
     config_path: Option<&Path>,
     out_dir: &Path,
     shutdown: &AtomicBool,
 ) -> Result<Vec<DemoRun>, DemoError> {
-    let output_error = |path: &Path| {
-        let path = path.display().to_string();
-        move |source| DemoError::Output { path, source }
-    };
     std::fs::create_dir_all(out_dir).map_err(output_error(out_dir))?;
     let config = match config_path {
         Some(p) => DaemonConfig::load(p).map_err(|e| DemoError::Config(e.to_string()))?,
         None => DaemonConfig::default(),
     };
-    let namespace = format!("demo-{}", std::process::id());
-    let log = out_dir.join("detourd.log");
-    let mut daemon = spawn_daemon(daemon, &namespace, config_path, &log)?;
-    let link = Link::attach(&config.ipc, &namespace, "detour-sim").map_err(LiveError::from)?;
-    let mut ports = DriverPorts::open(&link).map_err(LiveError::from)?;
+    let cases = demo_cases(config.avoidance.strategy);
     let mut runs = Vec::new();
-    for (name, text) in DEMO_SCENARIOS {
-        let scenario = Scenario::parse(text, name).expect("the shipped demo scenarios are valid");
-        let mut recorder = Recorder::default();
-        let report =
-            run_live(&mut ports, &scenario, config.robot, &config.ir, Some(&mut recorder), shutdown)?;
-        let (plot, csv) = (out_dir.join(format!("{name}.svg")), out_dir.join(format!("{name}.csv")));
-        plot_run(&plot, &scenario, &recorder.rows, &report, &config.robot).map_err(DemoError::Plot)?;
-        let file = std::fs::File::create(&csv).map_err(output_error(&csv))?;
-        recorder.write_csv(std::io::BufWriter::new(file)).map_err(output_error(&csv))?;
-        runs.push(DemoRun { report, plot, csv });
+    // One daemon per strategy, the configured one first.
+    for strategy in [config.avoidance.strategy, other(config.avoidance.strategy)] {
+        let mut config = config.clone();
+        config.avoidance.strategy = strategy;
+        let file = out_dir.join(format!("detourd-{}.toml", strategy.name()));
+        std::fs::write(&file, config.to_toml()).map_err(output_error(&file))?;
+        let log = out_dir.join(format!("detourd-{}.log", strategy.name()));
+        let namespace = format!("demo-{}-{}", std::process::id(), strategy.name());
+        let mut child = spawn_daemon(daemon, &namespace, &file, &log)?;
+        let link = Link::attach(&config.ipc, &namespace, "detour-sim").map_err(LiveError::from)?;
+        let mut ports = DriverPorts::open(&link).map_err(LiveError::from)?;
+        for case in cases.iter().filter(|c| c.strategy == strategy) {
+            runs.push(run_case(*case, &config, &mut ports, out_dir, shutdown)?);
+        }
+        drop(ports);
+        drop(link);
+        let status = child.stop().map_err(output_error(&log))?;
+        if !status.success() {
+            return Err(DemoError::Daemon { status, log: log.display().to_string() });
+        }
     }
-    drop(ports);
-    drop(link);
-    let status = daemon.stop().map_err(output_error(&log))?;
-    if !status.success() {
-        return Err(DemoError::Daemon { status, log: log.display().to_string() });
-    }
+    runs.sort_by_key(|r| cases.iter().position(|c| *c == r.case));
     Ok(runs)
 }
 
-/// The demo's result table.
+fn other(strategy: Strategy) -> Strategy {
+    match strategy {
+        Strategy::Guarded => Strategy::Handout,
+        Strategy::Handout => Strategy::Guarded,
+    }
+}
+
+/// One run against the daemon behind `ports`, with its plot and recording.
+fn run_case(
+    case: DemoCase,
+    config: &DaemonConfig,
+    ports: &mut DriverPorts,
+    out_dir: &Path,
+    shutdown: &AtomicBool,
+) -> Result<DemoRun, DemoError> {
+    let (scenario_name, text) = DEMO_SCENARIOS[case.scenario];
+    let mut scenario = Scenario::parse(text, scenario_name).expect("the shipped demo scenarios are valid");
+    scenario.name = case.name();
+    let mut recorder = Recorder::new(config.avoidance.memory.max_age_s);
+    let report = run_live(ports, &scenario, config, Some(&mut recorder), shutdown)?;
+    let (plot, csv) = (out_dir.join(format!("{}.svg", case.name())), out_dir.join(format!("{}.csv", case.name())));
+    plot_run(&plot, &scenario, &recorder, &report, &config.robot).map_err(DemoError::Plot)?;
+    let file = std::fs::File::create(&csv).map_err(output_error(&csv))?;
+    recorder.write_csv(std::io::BufWriter::new(file)).map_err(output_error(&csv))?;
+    Ok(DemoRun { case, report, plot, csv })
+}
+
+/// The demo's result table, one row per run, with the strategy and whether the run had to
+/// reach its goal.
 pub fn table(runs: &[DemoRun]) -> String {
     let mut out = format!(
-        "{:<20} {:<10} {:>14} {:>9} {:>15}\n",
-        "scenario", "outcome", "final error", "time", "min clearance"
+        "{:<28} {:<9} {:<10} {:>14} {:>9} {:>8} {:>15}\n",
+        "run", "strategy", "outcome", "final error", "time", "path", "min clearance"
     );
     for run in runs {
         let r = &run.report;
@@ -122,13 +193,61 @@ pub fn table(runs: &[DemoRun]) -> String {
             Outcome::Timeout => "TIMEOUT",
         };
         out += &format!(
-            "{:<20} {:<10} {:>11.1} mm {:>7.1} s {:>15}\n",
+            "{:<28} {:<9} {:<10} {:>11.1} mm {:>7.1} s {:>6.2} m {:>15}{}\n",
             r.scenario,
+            run.case.strategy.name(),
             outcome,
             r.final_error_m * 1000.0,
             r.time_s,
-            clearance
+            r.path_length_m,
+            clearance,
+            if run.case.must_reach { "" } else { "   (the lab's reproduction: reported, not required)" }
         );
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(case: DemoCase, outcome: Outcome) -> DemoRun {
+        let report = Report {
+            scenario: case.name(),
+            outcome,
+            final_x: 0.7,
+            final_y: 1.0,
+            final_theta: 0.0,
+            final_error_m: 0.002,
+            time_s: 7.0,
+            collisions: 0,
+            min_clearance_m: Some(0.04),
+            path_length_m: 1.3,
+            watchdog_stops_ms: Vec::new(),
+        };
+        DemoRun { case, report, plot: PathBuf::new(), csv: PathBuf::new() }
+    }
+
+    #[test]
+    fn the_obstacle_scene_runs_with_both_strategies_beside_the_free_one() {
+        let names: Vec<String> = demo_cases(Strategy::Guarded).iter().map(DemoCase::name).collect();
+        assert_eq!(names, ["lab-demo-free", "lab-demo-obstacle-handout", "lab-demo-obstacle-guarded"]);
+        assert_eq!(demo_cases(Strategy::Handout)[0].strategy, Strategy::Handout);
+    }
+
+    #[test]
+    fn the_demo_passes_whatever_the_handout_obstacle_run_does_and_fails_on_any_other_miss() {
+        let [free, handout, guarded] = demo_cases(Strategy::Guarded);
+        let all = |outcomes: [Outcome; 3]| {
+            passed(&[run(free, outcomes[0]), run(handout, outcomes[1]), run(guarded, outcomes[2])])
+        };
+        use Outcome::*;
+        assert!(all([Reached, Reached, Reached]));
+        assert!(all([Reached, Collision, Reached]));
+        assert!(all([Reached, Timeout, Reached]));
+        assert!(!all([Reached, Reached, Collision]));
+        assert!(!all([Timeout, Reached, Reached]));
+        let table = table(&[run(free, Reached), run(handout, Collision)]);
+        assert!(table.contains("COLLISION") && table.contains("reported, not required"), "{table}");
+    }
 }

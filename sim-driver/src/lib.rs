@@ -7,7 +7,8 @@
 //! - [`physics`]: the robot body: motor lag, wheel limit, forward kinematics.
 //! - [`simulation`]: one run and its referee (reached / collision / timeout); in-process runs.
 //! - [`sweep`]: randomised scenarios in-process, in parallel, each reproducible from its seed.
-//! - [`record`] and [`plot`]: the recorded path as CSV and as SVG; [`mcap_export`]: as MCAP.
+//! - [`record`] and [`plot`]: the recorded path as CSV and as SVG; [`mcap_export`]: as MCAP;
+//!   [`shadow`]: a live run's obstacle memory, from the samples the driver sent.
 //! - [`bench`]: `detour-sim bench`, latency benchmarks with their baselines.
 //! - [`child`]: a `detourd` child process, always stopped and reaped.
 //! - [`live`]: the real-time driver over iceoryx2; [`demo`]: Demo 4.1 in one command.
@@ -22,6 +23,7 @@ pub mod plot;
 pub mod record;
 pub mod scenario;
 pub mod sensors;
+pub mod shadow;
 pub mod simulation;
 pub mod sweep;
 pub mod world;

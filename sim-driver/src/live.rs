@@ -3,16 +3,17 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use detour_control::config::DaemonConfig;
 use detour_control::schedule::ReleaseSchedule;
 use detour_core::cycle::Mode;
-use detour_core::ir_calibration::IrCalibration;
-use detour_core::kinematics::RobotGeometry;
 use detour_interface::ipc::{IpcError, Link, Publisher, Subscriber};
 use detour_interface::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
 use detour_rt::{monotonic_now_ns, sleep_until_ns};
+use detour_viz::ControllerView;
 
 use crate::record::{LoopStats, Recorder};
 use crate::scenario::Scenario;
+use crate::shadow::ShadowController;
 use crate::simulation::{Report, Simulation};
 
 /// While a command is due (the tick after an IR sample went out), the driver polls for it
@@ -90,7 +91,9 @@ impl DriverPorts {
     }
 }
 
-/// Plays `scenario` in real time until its outcome, with the robot described by `geometry`.
+/// Plays `scenario` in real time until its outcome, with the robot, IR calibration and
+/// controller of `config` (the daemon's: the recorder's obstacle memory is the one its core
+/// computes from the samples sent, see [`crate::shadow`]).
 ///
 /// First the start pose, the readings and the goal are published with the robot held still,
 /// until the daemon's commands show it has them; then physics runs at the scenario's rate,
@@ -100,12 +103,12 @@ impl DriverPorts {
 pub fn run_live(
     ports: &mut DriverPorts,
     scenario: &Scenario,
-    geometry: RobotGeometry,
-    ir: &IrCalibration,
+    config: &DaemonConfig,
     mut recorder: Option<&mut Recorder>,
     shutdown: &AtomicBool,
 ) -> Result<Report, LiveError> {
-    let mut sim = Simulation::new(scenario, geometry)?;
+    let mut sim = Simulation::new(scenario, config.robot)?;
+    let ir = &config.ir;
     let physics_hz = scenario.physics.rate_hz;
     let every = |rate_hz: f64| ((physics_hz / rate_hz).round() as u64).max(1);
     let (ir_every, pose_every, record_every) =
@@ -114,6 +117,7 @@ pub fn run_live(
     let period_ns = (1e9 / physics_hz).round() as u64;
     let command_timeout_s = scenario.physics.command_timeout_ms / 1e3;
     let goal = sim.goal();
+    let mut shadow = ShadowController::new(config, goal)?;
     ports.send_goal(goal.x, goal.y)?;
 
     let mut schedule = ReleaseSchedule::new(monotonic_now_ns(), period_ns);
@@ -122,6 +126,7 @@ pub fn run_live(
     let (mut last_command_s, mut last_command_seq, mut watchdog_tripped) = (0.0, 0, false);
     let mut watchdog_stops_ms = Vec::new();
     let mut status: Option<DaemonStatus> = None;
+    let mut measured = sim.measured_pose();
     // Physics already integrated into the current tick (a command that arrived mid-tick).
     let mut partial_s = 0.0;
     let mut mid_tick_outcome = None;
@@ -196,12 +201,16 @@ pub fn run_live(
             None => sim.advance(&commanded, (dt - partial_s).max(0.0)),
         };
         partial_s = 0.0;
-        if tick.is_multiple_of(ir_every) {
-            let raw = sim.read_ir();
+        let raw = tick.is_multiple_of(ir_every).then(|| sim.read_ir());
+        if let Some(raw) = raw {
             ports.send_ir(raw)?;
         }
         if tick.is_multiple_of(pose_every) {
-            ports.send_pose(sim.measured_pose())?;
+            measured = sim.measured_pose();
+            ports.send_pose(measured)?;
+        }
+        if let Some(raw) = raw {
+            shadow.observe(&raw, &measured);
         }
         if tick.is_multiple_of(100) {
             ports.goal.update_connections();
@@ -216,7 +225,9 @@ pub fn run_live(
                 lateness_p99_ns: s.lateness.p99_ns,
                 execution_p99_ns: s.execution.p99_ns,
             });
-            r.push(sim.row(&commanded, mode, target, stats, ir));
+            let controller = status.as_ref().and_then(ControllerView::from_status);
+            r.push(sim.row(&commanded, mode, target, stats, controller, ir));
+            r.push_memory(shadow.memory(sim.time_s()));
         }
         if let Some(outcome) = outcome {
             return Ok(Report { watchdog_stops_ms, ..sim.report(outcome) });

@@ -8,7 +8,7 @@ use detour_control::config::DaemonConfig;
 use detour_core::avoidance::Strategy;
 use detour_interface::exit::ExitCode as Exit;
 use detour_interface::ipc::Link;
-use detour_sim::demo::{run_demo, table};
+use detour_sim::demo::{passed, run_demo, table};
 use detour_sim::live::{DriverPorts, LiveError, run_live};
 use detour_sim::plot::plot_run;
 use detour_sim::record::Recorder;
@@ -104,7 +104,9 @@ enum Command {
         #[arg(long, value_delimiter = ',', value_parser = parse_strategy)]
         strategy: Vec<Strategy>,
     },
-    /// Demo 4.1: start detourd, run both demo scenarios, draw both paths.
+    /// Demo 4.1: start detourd, run the free scenario, and the obstacle scenario with both
+    /// strategies; draw every path. Exits 0 when every run but the handout's obstacle run
+    /// (the lab's reproduction, reported whatever its outcome) reached its goal.
     Demo {
         /// Directory for the SVG plots, CSV recordings and the daemon's log.
         #[arg(long, default_value = ".")]
@@ -174,8 +176,7 @@ fn main() -> ExitCode {
                     for run in &runs {
                         println!("{}: {} and {}", run.report.scenario, run.plot.display(), run.csv.display());
                     }
-                    let all_reached = runs.iter().all(|r| r.report.outcome == Outcome::Reached);
-                    if all_reached { ExitCode::SUCCESS } else { ExitCode::FAILURE }
+                    if passed(&runs) { ExitCode::SUCCESS } else { ExitCode::FAILURE }
                 }
                 Err(e) => fail(Exit::Software, &e.to_string()),
             }
@@ -209,13 +210,13 @@ fn run(
         Err(e) => return fail(Exit::Config, &e.to_string()),
     };
     let namespace = namespace.or_else(|| config.ipc.namespace.clone()).unwrap_or_else(|| "default".into());
-    let mut recorder = Recorder::default();
+    let mut recorder = Recorder::new(config.avoidance.memory.max_age_s);
     let result = match (!in_process).then_some(namespace.as_str()) {
         Some(namespace) => Link::attach(&config.ipc, namespace, "detour-sim")
             .and_then(|link| DriverPorts::open(&link).map(|ports| (link, ports)))
             .map_err(LiveError::from)
             .and_then(|(_link, mut ports)| {
-                run_live(&mut ports, &scenario, config.robot, &config.ir, Some(&mut recorder), shutdown)
+                run_live(&mut ports, &scenario, &config, Some(&mut recorder), shutdown)
             }),
         None => run_in_process(&scenario, &config, Some(&mut recorder)).map_err(LiveError::from),
     };
@@ -236,12 +237,12 @@ fn run(
         }
     }
     if let Some(path) = outputs.plot
-        && let Err(e) = plot_run(path, &scenario, &recorder.rows, &report, &config.robot)
+        && let Err(e) = plot_run(path, &scenario, &recorder, &report, &config.robot)
     {
         return fail(Exit::Software, &e);
     }
     if let Some(path) = outputs.mcap
-        && let Err(e) = detour_sim::mcap_export::write(path, &scenario, &recorder.rows, &config.robot)
+        && let Err(e) = detour_sim::mcap_export::write(path, &scenario, &recorder, &config.robot)
     {
         return fail(Exit::Software, &e);
     }

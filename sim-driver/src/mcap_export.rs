@@ -5,17 +5,20 @@
 //!
 //! The topics and their schemas are `detour_viz`'s (shared with `detour-bridge --foxglove`);
 //! here `/tf` carries the ground-truth pose, `/world` the scenario's obstacles and goal once at
-//! the start, `/loop` the daemon's statistics of live runs.
+//! the start, `/loop` the daemon's statistics of live runs, `/controller` the strategy and its
+//! sub-mode with the safety layer's figures, and `/robot/scene` also the remembered obstacle
+//! points (a live run's as reconstructed by [`crate::shadow`]).
 
 use std::collections::BTreeMap;
 use std::io::{BufWriter, Seek, Write};
 use std::path::Path;
 
+use detour_core::cycle::Mode;
 use detour_core::kinematics::RobotGeometry;
 use detour_viz::{RobotScene, TOPICS, at, colour, entity, goal_entity, line, point, schema};
 use serde_json::{Value, json};
 
-use crate::record::Row;
+use crate::record::{Recorder, Row};
 use crate::scenario::Scenario;
 use crate::simulation::GOAL_BOX_M;
 use crate::world::Obstacle;
@@ -45,33 +48,37 @@ fn world_scene(scenario: &Scenario) -> Value {
     json!({"deletions": [], "entities": all})
 }
 
-/// Body and IR rays in `base_link`, path so far (at 10 Hz) and active target in `world`.
-fn robot_scene(t_ns: u64, rows: &[Row], geometry: &RobotGeometry) -> Value {
+/// Body and IR rays in `base_link`, path so far (at 10 Hz), active target and remembered
+/// points in `world`.
+fn robot_scene(t_ns: u64, recorder: &Recorder, rows: &[Row], geometry: &RobotGeometry) -> Value {
     let row = rows.last().expect("at least one row");
     let path: Vec<(f64, f64)> =
         rows.iter().step_by(10).chain(rows.last()).map(|r| (r.pose.x, r.pose.y)).collect();
     let scene = RobotScene {
         distances: row.distances,
         target: (row.target.x, row.target.y),
-        avoiding: row.mode == detour_core::cycle::Mode::Avoid,
+        avoiding: matches!(row.mode, Mode::Avoid | Mode::Escape | Mode::FollowBoundary),
         path: &path,
+        memory: recorder.memory_at(row.time_s),
+        memory_max_age_s: recorder.memory_max_age_s,
     };
     detour_viz::robot_scene(t_ns, &scene, geometry)
 }
 
-/// Writes a recording of `rows` (100 Hz) to `path`.
-pub fn write(path: &Path, scenario: &Scenario, rows: &[Row], geometry: &RobotGeometry) -> Result<(), String> {
+/// Writes a recording of the recorder's rows (100 Hz) and memory to `path`.
+pub fn write(path: &Path, scenario: &Scenario, recorder: &Recorder, geometry: &RobotGeometry) -> Result<(), String> {
     let file = std::fs::File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
-    write_to(BufWriter::new(file), scenario, rows, geometry)
+    write_to(BufWriter::new(file), scenario, recorder, geometry)
         .map_err(|e| format!("cannot write {}: {e}", path.display()))
 }
 
 fn write_to<W: Write + Seek>(
     out: W,
     scenario: &Scenario,
-    rows: &[Row],
+    recorder: &Recorder,
     geometry: &RobotGeometry,
 ) -> mcap::McapResult<()> {
+    let rows = &recorder.rows;
     let mut writer = mcap::Writer::new(out)?;
     let mut channels = BTreeMap::new();
     for (topic, name) in TOPICS {
@@ -104,10 +111,13 @@ fn write_to<W: Write + Seek>(
                 detour_viz::loop_stats(stats.deadline_misses, stats.lateness_p99_ns, stats.execution_p99_ns);
             emit(&mut writer, "/loop", t, message)?;
         }
+        if let Some(controller) = &row.controller {
+            emit(&mut writer, "/controller", t, detour_viz::controller(controller))?;
+        }
         // The scene at 5 Hz with the path at 10 Hz resolution: enough to follow, and the file
         // stays a few MB (each scene carries the whole path so far).
         if i % 20 == 0 || i + 1 == rows.len() {
-            emit(&mut writer, "/robot/scene", t, robot_scene(t, &rows[..=i], geometry))?;
+            emit(&mut writer, "/robot/scene", t, robot_scene(t, recorder, &rows[..=i], geometry))?;
         }
     }
     writer.finish()?;

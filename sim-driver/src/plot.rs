@@ -1,18 +1,20 @@
 //! The recorded path as an SVG: obstacles, start, goal with its ±1 cm box, the path coloured
-//! by the controller's mode, the robot's body (disc and heading) every second and at the end,
-//! and, after a collision, the six IR rays as they were at that instant. The legend sits in a
-//! panel beside the map, never on the data.
+//! by the controller's mode (the guarded strategy's sub-modes each in their own colour), the
+//! robot's body (disc and heading) every second and at the end, the obstacle points the
+//! strategy remembers at the end, faded by age, and, after a collision, the six IR rays as they
+//! were at that instant. The legend sits in a panel beside the map, never on the data.
 
 use std::path::Path;
 
 use detour_core::cycle::Mode;
 use detour_core::frames::{SENSOR_COUNT, SensorFrames};
 use detour_core::kinematics::RobotGeometry;
+use detour_viz::memory_opacity;
 use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
-use crate::record::Row;
+use crate::record::{Recorder, Row};
 use crate::scenario::Scenario;
 use crate::simulation::{GOAL_BOX_M, Report};
 use crate::world::Obstacle;
@@ -24,6 +26,9 @@ fn mode_colour(mode: Mode) -> RGBColor {
         Mode::Avoid => RGBColor(214, 39, 40),
         Mode::Escape => RGBColor(148, 103, 189),
         Mode::GoalReached => RGBColor(44, 160, 44),
+        Mode::FollowBoundary => RGBColor(255, 127, 14),
+        Mode::Scan => RGBColor(23, 190, 207),
+        Mode::Arrive => RGBColor(140, 86, 75),
         _ => RGBColor(127, 127, 127),
     }
 }
@@ -31,7 +36,8 @@ fn mode_colour(mode: Mode) -> RGBColor {
 const START_COLOUR: RGBColor = BLACK;
 const GOAL_COLOUR: RGBColor = RGBColor(44, 160, 44);
 const BODY_COLOUR: RGBColor = RGBColor(60, 60, 60);
-const RAY_COLOUR: RGBColor = RGBColor(255, 127, 14);
+const RAY_COLOUR: RGBColor = RGBColor(188, 189, 34);
+const MEMORY_COLOUR: RGBColor = RGBColor(204, 25, 153);
 /// The body is drawn every this many seconds along the path.
 const BODY_INTERVAL_S: f64 = 1.0;
 
@@ -39,27 +45,29 @@ const BODY_INTERVAL_S: f64 = 1.0;
 pub fn plot_run(
     path: &Path,
     scenario: &Scenario,
-    rows: &[Row],
+    recorder: &Recorder,
     report: &Report,
     robot: &RobotGeometry,
 ) -> Result<(), String> {
-    draw(path, scenario, rows, report, robot).map_err(|e| format!("cannot draw {}: {e}", path.display()))
+    draw(path, scenario, recorder, report, robot).map_err(|e| format!("cannot draw {}: {e}", path.display()))
 }
 
 fn draw(
     path: &Path,
     scenario: &Scenario,
-    rows: &[Row],
+    recorder: &Recorder,
     report: &Report,
     robot: &RobotGeometry,
 ) -> Result<(), Box<dyn std::error::Error>> {
+    let rows = &recorder.rows;
     let (x_range, y_range) = bounds(scenario, rows, robot.body_radius_m);
     let root = SVGBackend::new(path, (1040, 800)).into_drawing_area();
     root.fill(&WHITE)?;
     let (map, legend_panel) = root.split_horizontally(800);
     let mut legend = Vec::new();
+    let strategy = rows.iter().find_map(|r| r.controller).map_or("", |c| c.strategy.name());
     let caption = format!(
-        "{}: {:?}, final error {:.1} mm, {:.1} s",
+        "{} ({strategy}): {:?}, final error {:.1} mm, {:.1} s",
         scenario.name,
         report.outcome,
         report.final_error_m * 1000.0,
@@ -116,6 +124,19 @@ fn draw(
         }
         chart.draw_series(segments)?;
         legend.push((format!("path: {}", mode.name()), mode_colour(mode)));
+    }
+
+    // What the strategy remembers at the end: the newest points solid, the oldest faint.
+    let memory = &recorder.final_memory.points;
+    if !memory.is_empty() {
+        chart.draw_series(memory.iter().map(|p| {
+            let opacity = memory_opacity(p.age_s, recorder.memory_max_age_s);
+            Circle::new((p.x, p.y), 2, MEMORY_COLOUR.mix(opacity).filled())
+        }))?;
+        legend.push((
+            format!("remembered points at the end ({}; faded by age)", memory.len()),
+            MEMORY_COLOUR,
+        ));
     }
 
     // The body every BODY_INTERVAL_S, faint, and at the end, solid: a disc and its heading.

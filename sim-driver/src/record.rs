@@ -1,11 +1,18 @@
-//! The recorded path of a run, written as CSV.
+//! The recorded path of a run, written as CSV, with what the controller was doing (strategy,
+//! sub-mode, safety layer) and snapshots of the obstacle memory for plots and MCAP.
 
 use std::io::Write;
 
 use detour_core::cycle::Mode;
 use detour_core::frames::{Pose, SENSOR_COUNT};
 use detour_core::kinematics::WheelSpeeds;
+use detour_core::obstacle_memory::ObstacleMemory;
+use detour_interface::messages::side_name;
+use detour_viz::{ControllerView, MemoryPoint};
 use nalgebra::Point2;
+
+/// The memory is kept every this many seconds of a run (and its newest state always).
+pub const MEMORY_SNAPSHOT_INTERVAL_S: f64 = 0.2;
 
 /// One recorded instant.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -23,6 +30,9 @@ pub struct Row {
     pub target: Point2<f64>,
     /// The daemon's loop statistics at that instant (live runs).
     pub loop_stats: Option<LoopStats>,
+    /// Strategy, boundary side, memory size and safety layer: from the loop at that cycle
+    /// (in-process runs) or from the daemon's newest status (live runs; none before the first).
+    pub controller: Option<ControllerView>,
 }
 
 /// A summary of the daemon's loop health, from its status message.
@@ -33,29 +43,87 @@ pub struct LoopStats {
     pub execution_p99_ns: u64,
 }
 
-/// Rows of a run, in time order.
+/// The remembered obstacle points at one instant.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct MemorySnapshot {
+    pub time_s: f64,
+    pub points: Vec<MemoryPoint>,
+}
+
+impl MemorySnapshot {
+    /// The points of `memory` with their ages, for a loop of period `cycle_period_s`.
+    pub fn of(time_s: f64, memory: &ObstacleMemory, cycle_period_s: f64) -> Self {
+        let points = memory
+            .points()
+            .iter()
+            .map(|p| MemoryPoint {
+                x: p.position.x,
+                y: p.position.y,
+                age_s: memory.cycle().saturating_sub(p.seen_cycle) as f64 * cycle_period_s,
+            })
+            .collect();
+        Self { time_s, points }
+    }
+}
+
+/// Rows of a run, in time order, and the obstacle memory every
+/// [`MEMORY_SNAPSHOT_INTERVAL_S`].
 #[derive(Debug, Clone, Default)]
 pub struct Recorder {
     pub rows: Vec<Row>,
+    /// Snapshots of the memory in time order (empty with the handout's strategy, which
+    /// remembers nothing).
+    pub memory: Vec<MemorySnapshot>,
+    /// The memory at the last [`Recorder::push_memory`]: the end of the run.
+    pub final_memory: MemorySnapshot,
+    /// The age at which the memory forgets a point, seconds (`avoidance.memory.max_age_s`).
+    pub memory_max_age_s: f64,
 }
 
 impl Recorder {
+    /// A recorder for a controller whose memory forgets points after `memory_max_age_s`.
+    pub fn new(memory_max_age_s: f64) -> Self {
+        Self { memory_max_age_s, ..Self::default() }
+    }
+
     pub fn push(&mut self, row: Row) {
         self.rows.push(row);
     }
 
-    /// CSV with a header: `time_s,x,y,theta,wheel0..2,mode,d0..d5`.
+    /// The memory now: kept as the final memory, and as a snapshot when the last one is
+    /// [`MEMORY_SNAPSHOT_INTERVAL_S`] old.
+    pub fn push_memory(&mut self, snapshot: MemorySnapshot) {
+        let due = self
+            .memory
+            .last()
+            .is_none_or(|last| snapshot.time_s - last.time_s >= MEMORY_SNAPSHOT_INTERVAL_S - 1e-9);
+        if due && !snapshot.points.is_empty() {
+            self.memory.push(snapshot.clone());
+        }
+        self.final_memory = snapshot;
+    }
+
+    /// The newest snapshot at or before `time_s` (nothing before the first).
+    pub fn memory_at(&self, time_s: f64) -> &[MemoryPoint] {
+        let i = self.memory.partition_point(|s| s.time_s <= time_s + 1e-9);
+        i.checked_sub(1).map_or(&[], |i| &self.memory[i].points)
+    }
+
+    /// CSV with a header: `time_s,x,y,theta,wheel0..2,mode,d0..d5`, then what the controller
+    /// was doing: `strategy,follow_side,remembered_points,clearance_m,speed_scale,vx_m_s,vy_m_s`
+    /// (empty before a live run's first status; `clearance_m` empty with no point near).
     pub fn write_csv(&self, mut out: impl Write) -> std::io::Result<()> {
         writeln!(
             out,
-            "time_s,x_m,y_m,theta_rad,wheel0_rad_s,wheel1_rad_s,wheel2_rad_s,mode,d0_m,d1_m,d2_m,d3_m,d4_m,d5_m"
+            "time_s,x_m,y_m,theta_rad,wheel0_rad_s,wheel1_rad_s,wheel2_rad_s,mode,d0_m,d1_m,d2_m,d3_m,d4_m,d5_m,\
+             strategy,follow_side,remembered_points,clearance_m,speed_scale,vx_m_s,vy_m_s"
         )?;
         for r in &self.rows {
             let [w0, w1, w2] = r.wheels;
             let d = r.distances;
-            writeln!(
+            write!(
                 out,
-                "{:.4},{:.6},{:.6},{:.6},{w0:.4},{w1:.4},{w2:.4},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4}",
+                "{:.4},{:.6},{:.6},{:.6},{w0:.4},{w1:.4},{w2:.4},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},",
                 r.time_s,
                 r.pose.x,
                 r.pose.y,
@@ -68,7 +136,91 @@ impl Recorder {
                 d[4],
                 d[5]
             )?;
+            match &r.controller {
+                Some(c) => writeln!(
+                    out,
+                    "{},{},{},{},{:.3},{:.4},{:.4}",
+                    c.strategy.name(),
+                    side_name(c.follow_side),
+                    c.remembered_points,
+                    c.clearance_m.map_or(String::new(), |m| format!("{m:.4}")),
+                    c.speed_scale,
+                    c.vx_m_s,
+                    c.vy_m_s
+                )?,
+                None => writeln!(out, ",,,,,,")?,
+            }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use detour_core::avoidance::Strategy;
+    use detour_core::boundary_following::Side;
+
+    fn row(controller: Option<ControllerView>) -> Row {
+        Row {
+            time_s: 1.0,
+            pose: Pose::default(),
+            wheels: [0.0; 3],
+            mode: Mode::FollowBoundary,
+            distances: [0.4; SENSOR_COUNT],
+            target: Point2::origin(),
+            loop_stats: None,
+            controller,
+        }
+    }
+
+    #[test]
+    fn the_csv_names_the_strategy_its_sub_mode_and_the_safety_layer() {
+        let view = ControllerView {
+            strategy: Strategy::Guarded,
+            mode: Mode::FollowBoundary,
+            follow_side: Some(Side::Left),
+            remembered_points: 42,
+            clearance_m: Some(0.031),
+            speed_scale: 0.5,
+            vx_m_s: 0.1,
+            vy_m_s: -0.05,
+            omega_rad_s: 0.0,
+        };
+        let mut recorder = Recorder::default();
+        recorder.push(row(Some(view)));
+        recorder.push(row(None));
+        let mut csv = Vec::new();
+        recorder.write_csv(&mut csv).unwrap();
+        let csv = String::from_utf8(csv).unwrap();
+        let lines: Vec<&str> = csv.lines().collect();
+        let header: Vec<&str> = lines[0].split(',').collect();
+        let value = |line: &str, key: &str| {
+            let i = header.iter().position(|h| *h == key).unwrap();
+            line.split(',').nth(i).unwrap().to_owned()
+        };
+        assert_eq!(value(lines[1], "mode"), "follow-boundary");
+        assert_eq!(value(lines[1], "strategy"), "guarded");
+        assert_eq!(value(lines[1], "follow_side"), "left");
+        assert_eq!(value(lines[1], "remembered_points"), "42");
+        assert_eq!(value(lines[1], "clearance_m"), "0.0310");
+        assert_eq!(value(lines[1], "vy_m_s"), "-0.0500");
+        assert!(lines.iter().all(|l| l.split(',').count() == header.len()), "{csv}");
+        assert_eq!(value(lines[2], "strategy"), "");
+    }
+
+    #[test]
+    fn memory_snapshots_are_kept_at_their_interval_and_the_newest_is_the_final_memory() {
+        let point = |age_s| MemoryPoint { x: 0.0, y: 0.0, age_s };
+        let mut recorder = Recorder::new(5.0);
+        for k in 0..=10 {
+            let time_s = k as f64 * 0.05;
+            recorder.push_memory(MemorySnapshot { time_s, points: vec![point(time_s)] });
+        }
+        let times: Vec<f64> = recorder.memory.iter().map(|s| s.time_s).collect();
+        assert_eq!(times.len(), 3, "{times:?}");
+        assert_eq!(recorder.final_memory.time_s, 0.5);
+        assert!(recorder.memory_at(-1.0).is_empty());
+        assert_eq!(recorder.memory_at(0.3)[0].age_s, times[1]);
     }
 }

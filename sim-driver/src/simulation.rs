@@ -9,6 +9,7 @@ use detour_core::frames::{Pose, SENSOR_COUNT};
 use detour_core::kinematics::{Kinematics, RobotGeometry, WheelSpeeds};
 use detour_interface::exit::ExitCode;
 use detour_interface::messages::{Goal, IrSample, PoseSample};
+use detour_viz::ControllerView;
 use nalgebra::Point2;
 use rand::SeedableRng;
 use rand::rngs::StdRng;
@@ -16,7 +17,7 @@ use rand_distr::{Distribution, Normal};
 use serde::Serialize;
 
 use crate::physics::Robot;
-use crate::record::{LoopStats, Recorder, Row};
+use crate::record::{LoopStats, MemorySnapshot, Recorder, Row};
 use crate::scenario::Scenario;
 use crate::sensors::IrSensors;
 use crate::world::World;
@@ -184,13 +185,14 @@ impl Simulation {
     }
 
     /// A recording row for the current instant: what the controller did (`commanded`, `mode`,
-    /// `target`, `loop_stats`) and what the world looked like.
+    /// `target`, `loop_stats`, `controller`) and what the world looked like.
     pub fn row(
         &self,
         commanded: &WheelSpeeds,
         mode: Mode,
         target: Point2<f64>,
         loop_stats: Option<LoopStats>,
+        controller: Option<ControllerView>,
         ir: &detour_core::ir_calibration::IrCalibration,
     ) -> Row {
         Row {
@@ -201,6 +203,7 @@ impl Simulation {
             distances: self.last_ir.map(|raw| ir.distance(raw).unwrap_or(f64::NAN)),
             target,
             loop_stats,
+            controller,
         }
     }
 
@@ -246,6 +249,7 @@ pub fn run_in_process(
         every(scenario.sensors.pose_rate_hz),
     );
     let record_every = every(100.0);
+    let period_s = 1.0 / config.control_loop.rate_hz;
     let dt = 1.0 / physics_hz;
     let goal = sim.goal();
     ports.goal.push(Goal { seq: 1, timestamp_ns: IN_PROCESS_START_NS, x: goal.x, y: goal.y });
@@ -278,7 +282,9 @@ pub fn run_in_process(
             target = control.last_step().map_or(goal, |s| s.diagnostics.target);
         }
         if let Some(r) = recorder.as_deref_mut().filter(|_| tick.is_multiple_of(record_every)) {
-            r.push(sim.row(&wheels, mode, target, None, &config.ir));
+            let controller = ControllerView::from_status(&control.status(now_ns));
+            r.push(sim.row(&wheels, mode, target, None, controller, &config.ir));
+            r.push_memory(MemorySnapshot::of(sim.time_s(), &control.state().memory, period_s));
         }
         if let Some(outcome) = sim.advance(&wheels, dt) {
             return Ok(sim.report(outcome));

@@ -215,24 +215,26 @@ pub fn fleet(session: &Session) -> Result<Vec<FleetEntry>, RemoteError> {
         .collect())
 }
 
-/// The fleet as a table: robot, namespace, mode, distance to goal, loop rate, deadline misses.
+/// The fleet as a table: robot, namespace, strategy, mode, distance to goal, loop rate,
+/// deadline misses.
 pub fn render_fleet(entries: &[FleetEntry]) -> String {
     let mut out = format!(
-        "{:<28} {:<14} {:<13} {:>12} {:>12} {:>16}\n",
-        "robot", "namespace", "mode", "goal dist", "loop rate", "deadline misses"
+        "{:<28} {:<14} {:<9} {:<16} {:>12} {:>12} {:>16}\n",
+        "robot", "namespace", "strategy", "mode", "goal dist", "loop rate", "deadline misses"
     );
     for entry in entries {
         out += &match &entry.status {
             Some(r) => format!(
-                "{:<28} {:<14} {:<13} {:>10.3} m {:>9.2} Hz {:>16}\n",
+                "{:<28} {:<14} {:<9} {:<16} {:>10.3} m {:>9.2} Hz {:>16}\n",
                 entry.robot,
                 r.namespace,
+                crate::status::strategy_name(&r.status),
                 crate::status::mode_name(&r.status),
                 r.status.goal_distance_m,
                 measured_rate_hz(&r.status),
                 r.status.deadline_misses
             ),
-            None => format!("{:<28} {:<14} {:<13}\n", entry.robot, "-", "no status yet"),
+            None => format!("{:<28} {:<14} {:<9} {:<16}\n", entry.robot, "-", "-", "no status yet"),
         };
     }
     out

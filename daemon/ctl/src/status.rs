@@ -2,8 +2,9 @@
 
 use std::time::Duration;
 
+use detour_core::avoidance::Strategy;
 use detour_core::cycle::Mode;
-use detour_interface::messages::{DaemonStatus, DurationStats, Goal};
+use detour_interface::messages::{DaemonStatus, DurationStats, Goal, side_name};
 use serde_json::json;
 
 use detour_interface::exit::ExitCode;
@@ -108,6 +109,31 @@ pub fn mode_name(status: &DaemonStatus) -> &'static str {
     Mode::from_wire(status.mode).map_or("unknown", Mode::name)
 }
 
+pub fn strategy_name(status: &DaemonStatus) -> &'static str {
+    status.strategy().map_or("unknown", Strategy::name)
+}
+
+/// The mode, with the side of the boundary while following one.
+fn mode_line(s: &DaemonStatus) -> String {
+    match s.follow_side() {
+        Some(side) => format!("{} (boundary on the {})", mode_name(s), side_name(Some(side))),
+        None => mode_name(s).to_owned(),
+    }
+}
+
+/// What the guarded strategy's memory and safety layer are doing; the handout's uses neither.
+fn guard_lines(s: &DaemonStatus) -> [(&'static str, String); 2] {
+    if s.strategy() == Some(Strategy::Handout) {
+        let unused = || "not used by the handout strategy".to_owned();
+        return [("Obstacle memory", unused()), ("Safety layer", unused())];
+    }
+    let clearance = s.clearance().map_or("no point near".to_owned(), |c| format!("clearance {c:.3} m"));
+    [
+        ("Obstacle memory", format!("{} points", s.remembered_points)),
+        ("Safety layer", format!("{clearance}, speed x{:.2}", s.speed_scale)),
+    ]
+}
+
 /// The measured mean loop rate, Hz: cycles run between the first and the latest release.
 pub fn measured_rate_hz(status: &DaemonStatus) -> f64 {
     if status.uptime_ns == 0 {
@@ -143,15 +169,20 @@ fn percentiles(d: &DurationStats) -> String {
 pub fn render(namespace: &str, s: &DaemonStatus) -> String {
     let nominal = 1e9 / s.period_ns.max(1) as f64;
     let goal = if s.has_goal == 1 { format!("({:.3}, {:.3}) m", s.goal_x, s.goal_y) } else { "none".into() };
+    let [memory, safety] = guard_lines(s);
     let rows = [
         ("Namespace", namespace.to_owned()),
-        ("Mode", mode_name(s).to_owned()),
+        ("Strategy", strategy_name(s).to_owned()),
+        ("Mode", mode_line(s)),
         ("Goal", goal),
         ("Target", format!("({:.3}, {:.3}) m", s.target_x, s.target_y)),
         ("Distance to goal", format!("{:.4} m", s.goal_distance_m)),
         ("Rho / alpha", format!("{:.4} m / {:.4} rad", s.rho, s.alpha)),
         ("Command v / omega", format!("{:.3} m/s / {:.3} rad/s", s.v, s.omega)),
+        ("Wheels realise", format!("forward {:.3} m/s, left {:.3} m/s", s.vx_m_s, s.vy_m_s)),
         ("Nearest obstacle", format!("{:.3} m", s.min_distance_m)),
+        memory,
+        safety,
         ("Loop rate", format!("{:.3} Hz (nominal {nominal:.3} Hz)", measured_rate_hz(s))),
         ("Release lateness", percentiles(&s.lateness)),
         ("Execution time", percentiles(&s.execution)),
@@ -178,7 +209,9 @@ pub fn to_json(namespace: &str, s: &DaemonStatus) -> serde_json::Value {
     let optional_age = |ns: u64| if ns == u64::MAX { serde_json::Value::Null } else { json!(ns) };
     json!({
         "namespace": namespace,
+        "strategy": strategy_name(s),
         "mode": mode_name(s),
+        "follow_side": s.follow_side().map(|side| side_name(Some(side))),
         "goal": if s.has_goal == 1 { json!([s.goal_x, s.goal_y]) } else { serde_json::Value::Null },
         "target": [s.target_x, s.target_y],
         "goal_distance_m": s.goal_distance_m,
@@ -186,7 +219,12 @@ pub fn to_json(namespace: &str, s: &DaemonStatus) -> serde_json::Value {
         "alpha": s.alpha,
         "v": s.v,
         "omega": s.omega,
+        "vx_m_s": s.vx_m_s,
+        "vy_m_s": s.vy_m_s,
         "min_distance_m": s.min_distance_m,
+        "remembered_points": s.remembered_points,
+        "clearance_m": s.clearance(),
+        "speed_scale": s.speed_scale,
         "rate_hz": measured_rate_hz(s),
         "nominal_rate_hz": 1e9 / s.period_ns.max(1) as f64,
         "cycles": s.cycles,

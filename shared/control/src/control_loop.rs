@@ -8,7 +8,9 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use detour_core::boundary_following::Side;
 use detour_core::cycle::{Controller, ControllerState, Mode, Step, step};
+use detour_core::guarded::Phase;
 use detour_core::frames::Pose;
 use detour_interface::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
 use detour_interface::validation::{Limits, Rejection, StreamGate, check_goal, check_ir, check_pose};
@@ -148,7 +150,6 @@ pub enum LoopEnd {
 pub struct ControlLoop {
     controller: Controller,
     settings: LoopSettings,
-    state: ControllerState,
     goal: Option<Point2<f64>>,
     /// `timestamp_ns` of the goal in force (0: the configured or no goal): a goal stamped
     /// earlier never replaces it, so the newest goal wins whatever order goals arrive in.
@@ -159,7 +160,14 @@ pub struct ControlLoop {
     monitor: DeadlineMonitor,
     mode: Mode,
     mode_throttle: Throttle,
-    last_step: Option<Step>,
+    /// The core's last step, which holds the state the next one starts from. The state is a
+    /// few KiB (the guarded strategy's obstacle memory), so it lives here alone and is never
+    /// copied out: each cycle's step is moved in, and read in place.
+    step: Step,
+    /// Whether the last cycle ran a step (else `step` is an earlier cycle's, or the initial).
+    stepped: bool,
+    /// The wheel speeds of the last command sent, rad/s.
+    wheels: [f64; 3],
     stale_events: u64,
     io_errors: u64,
     io_throttle: Throttle,
@@ -175,7 +183,6 @@ impl ControlLoop {
         Self {
             controller,
             settings,
-            state: ControllerState::default(),
             goal: initial_goal,
             goal_timestamp_ns: 0,
             ir: Input::default(),
@@ -184,7 +191,9 @@ impl ControlLoop {
             monitor: DeadlineMonitor::new(settings.deadline_ns, settings.overrun),
             mode: Mode::Waiting,
             mode_throttle: Throttle::default(),
-            last_step: None,
+            step: Step::hold(Mode::Waiting, ControllerState::default(), &Pose::default()),
+            stepped: false,
+            wheels: [0.0; 3],
             stale_events: 0,
             io_errors: 0,
             io_throttle: Throttle::default(),
@@ -206,7 +215,13 @@ impl ControlLoop {
 
     /// The core's step of the last cycle, if the inputs allowed one.
     pub fn last_step(&self) -> Option<&Step> {
-        self.last_step.as_ref()
+        self.stepped.then_some(&self.step)
+    }
+
+    /// What the core carries from cycle to cycle (the guarded strategy's obstacle memory
+    /// among it), as of the last step.
+    pub fn state(&self) -> &ControllerState {
+        &self.step.state
     }
 
     /// The goal being pursued, if any.
@@ -286,15 +301,12 @@ impl ControlLoop {
     /// One cycle at time `now_ns`: read, validate, decide, publish. Returns the command sent.
     pub fn cycle(&mut self, now_ns: u64, ports: &mut impl Ports) -> WheelCommand {
         self.receive(now_ns, ports);
-        let (mut mode, step) = self.decide(now_ns);
-        if let Some(s) = step {
-            self.state = s.state;
-        }
-        self.last_step = step;
-        let mut wheels = step.map_or([0.0; 3], |s| s.wheels);
+        let mut mode = self.decide(now_ns);
+        let mut wheels = if self.stepped { self.step.wheels } else { [0.0; 3] };
         if self.monitor.decision() == Decision::Hold && mode != Mode::Stale {
             (mode, wheels) = (Mode::Overrun, [0.0; 3]);
         }
+        self.wheels = wheels;
         if mode != self.mode {
             if let Some(suppressed) = self.mode_throttle.admit(now_ns) {
                 tracing::info!(from = self.mode.name(), to = mode.name(), suppressed, "mode changed");
@@ -346,10 +358,11 @@ impl ControlLoop {
         }
     }
 
-    /// The mode of this cycle and, when the inputs allow it, the core's step.
-    fn decide(&mut self, now: u64) -> (Mode, Option<Step>) {
+    /// The mode of this cycle; when the inputs allow it, runs the core's step into `self.step`.
+    fn decide(&mut self, now: u64) -> Mode {
+        self.stepped = false;
         let (Some(ir), Some(pose)) = (self.ir.latest, self.pose.latest) else {
-            return (Mode::Waiting, None);
+            return Mode::Waiting;
         };
         self.ages_ns = (now.saturating_sub(ir.timestamp_ns), now.saturating_sub(pose.timestamp_ns));
         let stale = self.ages_ns.0 > self.settings.ir_limits.stale_after_ns
@@ -363,14 +376,17 @@ impl ControlLoop {
                     "inputs are stale: holding the robot until fresh samples arrive"
                 );
             }
-            return (Mode::Stale, None);
+            return Mode::Stale;
         }
         if self.mode == Mode::Stale {
             tracing::info!("inputs are fresh again: resuming");
         }
         let pose_now = Pose::new(pose.x, pose.y, pose.theta);
-        let step = step(&self.controller, &self.state, &ir.raw, &pose_now, self.goal.as_ref());
-        (step.diagnostics.mode, Some(step))
+        // The step reads the state in place and its result is moved into place: one move of
+        // the state per cycle (`Step` is `Copy`, but nothing here copies it).
+        self.step = step(&self.controller, &self.step.state, &ir.raw, &pose_now, self.goal.as_ref());
+        self.stepped = true;
+        self.step.diagnostics.mode
     }
 
     fn command(&mut self, now: u64, wheels: [f64; 3], mode: Mode) -> WheelCommand {
@@ -401,8 +417,10 @@ impl ControlLoop {
     /// The status message for the current state.
     pub fn status(&mut self, now: u64) -> DaemonStatus {
         self.status_seq += 1;
-        let d = self.last_step.map(|s| s.diagnostics);
+        let d = self.last_step().map(|s| &s.diagnostics);
         let goal = self.goal.unwrap_or_else(Point2::origin);
+        // The translation the wheels sent realise, in the robot frame (θ = 0).
+        let velocity = self.controller.kinematics().forward(&self.wheels, 0.0);
         DaemonStatus {
             seq: self.status_seq,
             timestamp_ns: now,
@@ -431,11 +449,27 @@ impl ControlLoop {
             rejected_pose: self.pose.rejected,
             rejected_goal: self.goals.rejected,
             stale_events: self.stale_events,
+            strategy: self.controller.config().avoidance.strategy as u32,
+            follow_side: DaemonStatus::follow_side_wire(self.follow_side()),
+            remembered_points: self.state().memory.points().len() as u32,
+            has_clearance: u32::from(d.is_some_and(|d| d.clearance_m.is_some())),
+            clearance_m: d.and_then(|d| d.clearance_m).unwrap_or(0.0),
+            speed_scale: d.map_or(1.0, |d| d.speed_scale),
+            vx_m_s: velocity.x,
+            vy_m_s: velocity.y,
+        }
+    }
+
+    /// The side of the boundary being followed, in mode `follow-boundary`.
+    fn follow_side(&self) -> Option<Side> {
+        match self.state().guarded.phase {
+            Phase::FollowBoundary { side, .. } if self.mode == Mode::FollowBoundary => Some(side),
+            _ => None,
         }
     }
 
     fn shutdown(&mut self, now: u64, ports: &mut impl Ports) {
-        self.mode = Mode::Shutdown;
+        (self.mode, self.wheels) = (Mode::Shutdown, [0.0; 3]);
         let command = self.command(now, [0.0; 3], Mode::Shutdown);
         let sent = ports.publish_command(&command);
         self.count_io(sent, now);

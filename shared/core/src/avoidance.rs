@@ -21,18 +21,27 @@ use crate::safety::SafetyConfig;
 /// Distances of the six sensors S_0 … S_5, metres.
 pub type Distances = [f64; SENSOR_COUNT];
 
-/// Which avoidance strategy the cycle runs.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+/// Which avoidance strategy the cycle runs. The discriminants are part of the IPC contract
+/// (`DaemonStatus::strategy`, `docs/interface.md`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
+#[repr(u32)]
 pub enum Strategy {
     /// Obstacle memory, boundary following and a safety layer ([`crate::guarded`]); the default.
     #[default]
-    Guarded,
+    Guarded = 0,
     /// The handout's Section 4.1 exactly (temporary goal, Eq. 4.4–4.13), to reproduce the lab.
-    Handout,
+    Handout = 1,
 }
 
 impl Strategy {
+    pub const ALL: [Strategy; 2] = [Strategy::Guarded, Strategy::Handout];
+
+    /// The strategy of a wire value, or `None` for a value this version does not know.
+    pub fn from_wire(value: u32) -> Option<Strategy> {
+        Strategy::ALL.into_iter().find(|s| *s as u32 == value)
+    }
+
     pub fn name(self) -> &'static str {
         match self {
             Strategy::Guarded => "guarded",
@@ -216,6 +225,15 @@ mod tests {
         assert_eq!(parse("guarded").unwrap(), Strategy::Guarded);
         assert!(parse("Guarded").is_err());
         assert_eq!(Strategy::Handout.name(), "handout");
+    }
+
+    #[test]
+    fn every_strategy_round_trips_through_its_wire_value_and_unknown_values_are_none() {
+        for strategy in Strategy::ALL {
+            assert_eq!(Strategy::from_wire(strategy as u32), Some(strategy));
+        }
+        assert_eq!((Strategy::Guarded as u32, Strategy::Handout as u32), (0, 1));
+        assert_eq!(Strategy::from_wire(2), None);
     }
 
     #[test]

@@ -13,6 +13,8 @@
 //! assert_eq!(std::mem::size_of::<IrSample>(), 32);
 //! ```
 
+use detour_core::avoidance::Strategy;
+use detour_core::boundary_following::Side;
 use iceoryx2::prelude::ZeroCopySend;
 use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 
@@ -99,11 +101,14 @@ pub struct DurationStats {
 }
 
 /// The daemon's state and loop health, published at the status rate.
+///
+/// Version 2 appends what the strategy is doing (`strategy` … `vy_m_s`) to version 1's fields,
+/// which keep their offsets.
 #[derive(
     Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable, KnownLayout,
 )]
 #[repr(C)]
-#[type_name("detour::DaemonStatus::v1")]
+#[type_name("detour::DaemonStatus::v2")]
 pub struct DaemonStatus {
     pub seq: u64,
     pub timestamp_ns: u64,
@@ -150,6 +155,74 @@ pub struct DaemonStatus {
     pub rejected_goal: u64,
     /// Times the inputs went stale.
     pub stale_events: u64,
+    /// [`Strategy`] configured, as its wire value (0 guarded, 1 handout).
+    pub strategy: u32,
+    /// In mode `follow-boundary`, the side the boundary is kept on ([`FOLLOW_SIDE_LEFT`],
+    /// [`FOLLOW_SIDE_RIGHT`]); [`FOLLOW_SIDE_NONE`] in every other mode.
+    pub follow_side: u32,
+    /// (Guarded) obstacle points the strategy remembers, 0 ..= 256 (always 0 with the
+    /// handout's strategy).
+    pub remembered_points: u32,
+    /// 1 when `clearance_m` holds a value, 0 when no seen or remembered point was near.
+    pub has_clearance: u32,
+    /// (Guarded) the body's clearance to the nearest seen or remembered point that the safety
+    /// layer used, metres (0 when `has_clearance` is 0).
+    pub clearance_m: f64,
+    /// (Guarded) the factor in [0, 1] the safety layer scaled the requested velocity by (1: it
+    /// did not act, and always with the handout's strategy).
+    pub speed_scale: f64,
+    /// The commanded translation in the robot frame, m/s, from the wheel speeds sent (after
+    /// saturation; zero while the wheels are held): `vx_m_s` along x_R (forward), `vy_m_s` along
+    /// y_R (to the left). The guarded strategy translates sideways; the handout's never does.
+    pub vx_m_s: f64,
+    pub vy_m_s: f64,
+}
+
+/// [`DaemonStatus::follow_side`]: not following a boundary.
+pub const FOLLOW_SIDE_NONE: u32 = 0;
+/// [`DaemonStatus::follow_side`]: the boundary is on the robot's left.
+pub const FOLLOW_SIDE_LEFT: u32 = 1;
+/// [`DaemonStatus::follow_side`]: the boundary is on the robot's right.
+pub const FOLLOW_SIDE_RIGHT: u32 = 2;
+
+/// The name of a boundary side (`none` when not following one), in status output and
+/// recordings.
+pub fn side_name(side: Option<Side>) -> &'static str {
+    match side {
+        None => "none",
+        Some(Side::Left) => "left",
+        Some(Side::Right) => "right",
+    }
+}
+
+impl DaemonStatus {
+    /// The strategy, or `None` for a wire value this version does not know.
+    pub fn strategy(&self) -> Option<Strategy> {
+        Strategy::from_wire(self.strategy)
+    }
+
+    /// The side of the boundary being followed, if the robot follows one.
+    pub fn follow_side(&self) -> Option<Side> {
+        match self.follow_side {
+            FOLLOW_SIDE_LEFT => Some(Side::Left),
+            FOLLOW_SIDE_RIGHT => Some(Side::Right),
+            _ => None,
+        }
+    }
+
+    /// The wire value of `side` for [`DaemonStatus::follow_side`].
+    pub fn follow_side_wire(side: Option<Side>) -> u32 {
+        match side {
+            None => FOLLOW_SIDE_NONE,
+            Some(Side::Left) => FOLLOW_SIDE_LEFT,
+            Some(Side::Right) => FOLLOW_SIDE_RIGHT,
+        }
+    }
+
+    /// The safety layer's clearance, if a point was near.
+    pub fn clearance(&self) -> Option<f64> {
+        (self.has_clearance == 1).then_some(self.clearance_m)
+    }
 }
 
 /// The iceoryx2 type name of a payload (e.g. `detour::Goal::v1`): the network encoding tag of
@@ -190,7 +263,7 @@ mod tests {
             [16, 40, 48, 56, 64, 72, 76]
         );
         assert_eq!(size_of::<DurationStats>(), 48);
-        assert_eq!(size_of::<DaemonStatus>(), 288);
+        assert_eq!(size_of::<DaemonStatus>(), 336);
         assert_eq!(
             [
                 offset_of!(DaemonStatus, mode),
@@ -217,11 +290,56 @@ mod tests {
             ],
             [16, 20, 24, 40, 56, 72, 80, 96, 104, 112, 120, 128, 136, 144, 192, 240, 248, 256, 264, 272, 280]
         );
+        assert_eq!(
+            [
+                offset_of!(DaemonStatus, strategy),
+                offset_of!(DaemonStatus, follow_side),
+                offset_of!(DaemonStatus, remembered_points),
+                offset_of!(DaemonStatus, has_clearance),
+                offset_of!(DaemonStatus, clearance_m),
+                offset_of!(DaemonStatus, speed_scale),
+                offset_of!(DaemonStatus, vx_m_s),
+                offset_of!(DaemonStatus, vy_m_s),
+            ],
+            [288, 292, 296, 300, 304, 312, 320, 328]
+        );
+    }
+
+    #[test]
+    fn the_status_has_no_implicit_padding() {
+        // The sum of the fields' sizes is the struct's size: no byte is left undefined.
+        let s = DaemonStatus::default();
+        let fields = 2 * size_of::<u64>()
+            + 2 * size_of::<u32>()
+            + 10 * size_of::<f64>()
+            + 5 * size_of::<u64>()
+            + 2 * size_of::<DurationStats>()
+            + 6 * size_of::<u64>()
+            + 4 * size_of::<u32>()
+            + 4 * size_of::<f64>();
+        assert_eq!(fields, size_of_val(&s));
+        assert_eq!(size_of::<DurationStats>(), 6 * size_of::<u64>());
+    }
+
+    #[test]
+    fn the_status_decodes_strategy_side_and_clearance() {
+        let mut s = DaemonStatus { strategy: 1, follow_side: FOLLOW_SIDE_LEFT, ..Default::default() };
+        assert_eq!(s.strategy(), Some(Strategy::Handout));
+        assert_eq!(s.follow_side(), Some(Side::Left));
+        assert_eq!(s.clearance(), None);
+        (s.has_clearance, s.clearance_m, s.strategy, s.follow_side) = (1, 0.03, 7, 9);
+        assert_eq!((s.strategy(), s.follow_side(), s.clearance()), (None, None, Some(0.03)));
+        for side in [None, Some(Side::Left), Some(Side::Right)] {
+            let wire = DaemonStatus::follow_side_wire(side);
+            assert_eq!(DaemonStatus { follow_side: wire, ..Default::default() }.follow_side(), side);
+        }
     }
 
     #[test]
     fn type_names_carry_a_version() {
-        use iceoryx2::prelude::ZeroCopySend;
+        use detour_core::avoidance::Strategy;
+use detour_core::boundary_following::Side;
+use iceoryx2::prelude::ZeroCopySend;
         // SAFETY: `type_name` is unsafe only because implementors could lie; ours are derived.
         let names = unsafe {
             [
@@ -233,7 +351,8 @@ mod tests {
             ]
         };
         for name in names {
-            assert!(name.starts_with("detour::") && name.ends_with("::v1"), "{name}");
+            let version = if name.starts_with("detour::DaemonStatus::") { "::v2" } else { "::v1" };
+            assert!(name.starts_with("detour::") && name.ends_with(version), "{name}");
         }
     }
 }

@@ -3,7 +3,7 @@
 //! agree with it. `docs/interface.md` ("Over the network") documents every key.
 //!
 //! A payload travels as its `#[repr(C)]` bytes, little-endian, exactly as in shared memory,
-//! tagged with its iceoryx2 type name (e.g. `detour::DaemonStatus::v1`): a reader checks the
+//! tagged with its iceoryx2 type name (e.g. `detour::DaemonStatus::v2`): a reader checks the
 //! tag and the length before it reinterprets the bytes, so a layout change (a new `::vN`) is
 //! refused instead of misread.
 //!
@@ -106,11 +106,31 @@ mod tests {
 
     #[test]
     fn a_status_survives_the_round_trip_through_its_bytes() {
-        let status = DaemonStatus { seq: 7, mode: 2, goal_x: 0.7, deadline_misses: 3, ..Default::default() };
+        let status = DaemonStatus {
+            seq: 7,
+            mode: 2,
+            goal_x: 0.7,
+            deadline_misses: 3,
+            strategy: 1,
+            vy_m_s: -0.25,
+            ..Default::default()
+        };
         let bytes = encode(&status);
-        assert_eq!(bytes.len(), 288);
+        assert_eq!(bytes.len(), 336);
         assert_eq!(&bytes[..8], &7u64.to_le_bytes(), "little-endian, at the repr(C) offsets");
-        assert_eq!(decode::<DaemonStatus>(bytes, Some("detour::DaemonStatus::v1")), Ok(status));
+        assert_eq!(&bytes[288..292], &1u32.to_le_bytes());
+        assert_eq!(&bytes[328..], &(-0.25f64).to_le_bytes());
+        assert_eq!(decode::<DaemonStatus>(bytes, Some("detour::DaemonStatus::v2")), Ok(status));
+    }
+
+    #[test]
+    fn a_version_1_status_is_refused_by_its_tag_and_by_its_length() {
+        let status = DaemonStatus::default();
+        assert!(matches!(
+            decode::<DaemonStatus>(encode(&status), Some("application/octet-stream;detour::DaemonStatus::v1")),
+            Err(WireError::Encoding { .. })
+        ));
+        assert!(matches!(decode::<DaemonStatus>(&[0; 288], None), Err(WireError::Length { len: 288, .. })));
     }
 
     #[test]

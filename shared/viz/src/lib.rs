@@ -7,28 +7,33 @@
 //! | `/tf` | `foxglove.FrameTransform` | `world` → `base_link`, the robot's pose |
 //! | `/robot/pose` | `foxglove.PoseInFrame` | the same pose in `world` |
 //! | `/world` | `foxglove.SceneUpdate` | obstacles (recordings) and the goal with its ±1 cm box |
-//! | `/robot/scene` | `foxglove.SceneUpdate` | body, IR rays (`base_link`), path and active target (`world`) |
+//! | `/robot/scene` | `foxglove.SceneUpdate` | body, IR rays (`base_link`), path, active target and remembered obstacle points, faded by age (`world`) |
 //! | `/wheel_cmd` | `detour.WheelCommand` | the three commanded wheel speeds, rad/s, and the mode |
 //! | `/loop` | `detour.LoopStats` | deadline misses, lateness and execution p99 |
+//! | `/controller` | `detour.Controller` | strategy, mode (its sub-mode), boundary side, remembered points, the safety layer's clearance and speed scale, the velocity in the robot frame |
 //!
 //! ```
 //! let schema = detour_viz::schema("detour.WheelCommand");
 //! assert_eq!(schema["title"], "detour.WheelCommand");
 //! ```
 
+use detour_core::avoidance::Strategy;
+use detour_core::boundary_following::Side;
 use detour_core::cycle::Mode;
 use detour_core::frames::{Pose, SENSOR_ANGLES_RAD, SENSOR_COUNT};
+use detour_interface::messages::{DaemonStatus, side_name};
 use detour_core::kinematics::RobotGeometry;
 use serde_json::{Value, json};
 
 /// The topics: (topic, schema name).
-pub const TOPICS: [(&str, &str); 6] = [
+pub const TOPICS: [(&str, &str); 7] = [
     ("/tf", "foxglove.FrameTransform"),
     ("/robot/pose", "foxglove.PoseInFrame"),
     ("/world", "foxglove.SceneUpdate"),
     ("/robot/scene", "foxglove.SceneUpdate"),
     ("/wheel_cmd", "detour.WheelCommand"),
     ("/loop", "detour.LoopStats"),
+    ("/controller", "detour.Controller"),
 ];
 
 /// Schema encoding and message encoding of every topic.
@@ -62,6 +67,12 @@ pub fn schema(name: &str) -> Value {
         "detour.WheelCommand" => json!({
             "wheel0_rad_s": {"type": "number"}, "wheel1_rad_s": {"type": "number"}, "wheel2_rad_s": {"type": "number"},
             "mode": {"type": "string"}, "mode_value": {"type": "integer"},
+        }),
+        "detour.Controller" => json!({
+            "strategy": {"type": "string"}, "mode": {"type": "string"}, "mode_value": {"type": "integer"},
+            "follow_side": {"type": "string"}, "remembered_points": {"type": "integer"},
+            "clearance_m": {"type": "number"}, "speed_scale": {"type": "number"},
+            "vx_m_s": {"type": "number"}, "vy_m_s": {"type": "number"}, "omega_rad_s": {"type": "number"},
         }),
         _ => json!({
             "deadline_misses": {"type": "integer"}, "lateness_p99_us": {"type": "number"}, "execution_p99_us": {"type": "number"},
@@ -130,6 +141,79 @@ pub fn loop_stats(deadline_misses: u64, lateness_p99_ns: u64, execution_p99_ns: 
         "lateness_p99_us": lateness_p99_ns as f64 / 1e3, "execution_p99_us": execution_p99_ns as f64 / 1e3})
 }
 
+/// What the controller is doing, beyond the wheel speeds: the `/controller` message.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControllerView {
+    pub strategy: Strategy,
+    /// The mode, which names the strategy's sub-mode (`follow-boundary`, `scan`, `arrive`, …).
+    pub mode: Mode,
+    /// The side of the boundary while following one.
+    pub follow_side: Option<Side>,
+    pub remembered_points: u32,
+    /// The safety layer's clearance to the nearest point, metres, if one was near.
+    pub clearance_m: Option<f64>,
+    /// The safety layer's speed factor in [0, 1].
+    pub speed_scale: f64,
+    /// The commanded translation in the robot frame (forward, left), m/s, and the turn rate,
+    /// rad/s.
+    pub vx_m_s: f64,
+    pub vy_m_s: f64,
+    pub omega_rad_s: f64,
+}
+
+impl ControllerView {
+    /// The view of a status message (`None` for a strategy this version does not know).
+    pub fn from_status(s: &DaemonStatus) -> Option<Self> {
+        Some(Self {
+            strategy: s.strategy()?,
+            mode: Mode::from_wire(s.mode).unwrap_or_default(),
+            follow_side: s.follow_side(),
+            remembered_points: s.remembered_points,
+            clearance_m: s.clearance(),
+            speed_scale: s.speed_scale,
+            vx_m_s: s.vx_m_s,
+            vy_m_s: s.vy_m_s,
+            omega_rad_s: s.omega,
+        })
+    }
+}
+
+/// `/controller`. Without a point near, `clearance_m` is left out (a plot shows a gap).
+pub fn controller(c: &ControllerView) -> Value {
+    let mut message = json!({"strategy": c.strategy.name(), "mode": c.mode.name(), "mode_value": c.mode as u32,
+        "follow_side": side_name(c.follow_side), "remembered_points": c.remembered_points,
+        "speed_scale": c.speed_scale, "vx_m_s": c.vx_m_s, "vy_m_s": c.vy_m_s, "omega_rad_s": c.omega_rad_s});
+    if let Some(clearance) = c.clearance_m {
+        message["clearance_m"] = json!(clearance);
+    }
+    message
+}
+
+/// A remembered obstacle point for `/memory`: where, base frame, and how long ago it was seen.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MemoryPoint {
+    pub x: f64,
+    pub y: f64,
+    pub age_s: f64,
+}
+
+/// How opaque a remembered point of `age_s` is drawn, of `max_age_s` it may reach: 1 when
+/// just seen, fading linearly to 0.15 when about to be forgotten.
+pub fn memory_opacity(age_s: f64, max_age_s: f64) -> f64 {
+    let fresh = 1.0 - (age_s / max_age_s.max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
+    0.15 + 0.85 * fresh
+}
+
+/// The remembered points as small magenta spheres, faded by age.
+fn memory_entity(t_ns: u64, points: &[MemoryPoint], max_age_s: f64) -> Value {
+    let spheres: Vec<Value> = points
+        .iter()
+        .map(|p| json!({"pose": at(p.x, p.y, 0.03, 0.0), "size": point(0.012, 0.012, 0.012),
+            "color": colour(0.8, 0.1, 0.6, memory_opacity(p.age_s, max_age_s))}))
+        .collect();
+    entity(t_ns, "world", "memory", json!({"spheres": spheres}))
+}
+
 /// The goal's entity: a sphere and its ±`box_m` square.
 pub fn goal_entity(gx: f64, gy: f64, box_m: f64) -> Value {
     let green = colour(0.2, 0.7, 0.2, 1.0);
@@ -151,6 +235,10 @@ pub struct RobotScene<'a> {
     pub avoiding: bool,
     /// The path so far in `world`, oldest first.
     pub path: &'a [(f64, f64)],
+    /// The remembered obstacle points in `world` (empty where they are not known, as in the
+    /// bridge's live view), and the age at which the memory forgets one, seconds.
+    pub memory: &'a [MemoryPoint],
+    pub memory_max_age_s: f64,
 }
 
 /// Body and IR rays in `base_link`, path and active target in `world`.
@@ -178,6 +266,7 @@ pub fn robot_scene(t_ns: u64, scene: &RobotScene<'_>, geometry: &RobotGeometry) 
         entity(t_ns, "base_link", "robot", body),
         entity(t_ns, "world", "path", json!({"lines": [line(path, 0.005, colour(0.1, 0.5, 0.9, 1.0))]})),
         entity(t_ns, "world", "target", target),
+        memory_entity(t_ns, scene.memory, scene.memory_max_age_s),
     ]})
 }
 
