@@ -151,9 +151,13 @@ class DurationStats(_Payload):
 
 
 class DaemonStatus(_Payload):
-    """The daemon's state and loop health, published at the status rate (288 bytes)."""
+    """The daemon's state and loop health, published at the status rate (336 bytes).
 
-    _type_name_ = "detour::DaemonStatus::v1"
+    Version 2 appends what the strategy is doing (``strategy`` … ``vy_m_s``); the fields of
+    version 1 keep their offsets.
+    """
+
+    _type_name_ = "detour::DaemonStatus::v2"
     _fields_ = [
         ("seq", ctypes.c_uint64),
         ("timestamp_ns", ctypes.c_uint64),
@@ -182,6 +186,14 @@ class DaemonStatus(_Payload):
         ("rejected_pose", ctypes.c_uint64),
         ("rejected_goal", ctypes.c_uint64),
         ("stale_events", ctypes.c_uint64),
+        ("strategy", ctypes.c_uint32),  # Strategy wire value
+        ("follow_side", ctypes.c_uint32),  # FollowSide wire value (following a boundary)
+        ("remembered_points", ctypes.c_uint32),  # (guarded) obstacle points remembered
+        ("has_clearance", ctypes.c_uint32),  # 0/1: whether clearance_m holds a value
+        ("clearance_m", ctypes.c_double),  # (guarded) safety layer's clearance, metres
+        ("speed_scale", ctypes.c_double),  # (guarded) safety layer's speed factor, [0, 1]
+        ("vx_m_s", ctypes.c_double),  # commanded translation, robot frame: forward
+        ("vy_m_s", ctypes.c_double),  # and to the left, m/s
     ]
 
 
@@ -201,7 +213,7 @@ EXPECTED_SIZES = {
     Goal: 32,
     WheelCommand: 80,
     DurationStats: 48,
-    DaemonStatus: 288,
+    DaemonStatus: 336,
 }
 """Sizes pinned by ``docs/interface.md``; checked when this module is imported."""
 
@@ -241,6 +253,34 @@ class Mode(enum.IntEnum):
             return cls(value)
         except ValueError:
             return None
+
+
+class Strategy(enum.IntEnum):
+    """The avoidance strategy the daemon runs (``DaemonStatus.strategy``)."""
+
+    GUARDED = 0  # obstacle memory, boundary following, safety layer (the default)
+    HANDOUT = 1  # the lab handout's Section 4.1, unchanged
+
+    @property
+    def label(self) -> str:
+        """The name used in the configuration and status output, e.g. ``guarded``."""
+        return self.name.lower()
+
+    @classmethod
+    def from_wire(cls, value: int) -> "Strategy | None":
+        """The strategy of a wire value, or None for an unknown one."""
+        try:
+            return cls(value)
+        except ValueError:
+            return None
+
+
+class FollowSide(enum.IntEnum):
+    """The side of the boundary being followed (``DaemonStatus.follow_side``)."""
+
+    NONE = 0  # not following a boundary
+    LEFT = 1  # the boundary is on the robot's left
+    RIGHT = 2  # the boundary is on the robot's right
 
 
 # ---------------------------------------------------------------------------------------------
@@ -576,7 +616,13 @@ def _main(argv: list[str]) -> int:
     parser.add_argument(
         "--channels", action="store_true", help="print the channels, type names and QoS as JSON"
     )
+    parser.add_argument(
+        "--enums", action="store_true", help="print the wire values of Mode, Strategy, FollowSide as JSON"
+    )
     args = parser.parse_args(argv)
+    if args.enums:
+        print(json.dumps({e.__name__: {m.name: m.value for m in e} for e in (Mode, Strategy, FollowSide)}))
+        return 0
     if args.channels:
         table = {
             c.channel_name: {

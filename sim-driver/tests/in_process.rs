@@ -3,8 +3,61 @@
 use std::path::Path;
 
 use detour_control::config::DaemonConfig;
+use detour_core::avoidance::Strategy;
+use detour_core::cycle::Mode;
+use detour_sim::record::Recorder;
 use detour_sim::scenario::Scenario;
 use detour_sim::simulation::{GOAL_BOX_M, Outcome, run_in_process};
+
+/// The recording of a shipped scenario run in-process with `strategy`.
+fn record(name: &str, strategy: Strategy) -> Recorder {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(format!("{name}.toml"));
+    let mut config = DaemonConfig::default();
+    config.avoidance.strategy = strategy;
+    let mut recorder = Recorder::new(config.avoidance.memory.max_age_s);
+    let report = run_in_process(&Scenario::load(&path).unwrap(), &config, Some(&mut recorder)).unwrap();
+    assert_eq!(report.outcome, Outcome::Reached, "{report:?}");
+    recorder
+}
+
+#[test]
+fn the_recording_names_the_boundary_side_exactly_while_the_robot_follows_the_wall() {
+    let recorder = record("wall", Strategy::Guarded);
+    let views: Vec<_> = recorder.rows.iter().map(|r| (r.mode, r.controller.expect("in-process rows"))).collect();
+    assert!(views.iter().any(|(mode, _)| *mode == Mode::FollowBoundary), "the wall is followed");
+    for (mode, view) in &views {
+        assert_eq!(view.strategy, Strategy::Guarded);
+        assert_eq!(view.follow_side.is_some(), *mode == Mode::FollowBoundary, "{mode:?} {view:?}");
+    }
+}
+
+#[test]
+fn a_guarded_robot_translates_sideways_and_the_handouts_never_does() {
+    let sideways = |strategy| {
+        let recorder = record("lab-demo-obstacle", strategy);
+        recorder.rows.iter().filter_map(|r| r.controller).map(|c| c.vy_m_s.abs()).fold(0.0, f64::max)
+    };
+    assert!(sideways(Strategy::Guarded) > 0.05);
+    assert!(sideways(Strategy::Handout) < 1e-9);
+}
+
+#[test]
+fn the_remembered_points_of_an_obstacle_run_are_recorded_with_their_ages() {
+    let recorder = record("lab-demo-obstacle", Strategy::Guarded);
+    assert!(!recorder.memory.is_empty(), "snapshots while the post is remembered");
+    let max_age = recorder.memory_max_age_s;
+    for snapshot in &recorder.memory {
+        assert!(snapshot.points.iter().all(|p| (0.0..=max_age + 0.02).contains(&p.age_s)));
+    }
+    // The post is at (0.35, 0.5) with radius 0.05, alone in the world: every remembered point
+    // lies near its surface (a hit is stored as an arc across the beam, which later readings
+    // shrink), most of them within 3 cm.
+    let off_surface = |p: &&detour_viz::MemoryPoint| ((p.x - 0.35).hypot(p.y - 0.5) - 0.05).abs();
+    let all: Vec<_> = recorder.memory.iter().flat_map(|s| &s.points).collect();
+    assert!(all.iter().all(|p| off_surface(p) < 0.1));
+    assert!(all.iter().filter(|p| off_surface(p) < 0.03).count() * 5 >= all.len() * 4);
+    assert!(record("lab-demo-obstacle", Strategy::Handout).memory.is_empty(), "the handout remembers nothing");
+}
 
 fn run(name: &str, noise_raw: f64) -> detour_sim::simulation::Report {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(format!("{name}.toml"));

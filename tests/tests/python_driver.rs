@@ -30,7 +30,8 @@ fn rust_layout() -> Value {
         "DaemonStatus": layout!(DaemonStatus {
             seq, timestamp_ns, mode, has_goal, goal_x, goal_y, target_x, target_y, rho, alpha, goal_distance_m, v, omega,
             min_distance_m, period_ns, cycles, uptime_ns, missed_releases, deadline_misses, lateness, execution,
-            ir_age_ns, pose_age_ns, rejected_ir, rejected_pose, rejected_goal, stale_events
+            ir_age_ns, pose_age_ns, rejected_ir, rejected_pose, rejected_goal, stale_events, strategy, follow_side,
+            remembered_points, has_clearance, clearance_m, speed_scale, vx_m_s, vy_m_s
         }),
     })
 }
@@ -45,6 +46,27 @@ fn python_structs_match_the_rust_layout_byte_for_byte() {
     assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
     let python: Value = serde_json::from_slice(&output.stdout).expect("the layout is JSON");
     assert_eq!(python, rust_layout());
+}
+
+#[test]
+fn python_enums_carry_the_rust_wire_values() {
+    use detour_core::avoidance::Strategy;
+    use detour_core::cycle::Mode;
+    use detour_interface::messages::{FOLLOW_SIDE_LEFT, FOLLOW_SIDE_NONE, FOLLOW_SIDE_RIGHT};
+    let output = Command::new("python3")
+        .arg(repo_root().join("examples/python/detour_messages.py"))
+        .arg("--enums")
+        .output()
+        .expect("python3 is installed");
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    let python: Value = serde_json::from_slice(&output.stdout).expect("the enums are JSON");
+    let upper = |name: &str| name.to_uppercase().replace('-', "_");
+    let modes: serde_json::Map<String, Value> =
+        Mode::ALL.iter().map(|m| (upper(m.name()), json!(*m as u32))).collect();
+    let strategies: serde_json::Map<String, Value> =
+        Strategy::ALL.iter().map(|s| (upper(s.name()), json!(*s as u32))).collect();
+    let sides = json!({"NONE": FOLLOW_SIDE_NONE, "LEFT": FOLLOW_SIDE_LEFT, "RIGHT": FOLLOW_SIDE_RIGHT});
+    assert_eq!(python, json!({"Mode": modes, "Strategy": strategies, "FollowSide": sides}));
 }
 
 /// A virtual environment with the iceoryx2 Python package, made once under `target/`.

@@ -81,4 +81,50 @@ fn a_recording_has_every_channel_with_its_schema_and_messages() {
     assert_eq!(expect("/world", "foxglove.SceneUpdate"), 1);
     assert!(expect("/robot/scene", "foxglove.SceneUpdate").abs_diff(rows / 20) <= 2);
     assert!(expect("/loop", "detour.LoopStats") > rows / 2, "{counts:?}");
+    // From the daemon's status: every row after the first status names strategy and sub-mode.
+    assert!(expect("/controller", "detour.Controller") > rows * 9 / 10, "{counts:?}");
+}
+
+/// The messages of `topic` in an MCAP file, decoded.
+fn messages(bytes: &[u8], topic: &str) -> Vec<serde_json::Value> {
+    mcap::MessageStream::new(bytes)
+        .unwrap()
+        .map(Result::unwrap)
+        .filter(|m| m.channel.topic == topic)
+        .map(|m| serde_json::from_slice(&m.data).unwrap())
+        .collect()
+}
+
+#[test]
+fn a_recording_names_the_strategy_its_sub_modes_and_shows_the_remembered_points() {
+    let sandbox = Sandbox::new("mcap-guarded");
+    let (mcap, csv) = (sandbox.root.join("run.mcap"), sandbox.root.join("run.csv"));
+    let scenario = repo_root().join("scenarios/lab-demo-obstacle.toml");
+    let report = run(
+        &sandbox,
+        &[
+            scenario.to_str().unwrap(),
+            "--in-process",
+            "--mcap",
+            mcap.to_str().unwrap(),
+            "--record",
+            csv.to_str().unwrap(),
+        ],
+    );
+    assert_eq!(report["outcome"], "reached", "{report}");
+    let bytes = std::fs::read(&mcap).unwrap();
+    let controller = messages(&bytes, "/controller");
+    assert!(controller.iter().all(|c| c["strategy"] == "guarded"), "{:?}", controller.first());
+    let modes: std::collections::BTreeSet<&str> = controller.iter().map(|c| c["mode"].as_str().unwrap()).collect();
+    assert!(modes.contains("scan") && modes.contains("go-to-goal"), "{modes:?}");
+    assert!(controller.iter().any(|c| c["remembered_points"].as_u64().unwrap() > 0));
+    assert!(controller.iter().any(|c| c["clearance_m"].is_number()));
+    let remembered = messages(&bytes, "/robot/scene").iter().any(|scene| {
+        scene["entities"].as_array().unwrap().iter().any(|e| e["id"] == "memory" && !e["spheres"].as_array().unwrap().is_empty())
+    });
+    assert!(remembered, "some scene shows remembered points");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let column = header.iter().position(|h| *h == "strategy").expect("a strategy column");
+    assert!(text.lines().skip(1).all(|l| l.split(',').nth(column) == Some("guarded")));
 }

@@ -337,9 +337,7 @@ mod tests {
 
     #[test]
     fn type_names_carry_a_version() {
-        use detour_core::avoidance::Strategy;
-use detour_core::boundary_following::Side;
-use iceoryx2::prelude::ZeroCopySend;
+        use iceoryx2::prelude::ZeroCopySend;
         // SAFETY: `type_name` is unsafe only because implementors could lie; ours are derived.
         let names = unsafe {
             [
