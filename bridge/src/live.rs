@@ -137,8 +137,14 @@ impl LiveView {
             ((s.target_x, s.target_y), avoiding)
         });
         // The daemon does not publish its obstacle memory: the view shows the points seen.
-        let scene =
-            RobotScene { distances: self.distances, target, avoiding, path: &path, memory: &[], memory_max_age_s: 1.0 };
+        let scene = RobotScene {
+            distances: self.distances,
+            target,
+            avoiding,
+            path: &path,
+            memory: &[],
+            memory_max_age_s: 1.0,
+        };
         detour_viz::robot_scene(t, &scene, &self.geometry)
     }
 

@@ -170,7 +170,8 @@ fn run_case(
     scenario.name = case.name();
     let mut recorder = Recorder::new(config.avoidance.memory.max_age_s);
     let report = run_live(ports, &scenario, config, Some(&mut recorder), shutdown)?;
-    let (plot, csv) = (out_dir.join(format!("{}.svg", case.name())), out_dir.join(format!("{}.csv", case.name())));
+    let (plot, csv) =
+        (out_dir.join(format!("{}.svg", case.name())), out_dir.join(format!("{}.csv", case.name())));
     plot_run(&plot, &scenario, &recorder, &report, &config.robot).map_err(DemoError::Plot)?;
     let file = std::fs::File::create(&csv).map_err(output_error(&csv))?;
     recorder.write_csv(std::io::BufWriter::new(file)).map_err(output_error(&csv))?;

@@ -66,7 +66,12 @@ fn robot_scene(t_ns: u64, recorder: &Recorder, rows: &[Row], geometry: &RobotGeo
 }
 
 /// Writes a recording of the recorder's rows (100 Hz) and memory to `path`.
-pub fn write(path: &Path, scenario: &Scenario, recorder: &Recorder, geometry: &RobotGeometry) -> Result<(), String> {
+pub fn write(
+    path: &Path,
+    scenario: &Scenario,
+    recorder: &Recorder,
+    geometry: &RobotGeometry,
+) -> Result<(), String> {
     let file = std::fs::File::create(path).map_err(|e| format!("cannot create {}: {e}", path.display()))?;
     write_to(BufWriter::new(file), scenario, recorder, geometry)
         .map_err(|e| format!("cannot write {}: {e}", path.display()))

@@ -38,6 +38,8 @@ const GOAL_COLOUR: RGBColor = RGBColor(44, 160, 44);
 const BODY_COLOUR: RGBColor = RGBColor(60, 60, 60);
 const RAY_COLOUR: RGBColor = RGBColor(188, 189, 34);
 const MEMORY_COLOUR: RGBColor = RGBColor(204, 25, 153);
+/// [`MEMORY_COLOUR`] at the opacity of a point about to be forgotten, over white.
+const MEMORY_FAINT_COLOUR: RGBColor = RGBColor(240, 186, 224);
 /// The body is drawn every this many seconds along the path.
 const BODY_INTERVAL_S: f64 = 1.0;
 
@@ -61,7 +63,7 @@ fn draw(
 ) -> Result<(), Box<dyn std::error::Error>> {
     let rows = &recorder.rows;
     let (x_range, y_range) = bounds(scenario, rows, robot.body_radius_m);
-    let root = SVGBackend::new(path, (1040, 800)).into_drawing_area();
+    let root = SVGBackend::new(path, (1100, 800)).into_drawing_area();
     root.fill(&WHITE)?;
     let (map, legend_panel) = root.split_horizontally(800);
     let mut legend = Vec::new();
@@ -133,10 +135,8 @@ fn draw(
             let opacity = memory_opacity(p.age_s, recorder.memory_max_age_s);
             Circle::new((p.x, p.y), 2, MEMORY_COLOUR.mix(opacity).filled())
         }))?;
-        legend.push((
-            format!("remembered points at the end ({}; faded by age)", memory.len()),
-            MEMORY_COLOUR,
-        ));
+        legend.push((format!("{} points remembered at the end", memory.len()), MEMORY_COLOUR));
+        legend.push(("(faint: about to be forgotten)".into(), MEMORY_FAINT_COLOUR));
     }
 
     // The body every BODY_INTERVAL_S, faint, and at the end, solid: a disc and its heading.

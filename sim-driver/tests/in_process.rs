@@ -23,7 +23,8 @@ fn record(name: &str, strategy: Strategy) -> Recorder {
 #[test]
 fn the_recording_names_the_boundary_side_exactly_while_the_robot_follows_the_wall() {
     let recorder = record("wall", Strategy::Guarded);
-    let views: Vec<_> = recorder.rows.iter().map(|r| (r.mode, r.controller.expect("in-process rows"))).collect();
+    let views: Vec<_> =
+        recorder.rows.iter().map(|r| (r.mode, r.controller.expect("in-process rows"))).collect();
     assert!(views.iter().any(|(mode, _)| *mode == Mode::FollowBoundary), "the wall is followed");
     for (mode, view) in &views {
         assert_eq!(view.strategy, Strategy::Guarded);
@@ -56,7 +57,10 @@ fn the_remembered_points_of_an_obstacle_run_are_recorded_with_their_ages() {
     let all: Vec<_> = recorder.memory.iter().flat_map(|s| &s.points).collect();
     assert!(all.iter().all(|p| off_surface(p) < 0.1));
     assert!(all.iter().filter(|p| off_surface(p) < 0.03).count() * 5 >= all.len() * 4);
-    assert!(record("lab-demo-obstacle", Strategy::Handout).memory.is_empty(), "the handout remembers nothing");
+    assert!(
+        record("lab-demo-obstacle", Strategy::Handout).memory.is_empty(),
+        "the handout remembers nothing"
+    );
 }
 
 fn run(name: &str, noise_raw: f64) -> detour_sim::simulation::Report {

@@ -112,7 +112,9 @@ fn a_goal_sent_on_host_b_drives_the_robot_on_host_a_there_and_b_reads_the_same_s
     let on_b = last_json_line(&ctl_until_ok(|| b.remote_ctl(&["--robot", "alpha", "status", "--json"])));
     let keys = |v: &serde_json::Value| v.as_object().unwrap().keys().cloned().collect::<Vec<_>>();
     assert_eq!(keys(&on_a), keys(&on_b));
-    for key in ["namespace", "strategy", "mode", "goal", "target", "nominal_rate_hz", "rejected_ir", "rejected_goal"] {
+    for key in
+        ["namespace", "strategy", "mode", "goal", "target", "nominal_rate_hz", "rejected_ir", "rejected_goal"]
+    {
         assert_eq!(on_a[key], on_b[key], "{key}: A {on_a} B {on_b}");
     }
     let table_a = stdout(&a.ctl(&["status"]));

@@ -115,12 +115,17 @@ fn a_recording_names_the_strategy_its_sub_modes_and_shows_the_remembered_points(
     let bytes = std::fs::read(&mcap).unwrap();
     let controller = messages(&bytes, "/controller");
     assert!(controller.iter().all(|c| c["strategy"] == "guarded"), "{:?}", controller.first());
-    let modes: std::collections::BTreeSet<&str> = controller.iter().map(|c| c["mode"].as_str().unwrap()).collect();
+    let modes: std::collections::BTreeSet<&str> =
+        controller.iter().map(|c| c["mode"].as_str().unwrap()).collect();
     assert!(modes.contains("scan") && modes.contains("go-to-goal"), "{modes:?}");
     assert!(controller.iter().any(|c| c["remembered_points"].as_u64().unwrap() > 0));
     assert!(controller.iter().any(|c| c["clearance_m"].is_number()));
     let remembered = messages(&bytes, "/robot/scene").iter().any(|scene| {
-        scene["entities"].as_array().unwrap().iter().any(|e| e["id"] == "memory" && !e["spheres"].as_array().unwrap().is_empty())
+        scene["entities"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|e| e["id"] == "memory" && !e["spheres"].as_array().unwrap().is_empty())
     });
     assert!(remembered, "some scene shows remembered points");
     let text = std::fs::read_to_string(&csv).unwrap();

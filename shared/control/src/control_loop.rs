@@ -10,8 +10,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use detour_core::boundary_following::Side;
 use detour_core::cycle::{Controller, ControllerState, Mode, Step, step};
-use detour_core::guarded::Phase;
 use detour_core::frames::Pose;
+use detour_core::guarded::Phase;
 use detour_interface::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
 use detour_interface::validation::{Limits, Rejection, StreamGate, check_goal, check_ir, check_pose};
 use nalgebra::Point2;

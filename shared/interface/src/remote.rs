@@ -127,7 +127,10 @@ mod tests {
     fn a_version_1_status_is_refused_by_its_tag_and_by_its_length() {
         let status = DaemonStatus::default();
         assert!(matches!(
-            decode::<DaemonStatus>(encode(&status), Some("application/octet-stream;detour::DaemonStatus::v1")),
+            decode::<DaemonStatus>(
+                encode(&status),
+                Some("application/octet-stream;detour::DaemonStatus::v1")
+            ),
             Err(WireError::Encoding { .. })
         ));
         assert!(matches!(decode::<DaemonStatus>(&[0; 288], None), Err(WireError::Length { len: 288, .. })));

@@ -21,8 +21,8 @@ use detour_core::avoidance::Strategy;
 use detour_core::boundary_following::Side;
 use detour_core::cycle::Mode;
 use detour_core::frames::{Pose, SENSOR_ANGLES_RAD, SENSOR_COUNT};
-use detour_interface::messages::{DaemonStatus, side_name};
 use detour_core::kinematics::RobotGeometry;
+use detour_interface::messages::{DaemonStatus, side_name};
 use serde_json::{Value, json};
 
 /// The topics: (topic, schema name).
@@ -208,8 +208,10 @@ pub fn memory_opacity(age_s: f64, max_age_s: f64) -> f64 {
 fn memory_entity(t_ns: u64, points: &[MemoryPoint], max_age_s: f64) -> Value {
     let spheres: Vec<Value> = points
         .iter()
-        .map(|p| json!({"pose": at(p.x, p.y, 0.03, 0.0), "size": point(0.012, 0.012, 0.012),
-            "color": colour(0.8, 0.1, 0.6, memory_opacity(p.age_s, max_age_s))}))
+        .map(|p| {
+            json!({"pose": at(p.x, p.y, 0.03, 0.0), "size": point(0.012, 0.012, 0.012),
+            "color": colour(0.8, 0.1, 0.6, memory_opacity(p.age_s, max_age_s))})
+        })
         .collect();
     entity(t_ns, "world", "memory", json!({"spheres": spheres}))
 }
