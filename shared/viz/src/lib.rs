@@ -287,3 +287,44 @@ pub fn obstacles_seen(t_ns: u64, points: &[(f64, f64)]) -> Value {
 pub fn is_hit(distance_m: f64) -> bool {
     distance_m < RAY_HIT_BELOW_M
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn view(clearance_m: Option<f64>) -> ControllerView {
+        ControllerView {
+            strategy: Strategy::Guarded,
+            mode: Mode::FollowBoundary,
+            follow_side: Some(Side::Right),
+            remembered_points: 12,
+            clearance_m,
+            speed_scale: 0.4,
+            vx_m_s: 0.1,
+            vy_m_s: 0.2,
+            omega_rad_s: 0.3,
+        }
+    }
+
+    #[test]
+    fn the_controller_message_names_strategy_sub_mode_and_side_and_leaves_out_a_missing_clearance() {
+        let message = controller(&view(Some(0.03)));
+        assert_eq!(message["strategy"], "guarded");
+        assert_eq!(message["mode"], "follow-boundary");
+        assert_eq!(message["mode_value"], Mode::FollowBoundary as u32);
+        assert_eq!(message["follow_side"], "right");
+        assert_eq!(message["clearance_m"], 0.03);
+        assert!(controller(&view(None)).get("clearance_m").is_none());
+        let fields = schema("detour.Controller")["properties"].as_object().unwrap().clone();
+        for key in message.as_object().unwrap().keys() {
+            assert!(fields.contains_key(key), "{key} is in the schema");
+        }
+    }
+
+    #[test]
+    fn remembered_points_fade_with_age_but_never_vanish() {
+        assert_eq!(memory_opacity(0.0, 5.0), 1.0);
+        assert!(memory_opacity(2.5, 5.0) < 1.0 && memory_opacity(2.5, 5.0) > memory_opacity(5.0, 5.0));
+        assert!((memory_opacity(9.0, 5.0) - 0.15).abs() < 1e-12);
+    }
+}
