@@ -42,6 +42,9 @@ impl RunError {
 /// The daemon's channels over iceoryx2.
 pub struct IpcPorts {
     ir: Subscriber<IrSample>,
+    /// IR samples taken from the subscriber while wake-on-sample polled for its slot's, oldest
+    /// first, at most the channel's buffer (the oldest dropped, as iceoryx2's safe overflow).
+    held_ir: std::collections::VecDeque<IrSample>,
     pose: Subscriber<PoseSample>,
     goal: Subscriber<Goal>,
     command: Publisher<WheelCommand>,
@@ -56,6 +59,7 @@ impl IpcPorts {
         let status = link.publisher()?;
         Ok(Self {
             ir: link.subscriber()?,
+            held_ir: std::collections::VecDeque::with_capacity(Channel::Ir.qos().subscriber_buffer_size),
             pose: link.subscriber()?,
             goal: link.subscriber()?,
             command,
@@ -66,7 +70,21 @@ impl IpcPorts {
 
 impl Ports for IpcPorts {
     fn receive_ir(&mut self, accept: &mut dyn FnMut(IrSample)) -> Result<(), IpcError> {
+        self.held_ir.drain(..).for_each(&mut *accept);
         self.ir.drain(accept)
+    }
+    fn pending_ir_ns(&mut self) -> Option<u64> {
+        let held = &mut self.held_ir;
+        let taken = self.ir.drain(|sample| {
+            if held.len() == Channel::Ir.qos().subscriber_buffer_size {
+                held.pop_front();
+            }
+            held.push_back(sample);
+        });
+        match taken {
+            Ok(()) => held.back().map(|s| s.timestamp_ns),
+            Err(_) => Some(u64::MAX),
+        }
     }
     fn receive_pose(&mut self, accept: &mut dyn FnMut(PoseSample)) -> Result<(), IpcError> {
         self.pose.drain(accept)

@@ -235,8 +235,9 @@ class Report:
     """The outcome of a run, printed as JSON with ``--json``.
 
     ``time_s`` counts from the daemon's first command. ``latency_*_ms`` is the IR-to-actuator
-    latency: when this driver picked the command up minus its ``ir_timestamp_ns`` (so it
-    includes up to one 5 ms polling period of this driver).
+    latency: when this driver picked up the first command computed from an IR sample minus
+    the sample's ``ir_timestamp_ns`` (so it includes this driver's polling: every 200 µs after
+    a sample, 5 ms otherwise).
     """
 
     outcome: str
@@ -250,6 +251,8 @@ class Report:
     commands: int
     watchdog_stops: int
     latency_p50_ms: float | None
+    latency_p90_ms: float | None
+    latency_p99_ms: float | None
     latency_max_ms: float | None
 
 
@@ -260,6 +263,7 @@ class _CommandState:
     first_rx_ns: int | None = None  # the run's clock starts with the first command
     last_rx_ns: int = 0
     last_seq: int = 0
+    last_ir_seq: int = 0  # a later command from the same sample is not a new latency
     mode: Mode | None = None
     received: int = 0
     watchdog_tripped: bool = False
@@ -326,7 +330,8 @@ class Driver:
                 label = mode.label if mode is not None else f"unknown ({command.mode})"
                 log.info("daemon mode: %s", label)
                 cmd.mode = mode
-            if command.ir_seq > 0:
+            if command.ir_seq > 0 and command.ir_seq != cmd.last_ir_seq:
+                cmd.last_ir_seq = command.ir_seq
                 cmd.latencies_ns.append(now_ns - command.ir_timestamp_ns)
             wheels = list(command.wheel_rad_s)
             valid = mode is not None and all(map(math.isfinite, wheels))
@@ -420,6 +425,10 @@ class Driver:
         r, (gx, gy), cmd = self.robot, self.goal, self.cmd
         elapsed_ns = 0 if cmd.first_rx_ns is None else time.monotonic_ns() - cmd.first_rx_ns
         latencies = sorted(cmd.latencies_ns)
+
+        def quantile_ms(q: float) -> float | None:
+            return latencies[min(len(latencies) - 1, int(q * len(latencies)))] / 1e6 if latencies else None
+
         return Report(
             outcome=outcome,
             final_x=r.x,
@@ -431,7 +440,9 @@ class Driver:
             goal_y=gy,
             commands=cmd.received,
             watchdog_stops=cmd.watchdog_stops,
-            latency_p50_ms=latencies[len(latencies) // 2] / 1e6 if latencies else None,
+            latency_p50_ms=quantile_ms(0.5),
+            latency_p90_ms=quantile_ms(0.9),
+            latency_p99_ms=quantile_ms(0.99),
             latency_max_ms=latencies[-1] / 1e6 if latencies else None,
         )
 

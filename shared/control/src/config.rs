@@ -18,6 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::monitor::OverrunPolicy;
 use crate::phase::PhaseLockSettings;
+use crate::wake::WakeSettings;
 use crate::realtime::RealtimeConfig;
 use detour_interface::ipc::IpcConfig;
 use detour_interface::validation::check_goal_position;
@@ -63,7 +64,10 @@ pub struct LoopConfig {
     pub status_rate_hz: f64,
     /// `"sensor"` (default): move the releases, by at most `phase_slew_percent` of the period
     /// per cycle, so that each comes `phase_lead_us` after the IR samples arrive, while a
-    /// driver publishes at the loop's rate; `"off"`: releases keep the phase of start-up.
+    /// driver publishes at the loop's rate; `"wake"`: wake on each IR sample instead (polled
+    /// from `wake_early_us` before it is due until `wake_wait_us` after), with the phase-locked
+    /// release half a period after the samples as the backstop; `"off"`: releases keep the
+    /// phase of start-up.
     pub phase_lock: PhaseLockMode,
     /// How long after an IR sample's timestamp the locked release comes, µs (default 20; at
     /// most half the period). It must cover the driver's publish and the IPC hop.
@@ -71,6 +75,14 @@ pub struct LoopConfig {
     /// The largest phase shift per cycle, percent of the period (default 1; 0 to 10). A driver
     /// whose rate is farther than this from the loop's is not followed.
     pub phase_slew_percent: f64,
+    /// With `phase_lock = "wake"`: how long before a sample is due the loop starts polling for
+    /// it, µs (default 30; it covers the timer's wake-up lateness and the driver's early
+    /// samples). `wake_early_us + wake_wait_us` is at most half the period.
+    pub wake_early_us: f64,
+    /// With `phase_lock = "wake"`: how long after a sample is due the loop keeps polling for a
+    /// late one before it sleeps to the backstop, µs (default 200; it covers the driver's
+    /// jitter, and is CPU the loop spends when a sample is late or missing).
+    pub wake_wait_us: f64,
 }
 
 impl Default for LoopConfig {
@@ -82,6 +94,8 @@ impl Default for LoopConfig {
             phase_lock: PhaseLockMode::Sensor,
             phase_lead_us: 20.0,
             phase_slew_percent: 1.0,
+            wake_early_us: 30.0,
+            wake_wait_us: 200.0,
         }
     }
 }
@@ -92,6 +106,8 @@ impl Default for LoopConfig {
 pub enum PhaseLockMode {
     /// Releases follow the IR samples' phase.
     Sensor,
+    /// Each cycle runs when its IR sample arrives; the phase-locked release is the backstop.
+    Wake,
     /// Releases keep the phase they started with.
     Off,
 }
@@ -224,13 +240,31 @@ impl DaemonConfig {
         self.control_loop.deadline_ms.map_or(self.period_ns(), |ms| (ms * 1e6).round() as u64)
     }
 
-    /// The phase lock's settings, or `None` when `[loop] phase_lock = "off"`.
+    /// The phase lock's settings, or `None` when `[loop] phase_lock = "off"`. With `"wake"`
+    /// the locked release is the backstop, half a period after the samples: as far as it can
+    /// be from both neighbours, so a late sample is still waited for and a missing one is
+    /// replaced by a cycle on the old one, while the rate stays the loop's.
     pub fn phase_lock(&self) -> Option<PhaseLockSettings> {
         let l = &self.control_loop;
-        (l.phase_lock == PhaseLockMode::Sensor).then(|| PhaseLockSettings {
+        let lead_ns = match l.phase_lock {
+            PhaseLockMode::Off => return None,
+            PhaseLockMode::Sensor => (l.phase_lead_us * 1e3).round() as u64,
+            PhaseLockMode::Wake => self.period_ns() / 2,
+        };
+        Some(PhaseLockSettings {
             period_ns: self.period_ns(),
-            lead_ns: (l.phase_lead_us * 1e3).round() as u64,
+            lead_ns,
             max_slew_ns: (self.period_ns() as f64 * l.phase_slew_percent / 100.0).round() as u64,
+        })
+    }
+
+    /// The wake-on-sample settings, or `None` unless `[loop] phase_lock = "wake"`.
+    pub fn wake(&self) -> Option<WakeSettings> {
+        let l = &self.control_loop;
+        (l.phase_lock == PhaseLockMode::Wake).then(|| WakeSettings {
+            early_ns: (l.wake_early_us * 1e3).round() as u64,
+            wait_ns: (l.wake_wait_us * 1e3).round() as u64,
+            period_ns: self.period_ns(),
         })
     }
 
@@ -283,6 +317,23 @@ impl DaemonConfig {
                 format!(
                     "must be above 0 and at most 10 (% of the period per cycle), got {}",
                     l.phase_slew_percent
+                ),
+            ));
+        }
+        for (key, value) in [("loop.wake_early_us", l.wake_early_us), ("loop.wake_wait_us", l.wake_wait_us)] {
+            if !(value >= 0.0 && value <= half_period_us) {
+                return Err(ConfigError::new(
+                    key,
+                    format!("must be between 0 and half the period ({half_period_us} µs), got {value}"),
+                ));
+            }
+        }
+        if l.wake_early_us + l.wake_wait_us > half_period_us {
+            return Err(ConfigError::new(
+                "loop.wake_wait_us",
+                format!(
+                    "loop.wake_early_us + loop.wake_wait_us must be at most half the period ({half_period_us} µs): the backstop comes half a period after each sample; got {} + {}",
+                    l.wake_early_us, l.wake_wait_us
                 ),
             ));
         }
@@ -363,6 +414,15 @@ mod tests {
     }
 
     #[test]
+    fn wake_on_sample_puts_the_backstop_half_a_period_after_the_samples() {
+        let c = DaemonConfig::parse("[loop]\nrate_hz = 1000.0\nphase_lock = \"wake\"\n", "wake").unwrap();
+        assert_eq!(c.phase_lock().unwrap().lead_ns, 500_000);
+        let wake = c.wake().unwrap();
+        assert_eq!((wake.early_ns, wake.wait_ns), (30_000, 200_000));
+        assert_eq!(DaemonConfig::parse("", "default").unwrap().wake(), None, "the timer is the default");
+    }
+
+    #[test]
     fn each_bad_value_names_its_key() {
         assert_eq!(key_of("[loop]\nrate_hz = 0.0\n"), "loop.rate_hz");
         assert_eq!(key_of("[loop]\nrate_hz = -5.0\n"), "loop.rate_hz");
@@ -378,6 +438,9 @@ mod tests {
         assert_eq!(key_of("[loop]\nphase_slew_percent = 0.0\n"), "loop.phase_slew_percent");
         assert_eq!(key_of("[loop]\nphase_slew_percent = 50.0\n"), "loop.phase_slew_percent");
         assert_eq!(key_of("[loop]\nphase_lock = \"maybe\"\n"), "loop.phase_lock");
+        assert_eq!(key_of("[loop]\nwake_early_us = -1.0\n"), "loop.wake_early_us");
+        assert_eq!(key_of("[loop]\nwake_wait_us = inf\n"), "loop.wake_wait_us");
+        assert_eq!(key_of("[loop]\nrate_hz = 2000.0\nwake_early_us = 100.0\nwake_wait_us = 200.0\n"), "loop.wake_wait_us");
     }
 
     #[test]

@@ -18,8 +18,9 @@ use detour_interface::ipc::IpcError;
 
 use crate::config::DaemonConfig;
 use crate::monitor::{DeadlineMonitor, Decision, OverrunPolicy, Verdict};
-use crate::phase::{PhaseLock, PhaseLockSettings};
+use crate::phase::{LockState, PhaseLock, PhaseLockSettings};
 use crate::schedule::ReleaseSchedule;
+use crate::wake::{DueEstimator, WakePlan, WakeSettings};
 
 /// The loop's source of time.
 pub trait Clock {
@@ -27,6 +28,21 @@ pub trait Clock {
     fn now_ns(&self) -> u64;
     /// Blocks until the absolute time `deadline_ns`.
     fn sleep_until_ns(&self, deadline_ns: u64);
+    /// Busy-waits until `ready()` or the absolute time `deadline_ns`, whichever comes first;
+    /// returns whether `ready()` was. `ready()` is asked at least once, even at the deadline.
+    /// (Wake-on-sample: a poll of the subscriber costs about a microsecond, a wake-up from a
+    /// sleep tens on a VM; see [`crate::wake`].)
+    fn spin_until_ns(&self, deadline_ns: u64, ready: &mut dyn FnMut() -> bool) -> bool {
+        loop {
+            if ready() {
+                return true;
+            }
+            if self.now_ns() >= deadline_ns {
+                return false;
+            }
+            std::hint::spin_loop();
+        }
+    }
 }
 
 /// The real clock: CLOCK_MONOTONIC and `clock_nanosleep(TIMER_ABSTIME)`.
@@ -48,6 +64,10 @@ impl Clock for MonotonicClock {
 /// The loop's channels. Receivers hand over every sample since the last call, oldest first.
 pub trait Ports {
     fn receive_ir(&mut self, accept: &mut dyn FnMut(IrSample)) -> Result<(), IpcError>;
+    /// The timestamp of the newest IR sample waiting to be received, unvalidated, if any
+    /// (wake-on-sample polls this, to tell its slot's sample from a late one of the slot
+    /// before). On an error, `Some(u64::MAX)`: the cycle's receive then reports and counts it.
+    fn pending_ir_ns(&mut self) -> Option<u64>;
     fn receive_pose(&mut self, accept: &mut dyn FnMut(PoseSample)) -> Result<(), IpcError>;
     fn receive_goal(&mut self, accept: &mut dyn FnMut(Goal)) -> Result<(), IpcError>;
     fn publish_command(&mut self, command: &WheelCommand) -> Result<(), IpcError>;
@@ -108,6 +128,8 @@ pub struct LoopSettings {
     pub overrun: OverrunPolicy,
     /// `None` when the releases keep their start-up phase.
     pub phase_lock: Option<PhaseLockSettings>,
+    /// `Some` when each cycle runs on its IR sample, the phase-locked release as the backstop.
+    pub wake: Option<WakeSettings>,
 }
 
 impl LoopSettings {
@@ -131,6 +153,7 @@ impl LoopSettings {
             goal_limits: Limits { stale_after_ns: 0, future_tolerance_ns: future },
             overrun: config.monitor,
             phase_lock: config.phase_lock(),
+            wake: config.wake(),
         }
     }
 }
@@ -229,7 +252,9 @@ impl ControlLoop {
     /// Runs at the configured rate until `shutdown` is set or the overrun policy gives up,
     /// then publishes a final zero command. `after_cycle` is called after each cycle (the
     /// daemon uses it for systemd notifications). With `[loop] phase_lock = "sensor"` the
-    /// releases follow the IR samples' phase (see [`crate::phase`]); the period never changes.
+    /// releases follow the IR samples' phase (see [`crate::phase`]); with `"wake"` each cycle
+    /// runs when its sample arrives, the release as its backstop (see [`crate::wake`]). The
+    /// period never changes, and every period runs exactly one cycle.
     pub fn run(
         &mut self,
         clock: &impl Clock,
@@ -242,24 +267,52 @@ impl ControlLoop {
             ReleaseSchedule::new(clock.now_ns() + self.settings.period_ns, self.settings.period_ns);
         self.first_release_ns = schedule.release_ns();
         let mut phase = self.settings.phase_lock.map(PhaseLock::new);
+        let mut opened = self.first_release_ns - self.settings.period_ns;
+        let mut due = self.settings.wake.map(|wake| DueEstimator::new(wake));
         while !shutdown.load(Ordering::Relaxed) {
-            let release = schedule.release_ns();
-            self.last_release_ns = release;
-            clock.sleep_until_ns(release);
+            let backstop = schedule.release_ns();
+            let locked = phase.as_ref().is_some_and(|lock| lock.state() == LockState::Locked);
+            let plan = self.settings.wake.map(|wake| {
+                let due = due.as_ref().filter(|_| locked).and_then(|d| d.due_ns(opened));
+                WakePlan::new(wake, opened, backstop, due)
+            });
+            let on_sample = match &plan {
+                Some(plan) => Self::wait_for_sample(clock, ports, plan),
+                None => {
+                    clock.sleep_until_ns(backstop);
+                    false
+                }
+            };
             let wake = clock.now_ns();
+            let newest_before = self.ir.latest.map(|s| s.timestamp_ns);
             self.cycle(wake, ports);
             let done = clock.now_ns();
+            let newest = self.ir.latest.map(|s| s.timestamp_ns);
+            // A cycle woken by a sample that was rejected counts from the start of polling.
+            let release = match plan {
+                Some(plan) if on_sample => plan.release_of_sample(
+                    newest.filter(|_| newest != newest_before).unwrap_or(plan.poll_from_ns),
+                    wake,
+                ),
+                _ => backstop,
+            };
+            self.last_release_ns = release;
             if let Some(lock) = phase.as_mut() {
-                schedule.shift(lock.observe(release, self.ir.latest.map(|s| s.timestamp_ns)));
+                schedule.shift(lock.observe(backstop, newest));
+            }
+            if let Some(due) = due.as_mut() {
+                due.observe(newest);
             }
             let skipped = schedule.advance(done);
+            // The next slot opens when this one has ended and its cycle is done.
+            opened = done.max(backstop);
             if let Verdict::Missed { warn: Some(misses) } = self.monitor.record(release, wake, done, skipped)
             {
                 tracing::warn!(
                     misses_since_last_warning = misses,
                     total = self.monitor.deadline_misses,
                     execution_us = (done - wake) / 1000,
-                    lateness_us = (wake - release) / 1000,
+                    lateness_us = wake.saturating_sub(release) / 1000,
                     deadline_us = self.settings.deadline_ns / 1000,
                     "deadline missed"
                 );
@@ -281,6 +334,21 @@ impl ControlLoop {
         }
         self.shutdown(clock.now_ns(), ports);
         end
+    }
+
+    /// Waits for the slot's cycle as `plan` says: sleeps to the start of polling, polls for
+    /// the slot's IR sample until its end, else sleeps to the backstop. Returns whether a
+    /// sample woke it.
+    fn wait_for_sample(clock: &impl Clock, ports: &mut impl Ports, plan: &WakePlan) -> bool {
+        if plan.polls() {
+            clock.sleep_until_ns(plan.poll_from_ns);
+            let mut ready = || ports.pending_ir_ns().is_some_and(|t| plan.is_this_slots(t));
+            if clock.spin_until_ns(plan.poll_until_ns, &mut ready) {
+                return true;
+            }
+        }
+        clock.sleep_until_ns(plan.backstop_ns);
+        false
     }
 
     /// One cycle at time `now_ns`: read, validate, decide, publish. Returns the command sent.

@@ -11,6 +11,7 @@
 //! - [`memory_ports`]: in-memory ports for in-process runs and tests.
 //! - [`schedule`]: absolute-time releases with overrun skipping.
 //! - [`phase`]: the phase lock of the releases to the IR sample stream.
+//! - [`wake`]: wake-on-sample, with the phase-locked release as the backstop.
 //! - [`monitor`]: deadline monitoring, latency histograms, and the overrun policy.
 //! - [`realtime`]: the `[realtime]` settings and how they are applied.
 //!
@@ -25,3 +26,4 @@ pub mod monitor;
 pub mod phase;
 pub mod realtime;
 pub mod schedule;
+pub mod wake;

@@ -31,6 +31,11 @@ impl<T> Inbox<T> {
         self.buffer.push_back(sample);
     }
 
+    /// The newest waiting sample.
+    pub fn newest(&self) -> Option<&T> {
+        self.buffer.back()
+    }
+
     fn drain(&mut self, accept: &mut dyn FnMut(T)) {
         self.buffer.drain(..).for_each(accept);
     }
@@ -78,6 +83,9 @@ impl Ports for MemoryPorts {
     fn receive_ir(&mut self, accept: &mut dyn FnMut(IrSample)) -> Result<(), IpcError> {
         self.ir.drain(accept);
         Ok(())
+    }
+    fn pending_ir_ns(&mut self) -> Option<u64> {
+        self.ir.newest().map(|s| s.timestamp_ns)
     }
     fn receive_pose(&mut self, accept: &mut dyn FnMut(PoseSample)) -> Result<(), IpcError> {
         self.pose.drain(accept);

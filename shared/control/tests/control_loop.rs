@@ -261,3 +261,131 @@ fn with_the_lock_off_the_releases_keep_their_start_up_phase() {
     let releases: Vec<u64> = ports.commands[..200].iter().map(|c| c.timestamp_ns).collect();
     assert!(releases.iter().enumerate().all(|(k, r)| *r == MS + (k as u64 + 1) * PERIOD_NS));
 }
+
+/// A driver whose runs each have a phase and a period of their own, and whose sample `seq`
+/// comes `late_ns(seq)` after its nominal instant (its jitter). A sample arrives the moment it
+/// is stamped.
+struct JitteryDriver {
+    /// (start, stop, phase, period): it publishes only from start to stop.
+    runs: Vec<(u64, u64, u64, u64)>,
+    late_ns: fn(u64) -> u64,
+}
+
+impl JitteryDriver {
+    fn stamp(&self, first: u64, period: u64, n: u64) -> u64 {
+        first + n * period + (self.late_ns)(n + 1)
+    }
+
+    /// The newest sample that has arrived at `t`: (seq, timestamp).
+    fn newest(&self, t: u64) -> Option<(u64, u64)> {
+        let (start, stop, phase, period) = self.runs.iter().rev().find(|r| r.0 <= t).copied()?;
+        let first = start + (phase + PERIOD_NS - start % PERIOD_NS) % PERIOD_NS;
+        let last_time = t.min(stop - 1);
+        let n = last_time.checked_sub(first)? / period;
+        (0..=n).rev().find(|&n| self.stamp(first, period, n) <= last_time).map(|n| (n + 1, self.stamp(first, period, n)))
+    }
+}
+
+/// Ports fed by a [`JitteryDriver`] on the fake clock: whatever has arrived by now is waiting.
+struct LivePorts<'a> {
+    clock: &'a FakeClock,
+    driver: &'a JitteryDriver,
+    last_sent_ns: Option<u64>,
+    ports: MemoryPorts,
+    commands: Vec<WheelCommand>,
+}
+
+impl<'a> LivePorts<'a> {
+    fn new(clock: &'a FakeClock, driver: &'a JitteryDriver) -> Self {
+        Self { clock, driver, last_sent_ns: None, ports: MemoryPorts::default(), commands: Vec::new() }
+    }
+
+    fn deliver(&mut self) {
+        if let Some((seq, timestamp_ns)) = self.driver.newest(self.clock.peek_ns())
+            && self.last_sent_ns.replace(timestamp_ns) != Some(timestamp_ns)
+        {
+            self.ports.ir.push(IrSample { seq, timestamp_ns, raw: [0; 6], reserved: 0 });
+            self.ports.pose.push(PoseSample { seq, timestamp_ns, x: 0.0, y: 0.0, theta: 0.0 });
+        }
+    }
+}
+
+impl detour_control::control_loop::Ports for LivePorts<'_> {
+    fn receive_ir(&mut self, accept: &mut dyn FnMut(IrSample)) -> Result<(), detour_interface::ipc::IpcError> {
+        self.deliver();
+        self.ports.receive_ir(accept)
+    }
+    fn pending_ir_ns(&mut self) -> Option<u64> {
+        self.deliver();
+        self.ports.pending_ir_ns()
+    }
+    fn receive_pose(&mut self, accept: &mut dyn FnMut(PoseSample)) -> Result<(), detour_interface::ipc::IpcError> {
+        self.ports.receive_pose(accept)
+    }
+    fn receive_goal(&mut self, accept: &mut dyn FnMut(Goal)) -> Result<(), detour_interface::ipc::IpcError> {
+        self.ports.receive_goal(accept)
+    }
+    fn publish_command(&mut self, command: &WheelCommand) -> Result<(), detour_interface::ipc::IpcError> {
+        self.commands.push(*command);
+        Ok(())
+    }
+    fn publish_status(&mut self, status: &detour_interface::messages::DaemonStatus) -> Result<(), detour_interface::ipc::IpcError> {
+        self.ports.publish_status(status)
+    }
+}
+
+#[test]
+fn woken_by_samples_the_loop_answers_each_at_once_late_ones_too_and_keeps_its_rate_without_them() {
+    let clock = FakeClock::starting_at(MS);
+    // Every 4th sample 150 µs late (beyond the phase lock's 20 µs lead, within the 200 µs
+    // wait), every 10th 2 ms late (beyond the wait, within the rate check's quarter period). 3.7 ms into each period until 1.5 s,
+    // silence, 8.1 ms into each period from 1.6 s to 3 s, then at twice the loop's rate
+    // until 3.5 s, then nothing until 4 s.
+    let driver = JitteryDriver {
+        runs: vec![
+            (0, 1_500 * MS, 3_700_000, PERIOD_NS),
+            (1_600 * MS, 3_000 * MS, 8_100_000, PERIOD_NS),
+            (3_000 * MS, 3_500 * MS, 0, PERIOD_NS / 2),
+        ],
+        late_ns: |seq| match (seq % 10, seq % 4) {
+            (0, _) => 2 * MS,
+            (_, 0) => 150_000,
+            _ => 0,
+        },
+    };
+    let mut ports = LivePorts::new(&clock, &driver);
+    let mut control = control_loop(
+        "[loop]\nphase_lock = \"wake\"\nwake_early_us = 30.0\nwake_wait_us = 200.0\n",
+        Some(Point2::new(1.0, 0.0)),
+    );
+    let shutdown = AtomicBool::new(false);
+    control.run(&clock, &mut ports, &shutdown, |c| {
+        if c.monitor().cycles == 400 {
+            shutdown.store(true, Ordering::Relaxed);
+        }
+    });
+    let commands = &ports.commands[..400];
+    // With no cost charged, a command is stamped when its cycle woke.
+    let latency = |c: &WheelCommand| c.timestamp_ns - c.ir_timestamp_ns;
+    let late = |c: &WheelCommand| (driver.late_ns)(c.ir_seq);
+    let answered_at_once = |range: std::ops::Range<usize>| {
+        commands[range].iter().filter(|c| late(c) < 2 * MS).all(|c| latency(c) <= FakeClock::SPIN_STEP_NS)
+    };
+    assert!(!answered_at_once(0..30), "the driver's rate is verified first");
+    assert!(answered_at_once(40..148), "once locked, on-time and 150 µs late samples alike");
+    // A sample later than the wait is used by the backstop, within half a period.
+    let very_late: Vec<u64> =
+        commands[40..148].iter().filter(|c| late(c) == 2 * MS).map(latency).collect();
+    assert!(!very_late.is_empty() && very_late.iter().all(|l| *l < PERIOD_NS / 2), "{very_late:?}");
+    // The silence: a cycle every period, the robot held (stale) once the samples are old.
+    assert!(commands[152..160].windows(2).all(|w| w[1].timestamp_ns - w[0].timestamp_ns == PERIOD_NS));
+    assert!(commands[155..160].iter().all(|c| mode(c) == Mode::Stale));
+    assert!(answered_at_once(200..298), "the restarted driver, at its new phase");
+    // Never two cycles in one period of the schedule (whose phase moves by at most 1 % a
+    // cycle), not even with the driver at twice the rate, and the rate is the loop's.
+    let t = |k: usize| commands[k].timestamp_ns;
+    assert!((2..400).all(|k| t(k) - t(k - 2) > PERIOD_NS - PERIOD_NS / 100), "three cycles in a period");
+    let span = commands[399].timestamp_ns - commands[0].timestamp_ns;
+    assert!(span.abs_diff(399 * PERIOD_NS) <= PERIOD_NS, "{span}");
+    assert_eq!(control.monitor().deadline_misses, 0);
+}

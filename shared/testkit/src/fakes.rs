@@ -11,6 +11,7 @@ use detour_interface::ipc::IpcError;
 use detour_interface::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
 
 /// A clock that jumps to each deadline the loop sleeps until, and charges each cycle a cost.
+/// While the loop spins (wake-on-sample), time moves a microsecond per poll.
 ///
 /// `ControlLoop::run` reads the clock once to schedule its first release, then once when each
 /// cycle wakes and once when it is done; that last read advances time by the cycle's cost:
@@ -27,6 +28,9 @@ impl FakeClock {
     pub fn starting_at(now_ns: u64) -> Self {
         Self { now_ns: Cell::new(now_ns), just_woke: Cell::new(true), costs: RefCell::default() }
     }
+
+    /// How far time moves between two polls of a spinning loop: a poll's cost on real hardware.
+    pub const SPIN_STEP_NS: u64 = 1_000;
 
     /// The time, without moving it (for scripts that stamp samples).
     pub fn peek_ns(&self) -> u64 {
@@ -52,6 +56,21 @@ impl Clock for FakeClock {
         self.now_ns.set(self.now_ns.get().max(deadline_ns));
         self.just_woke.set(true);
     }
+
+    /// Moves time in steps of [`FakeClock::SPIN_STEP_NS`] until `ready()` or the deadline; the
+    /// read that follows counts as a wake-up's (no cost).
+    fn spin_until_ns(&self, deadline_ns: u64, ready: &mut dyn FnMut() -> bool) -> bool {
+        self.just_woke.set(true);
+        loop {
+            if ready() {
+                return true;
+            }
+            if self.now_ns.get() >= deadline_ns {
+                return false;
+            }
+            self.now_ns.set((self.now_ns.get() + Self::SPIN_STEP_NS).min(deadline_ns));
+        }
+    }
 }
 
 /// In-memory ports whose inputs a script fills at the start of every cycle, and which keep
@@ -75,6 +94,9 @@ impl<F: FnMut(u64, &mut MemoryPorts)> Ports for ScriptedPorts<F> {
         (self.script)(self.cycle, &mut self.ports);
         self.cycle += 1;
         self.ports.receive_ir(accept)
+    }
+    fn pending_ir_ns(&mut self) -> Option<u64> {
+        self.ports.pending_ir_ns()
     }
     fn receive_pose(&mut self, accept: &mut dyn FnMut(PoseSample)) -> Result<(), IpcError> {
         self.ports.receive_pose(accept)

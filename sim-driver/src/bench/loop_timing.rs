@@ -71,6 +71,10 @@ impl Ports for FreshPorts {
         }
         Ok(())
     }
+    fn pending_ir_ns(&mut self) -> Option<u64> {
+        let t = self.stamp(monotonic_now_ns());
+        (t != self.last_ns).then_some(t)
+    }
     fn receive_pose(&mut self, accept: &mut dyn FnMut(PoseSample)) -> Result<(), IpcError> {
         accept(PoseSample { seq: self.seq, timestamp_ns: self.last_ns, x: 0.1, y: 0.2, theta: 0.3 });
         Ok(())
