@@ -64,6 +64,9 @@ enum Command {
         /// Directory for bench.json and the SVG distributions.
         #[arg(long, default_value = "bench-output")]
         out: PathBuf,
+        /// Run only these stages (comma-separated; default all).
+        #[arg(long, value_delimiter = ',')]
+        only: Vec<detour_sim::bench::Stage>,
     },
     /// (Internal) the receiving process of the IPC latency benchmark.
     #[command(hide = true)]
@@ -135,8 +138,12 @@ fn main() -> ExitCode {
                 Outputs { json, record: record.as_deref(), plot: plot.as_deref(), mcap: mcap.as_deref() };
             run(&scenario, namespace, in_process, config.as_deref(), &outputs, &shutdown)
         }
-        Command::Bench { short, json, out } => {
-            let Some(results) = detour_sim::bench::run(detour_sim::bench::Plan::new(short), &shutdown) else {
+        Command::Bench { short, json, out, only } => {
+            use detour_sim::bench::Stage;
+            let stages =
+                if only.is_empty() { vec![Stage::Compute, Stage::Ipc, Stage::Loop, Stage::E2e, Stage::Cost] } else { only };
+            let Some(results) = detour_sim::bench::run(detour_sim::bench::Plan::new(short, stages), &shutdown)
+            else {
                 return fail(Exit::Interrupted, "interrupted; no results written");
             };
             let written = match detour_sim::bench::write_outputs(&results, &out) {

@@ -564,6 +564,14 @@ impl<T: Payload> Subscriber<T> {
         }
     }
 
+    /// The oldest waiting sample, if any: one poll of the subscriber (a benchmark's busy loop).
+    pub fn try_receive(&self) -> Result<Option<T>, IpcError> {
+        match self.port.receive() {
+            Ok(sample) => Ok(sample.map(|s| *s)),
+            Err(source) => Err(IpcError::Receive { service: self.service.clone(), source }),
+        }
+    }
+
     /// The newest sample received since the last call, if any.
     pub fn latest(&self) -> Result<Option<T>, IpcError> {
         let mut newest = None;

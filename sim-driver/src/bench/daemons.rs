@@ -11,7 +11,7 @@ use detour_rt::{monotonic_now_ns, sleep_until_ns};
 use serde_json::json;
 
 use super::stats::Distribution;
-use super::{Figure, Sandbox};
+use super::{Figure, Sandbox, machine};
 use crate::child::DaemonChild;
 
 /// A `detourd` child at a given rate, on its own namespace; stopped and reaped when dropped.
@@ -135,16 +135,73 @@ pub enum Sync {
     Free,
     /// `phase_lock = "sensor"`, the driver at the loop's rate on a phase of its own.
     Locked,
+    /// `phase_lock = "wake"`: the loop polls for each sample from just before it is due.
+    Wake,
+}
+
+impl Sync {
+    fn config_value(self) -> &'static str {
+        match self {
+            Sync::Free => "off",
+            Sync::Locked => "sensor",
+            Sync::Wake => "wake",
+        }
+    }
+
+    fn label(self) -> &'static str {
+        match self {
+            Sync::Free => "free",
+            Sync::Locked => "phase-locked",
+            Sync::Wake => "wake-on-sample",
+        }
+    }
 }
 
 /// A latency at or below this, 50 samples in a row, counts as locked (convergence time).
 const LOCKED_BELOW_NS: u64 = 200_000;
 const LOCKED_RUN: usize = 50;
+/// The driver wakes this long before each sample and spins to its instant, so that its
+/// timestamps keep to the schedule within a microsecond or two, not the timer's jitter.
+const PUBLISH_GUARD_NS: u64 = 100_000;
+/// After a sample the driver spins on `wheel_cmd` for at most this long (or half a period),
+/// then looks every [`SLEEP_POLL_NS`], sleeping between: it never holds its core for long,
+/// so SCHED_FIFO does not throttle it and SCHED_OTHER does not deschedule it for spinning.
+const SPIN_NS: u64 = 300_000;
+const SLEEP_POLL_NS: u64 = 50_000;
 
-/// The driver's loop for `seconds`: publishes every `publish_period` from `first`, spins on
-/// `wheel_cmd`, and returns (publish time, latency) of every sample a command answered.
-/// (Spinning keeps its timestamps within a few µs of their schedule; a driver that sleeps to
-/// each sample stamps it with its own wake-up jitter, which the lead must then cover.)
+/// What the driver has sent and what came back.
+#[derive(Default)]
+struct Answers {
+    sent: std::collections::VecDeque<(u64, u64)>,
+    /// (sample timestamp, latency) of every sample a command answered.
+    answered: Vec<(u64, u64)>,
+    last_seen: u64,
+}
+
+impl Answers {
+    /// Takes the newest command; returns whether it answers the newest sample sent.
+    fn poll(&mut self, driver: &Driver) -> bool {
+        if let Ok(Some(c)) = driver.commands.latest()
+            && c.ir_seq != self.last_seen
+        {
+            let received = monotonic_now_ns();
+            self.last_seen = c.ir_seq;
+            while self.sent.front().is_some_and(|(seq, _)| *seq < c.ir_seq) {
+                self.sent.pop_front();
+            }
+            if self.sent.front().is_some_and(|(seq, t)| *seq == c.ir_seq && *t == c.ir_timestamp_ns) {
+                self.answered.push((c.ir_timestamp_ns, received - c.ir_timestamp_ns));
+                self.sent.pop_front();
+            }
+        }
+        self.sent.is_empty()
+    }
+}
+
+/// The driver's loop for `seconds`: publishes every `publish_period` from `first` (sleeping
+/// to just before each instant, spinning to it), then waits for the answer — spinning up to
+/// [`SPIN_NS`], then polling every [`SLEEP_POLL_NS`] until just before the next sample — and
+/// returns (timestamp, latency) of every sample a command answered.
 fn drive(
     driver: &mut Driver,
     first: u64,
@@ -152,31 +209,31 @@ fn drive(
     seconds: f64,
     stop: &AtomicBool,
 ) -> Vec<(u64, u64)> {
-    let mut sent: std::collections::VecDeque<(u64, u64)> = std::collections::VecDeque::new();
-    let mut answered = Vec::new();
+    let mut answers = Answers::default();
     let (end, mut next) = (first + (seconds * 1e9) as u64, first);
-    let mut last_seen = 0;
-    while monotonic_now_ns() < end && !stop.load(Ordering::Relaxed) {
-        if monotonic_now_ns() >= next {
-            sent.push_back(driver.publish());
-            next += publish_period;
+    while next < end && !stop.load(Ordering::Relaxed) {
+        let _ = sleep_until_ns(next.saturating_sub(PUBLISH_GUARD_NS));
+        while monotonic_now_ns() < next {
+            std::hint::spin_loop();
         }
-        if let Ok(Some(c)) = driver.commands.latest()
-            && c.ir_seq != last_seen
-        {
-            let received = monotonic_now_ns();
-            last_seen = c.ir_seq;
-            while sent.front().is_some_and(|(seq, _)| *seq < c.ir_seq) {
-                sent.pop_front();
-            }
-            if sent.front().is_some_and(|(seq, t)| *seq == c.ir_seq && *t == c.ir_timestamp_ns) {
-                answered.push((c.ir_timestamp_ns, received - c.ir_timestamp_ns));
-                sent.pop_front();
-            }
+        answers.sent.push_back(driver.publish());
+        let spin_until = next + SPIN_NS.min(publish_period / 2);
+        next += publish_period;
+        let mut done = answers.poll(driver);
+        while !done && monotonic_now_ns() < spin_until {
+            std::hint::spin_loop();
+            done = answers.poll(driver);
         }
-        std::hint::spin_loop();
+        while !done {
+            let at = monotonic_now_ns() + SLEEP_POLL_NS;
+            if at + PUBLISH_GUARD_NS >= next {
+                break;
+            }
+            let _ = sleep_until_ns(at);
+            done = answers.poll(driver);
+        }
     }
-    answered
+    answers.answered
 }
 
 /// From `start` to the first of `LOCKED_RUN` latencies in a row at most `LOCKED_BELOW_NS`,
@@ -189,10 +246,38 @@ fn converge(answered: &[(u64, u64)], start: u64, settled: u64) -> (Option<u64>, 
     (at.map(|i| answered[i].0 - start), answered[from..].iter().map(|(_, l)| *l).collect())
 }
 
+/// Where the daemon and the driver run: with two CPUs or more, each on its own (the daemon
+/// on the last, the driver on the first), so neither waits for the other's core.
+fn placement() -> Option<(usize, usize)> {
+    let cpus = detour_rt::usable_cpus().ok()?;
+    (cpus.len() >= 2).then(|| (cpus[cpus.len() - 1], cpus[0]))
+}
+
+/// Runs `f` on a thread of its own at the daemon's policy (SCHED_FIFO 80 or SCHED_OTHER),
+/// pinned to `cpu`: the driver of a real robot would be set up so too.
+fn on_driver_thread<R: Send>(fifo: bool, cpu: Option<usize>, f: impl FnOnce() -> R + Send) -> R {
+    std::thread::scope(|scope| {
+        scope
+            .spawn(|| {
+                if let Some(cpu) = cpu
+                    && let Err(e) = detour_rt::set_cpu_affinity(&[cpu])
+                {
+                    eprintln!("bench: cannot pin the driver to CPU {cpu}: {e}");
+                }
+                if fifo && let Err(e) = detour_rt::set_scheduling(detour_rt::SchedulingPolicy::Fifo(80)) {
+                    eprintln!("bench: the driver stays at SCHED_OTHER: {e}");
+                }
+                f()
+            })
+            .join()
+            .expect("the driver thread does not panic")
+    })
+}
+
 /// Figure 4: from an IR sample's timestamp to the moment the driver holds the first command
-/// computed from it, the driver spinning on `wheel_cmd`. Free: the whole run. Locked: after
-/// the lock converged; the driver then stops for 200 ms and restarts half a period later in
-/// phase, and the convergence after its start and after its restart are reported.
+/// computed from it. Free: the whole run. Locked and wake: after the loop converged; the
+/// driver then stops for 200 ms and restarts half a period later in phase, and the
+/// convergence after its start and after its restart are reported.
 pub fn end_to_end(
     sandbox: &Sandbox,
     rate_hz: f64,
@@ -204,64 +289,98 @@ pub fn end_to_end(
     let policy = if fifo { "SCHED_FIFO 80" } else { "SCHED_OTHER" };
     let namespace =
         format!("e2e-{}-{sync:?}-{}", rate_hz as u64, if fifo { "fifo" } else { "other" }).to_lowercase();
-    let lock = if sync == Sync::Locked { "sensor" } else { "off" };
-    let realtime = if fifo { "[realtime]\npolicy = \"fifo\"\npriority = 80\n" } else { "" };
+    let placement = placement();
+    let mut realtime = String::from("[realtime]\n");
+    if fifo {
+        realtime += "policy = \"fifo\"\npriority = 80\n";
+    }
+    if let Some((daemon_cpu, _)) = placement {
+        realtime += &format!("cpu_affinity = [{daemon_cpu}]\n");
+    }
     let _daemon = Daemon::start_with(
         sandbox,
         &namespace,
-        &format!("[loop]\nrate_hz = {rate_hz}\nstatus_rate_hz = 10.0\nphase_lock = \"{lock}\"\n{realtime}"),
+        &format!(
+            "[loop]\nrate_hz = {rate_hz}\nstatus_rate_hz = 10.0\nphase_lock = \"{}\"\n{realtime}",
+            sync.config_value()
+        ),
     );
-    let mut driver = Driver::attach(sandbox, &namespace);
-    driver.wait_for_daemon(&namespace);
     let period = (1e9 / rate_hz) as u64;
-    let name = format!(
-        "sensor to actuator, {rate_hz} Hz, {policy}, {}",
-        if sync == Sync::Locked { "phase-locked" } else { "free" }
-    );
+    let name = format!("sensor to actuator, {rate_hz} Hz, {policy}, {}", sync.label());
+    let pinned = match placement {
+        Some((d, c)) => format!("daemon on CPU {d}, driver on CPU {c}"),
+        None => "not pinned (one CPU)".to_owned(),
+    };
     let period_ms = 1e3 / rate_hz;
-    if sync == Sync::Free {
-        let cycles = (rate_hz * seconds).max(1.0);
-        let publish_period = (period as f64 * (1.0 + 1.0 / cycles)) as u64;
-        let answered = drive(&mut driver, monotonic_now_ns(), publish_period, seconds, stop);
-        let value = Distribution::from_u64(answered.into_iter().map(|(_, l)| l));
-        let extra =
-            json!({ "period_ms": period_ms, "p50_over_half_period": value.p50_ns / (period as f64 / 2.0) });
-        return Figure::new(
+    let load = machine::load_average();
+    on_driver_thread(fifo, placement.map(|p| p.1), || {
+        let mut driver = Driver::attach(sandbox, &namespace);
+        driver.wait_for_daemon(&namespace);
+        if sync == Sync::Free {
+            let cycles = (rate_hz * seconds).max(1.0);
+            let publish_period = (period as f64 * (1.0 + 1.0 / cycles)) as u64;
+            let answered = drive(&mut driver, monotonic_now_ns(), publish_period, seconds, stop);
+            let value = Distribution::from_u64(answered.into_iter().map(|(_, l)| l));
+            let extra = json!({
+                "period_ms": period_ms,
+                "p50_over_half_period": value.p50_ns / (period as f64 / 2.0),
+                "load_average_1min": load,
+            });
+            return Figure::new(
+                "e2e",
+                name,
+                format!("phase_lock = \"off\"; IR drifting once through the loop's phase; driver at the daemon's policy, {pinned}"),
+                value,
+            )
+            .with_extra(extra);
+        }
+        // Long enough for the lock to converge from any phase (it slews 1 % of a period per cycle).
+        let settle = 3.0 + 200.0 / rate_hz;
+        let start = monotonic_now_ns();
+        let first = drive(&mut driver, start, period, settle + seconds, stop);
+        let settle_ns = (settle * 1e9) as u64;
+        let (start_convergence, latencies) = converge(&first, start, start + settle_ns);
+        // The driver stops, and restarts from sequence 1 half a period later in phase.
+        std::thread::sleep(Duration::from_millis(200));
+        driver.restart();
+        let restart = monotonic_now_ns() + period / 2;
+        let second = drive(&mut driver, restart, period, settle, stop);
+        let (restart_convergence, _) = converge(&second, restart, restart + settle_ns);
+        let ms = |ns: Option<u64>| ns.map(|ns| ns as f64 / 1e6);
+        let value = Distribution::from_u64(latencies);
+        let status = driver.latest_status().unwrap_or_default();
+        let extra = json!({
+            "period_ms": period_ms,
+            "convergence_after_start_ms": ms(start_convergence),
+            "convergence_after_restart_ms": ms(restart_convergence),
+            "locked_means": format!("{LOCKED_RUN} latencies in a row at most {} us", LOCKED_BELOW_NS / 1000),
+            "latencies_from": if start_convergence.is_some() { "convergence" } else { "settle time (never converged)" },
+            "daemon_cycles": status.cycles,
+            "daemon_uptime_s": status.uptime_ns as f64 / 1e9,
+            "daemon_rate_error_percent": rate_error_percent(&status),
+            "daemon_deadline_misses": status.deadline_misses,
+            "daemon_missed_releases": status.missed_releases,
+            "load_average_1min": load,
+        });
+        Figure::new(
             "e2e",
             name,
-            "phase_lock = \"off\"; IR drifting once through the loop's phase; driver spins on wheel_cmd",
+            format!(
+                "phase_lock = \"{}\" (defaults); driver at the loop's rate and the daemon's policy, {pinned}; latencies once converged",
+                sync.config_value()
+            ),
             value,
         )
-        .with_extra(extra);
-    }
-    // Long enough for the lock to converge from any phase (it slews 1 % of a period per cycle).
-    let settle = 3.0 + 200.0 / rate_hz;
-    let start = monotonic_now_ns();
-    let first = drive(&mut driver, start, period, settle + seconds, stop);
-    let settle_ns = (settle * 1e9) as u64;
-    let (start_convergence, latencies) = converge(&first, start, start + settle_ns);
-    // The driver stops, and restarts from sequence 1 half a period later in phase.
-    std::thread::sleep(Duration::from_millis(200));
-    driver.restart();
-    let restart = monotonic_now_ns() + period / 2;
-    let second = drive(&mut driver, restart, period, settle, stop);
-    let (restart_convergence, _) = converge(&second, restart, restart + settle_ns);
-    let ms = |ns: Option<u64>| ns.map(|ns| ns as f64 / 1e6);
-    let value = Distribution::from_u64(latencies);
-    let extra = json!({
-        "period_ms": period_ms,
-        "convergence_after_start_ms": ms(start_convergence),
-        "convergence_after_restart_ms": ms(restart_convergence),
-        "locked_means": format!("{LOCKED_RUN} latencies in a row at most {} us", LOCKED_BELOW_NS / 1000),
-        "latencies_from": if start_convergence.is_some() { "convergence" } else { "settle time (never converged)" },
-    });
-    Figure::new(
-        "e2e",
-        name,
-        "phase_lock = \"sensor\", default lead 20 us; driver at the loop's rate, spins on wheel_cmd; latencies once locked",
-        value,
-    )
-    .with_extra(extra)
+        .with_extra(extra)
+    })
+}
+
+/// How far the daemon's measured rate (cycles over uptime) is from its nominal one, percent.
+fn rate_error_percent(status: &DaemonStatus) -> Option<f64> {
+    (status.uptime_ns > 0 && status.cycles > 1).then(|| {
+        let measured = (status.cycles - 1) as f64 / (status.uptime_ns as f64 / 1e9);
+        (measured * status.period_ns as f64 / 1e9 - 1.0) * 100.0
+    })
 }
 
 /// One point of figure 5.

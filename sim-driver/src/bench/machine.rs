@@ -11,6 +11,13 @@ pub struct Machine {
     /// Whether this process may use SCHED_FIFO.
     pub sched_fifo_permitted: bool,
     pub cyclictest: Option<String>,
+    /// The 1-minute load average when the run started (a shared host's figures depend on it).
+    pub load_average_1min: Option<f64>,
+}
+
+/// The 1-minute load average (`/proc/loadavg`).
+pub fn load_average() -> Option<f64> {
+    std::fs::read_to_string("/proc/loadavg").ok()?.split_whitespace().next()?.parse().ok()
 }
 
 impl Machine {
@@ -32,6 +39,7 @@ impl Machine {
             preempt_rt,
             sched_fifo_permitted: fifo_permitted(),
             cyclictest: which("cyclictest"),
+            load_average_1min: load_average(),
         }
     }
 

@@ -132,10 +132,23 @@ impl Sandbox {
     }
 }
 
+/// The stages of a run, in order; `detour-sim bench --only` picks some.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Stage {
+    Compute,
+    Ipc,
+    Loop,
+    E2e,
+    Cost,
+}
+
 /// Sample counts and durations of a run.
-#[derive(Debug, Clone, Copy, Serialize)]
+#[derive(Debug, Clone, Serialize)]
 pub struct Plan {
     pub short: bool,
+    /// The stages to run (all by default).
+    pub stages: Vec<Stage>,
     pub compute_samples: usize,
     pub ipc_samples: usize,
     pub loop_seconds: f64,
@@ -144,10 +157,11 @@ pub struct Plan {
 }
 
 impl Plan {
-    pub fn new(short: bool) -> Self {
+    pub fn new(short: bool, stages: Vec<Stage>) -> Self {
         if short {
             Self {
                 short,
+                stages,
                 compute_samples: 20_000,
                 ipc_samples: 2_000,
                 loop_seconds: 0.5,
@@ -157,6 +171,7 @@ impl Plan {
         } else {
             Self {
                 short,
+                stages,
                 compute_samples: 1_000_000,
                 ipc_samples: 50_000,
                 loop_seconds: 30.0,
@@ -185,48 +200,59 @@ pub fn run(plan: Plan, stop: &AtomicBool) -> Option<Results> {
     eprintln!("bench: {}", machine.describe());
     let sandbox = Sandbox::new();
     let mut figures = Vec::new();
-    eprintln!("bench: 1/5 compute time of step");
-    figures.extend(compute::measure(plan.compute_samples));
-    eprintln!("bench: 2/5 IPC one-way latency");
-    figures.extend(ipc_latency::measure(&sandbox, plan.ipc_samples, stop));
-    eprintln!(
-        "bench: 3/5 loop timing against {}",
-        if machine.cyclictest.is_some() {
-            "cyclictest"
-        } else {
-            "a bare clock_nanosleep loop (cyclictest not installed)"
-        }
-    );
-    let rates: Vec<(f64, u64)> =
-        [100.0, 1000.0, 2000.0].iter().map(|&r| (r, ((r * plan.loop_seconds) as u64).max(50))).collect();
-    figures.extend(loop_timing::measure(
-        &rates,
-        machine.sched_fifo_permitted,
-        machine.cyclictest.is_some(),
-        stop,
-    ));
-    eprintln!("bench: 4/5 end-to-end latency");
-    let fifo = if machine.sched_fifo_permitted { vec![false, true] } else { vec![false] };
-    for rate in [100.0, 1000.0] {
-        for &fifo in &fifo {
-            for sync in [daemons::Sync::Free, daemons::Sync::Locked] {
-                figures.push(daemons::end_to_end(&sandbox, rate, sync, fifo, plan.e2e_seconds, stop));
+    let runs = |stage| plan.stages.contains(&stage);
+    if runs(Stage::Compute) {
+        eprintln!("bench: 1/5 compute time of step");
+        figures.extend(compute::measure(plan.compute_samples));
+    }
+    if runs(Stage::Ipc) {
+        eprintln!("bench: 2/5 IPC latency");
+        figures.extend(ipc_latency::measure(&sandbox, plan.ipc_samples, stop));
+    }
+    if runs(Stage::Loop) {
+        eprintln!(
+            "bench: 3/5 loop timing against {}",
+            if machine.cyclictest.is_some() {
+                "cyclictest"
+            } else {
+                "a bare clock_nanosleep loop (cyclictest not installed)"
+            }
+        );
+        let rates: Vec<(f64, u64)> =
+            [100.0, 1000.0, 2000.0].iter().map(|&r| (r, ((r * plan.loop_seconds) as u64).max(50))).collect();
+        figures.extend(loop_timing::measure(
+            &rates,
+            machine.sched_fifo_permitted,
+            machine.cyclictest.is_some(),
+            stop,
+        ));
+    }
+    if runs(Stage::E2e) {
+        eprintln!("bench: 4/5 end-to-end latency");
+        let fifo = if machine.sched_fifo_permitted { vec![false, true] } else { vec![false] };
+        for rate in [100.0, 1000.0] {
+            for &fifo in &fifo {
+                for sync in [daemons::Sync::Free, daemons::Sync::Locked, daemons::Sync::Wake] {
+                    figures.push(daemons::end_to_end(&sandbox, rate, sync, fifo, plan.e2e_seconds, stop));
+                }
             }
         }
     }
-    eprintln!("bench: 5/5 cost as work grows");
     let mut cost = Vec::new();
-    for (rate, n) in [(100.0, 1), (1000.0, 1), (2000.0, 1), (100.0, 2), (100.0, 4), (100.0, 8)] {
-        let c = daemons::cost(&sandbox, rate, n, plan.cost_seconds, stop);
-        cost.push(json!({
-            "rate_hz": c.rate_hz,
-            "daemons": c.daemons,
-            "cpu_ns_per_cycle": c.cpu_ns_per_cycle,
-            "cpu_percent_total": c.cpu_percent,
-            "rss_bytes_per_daemon": c.rss_bytes,
-            "deadline_misses": c.deadline_misses,
-            "cycles": c.cycles,
-        }));
+    if runs(Stage::Cost) {
+        eprintln!("bench: 5/5 cost as work grows");
+        for (rate, n) in [(100.0, 1), (1000.0, 1), (2000.0, 1), (100.0, 2), (100.0, 4), (100.0, 8)] {
+            let c = daemons::cost(&sandbox, rate, n, plan.cost_seconds, stop);
+            cost.push(json!({
+                "rate_hz": c.rate_hz,
+                "daemons": c.daemons,
+                "cpu_ns_per_cycle": c.cpu_ns_per_cycle,
+                "cpu_percent_total": c.cpu_percent,
+                "rss_bytes_per_daemon": c.rss_bytes,
+                "deadline_misses": c.deadline_misses,
+                "cycles": c.cycles,
+            }));
+        }
     }
     if stopped() {
         return None;
