@@ -140,9 +140,13 @@ fn main() -> ExitCode {
         }
         Command::Bench { short, json, out, only } => {
             use detour_sim::bench::Stage;
-            let stages =
-                if only.is_empty() { vec![Stage::Compute, Stage::Ipc, Stage::Loop, Stage::E2e, Stage::Cost] } else { only };
-            let Some(results) = detour_sim::bench::run(detour_sim::bench::Plan::new(short, stages), &shutdown)
+            let stages = if only.is_empty() {
+                vec![Stage::Compute, Stage::Ipc, Stage::Loop, Stage::E2e, Stage::Cost]
+            } else {
+                only
+            };
+            let Some(results) =
+                detour_sim::bench::run(detour_sim::bench::Plan::new(short, stages), &shutdown)
             else {
                 return fail(Exit::Interrupted, "interrupted; no results written");
             };

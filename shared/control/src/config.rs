@@ -18,8 +18,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::monitor::OverrunPolicy;
 use crate::phase::PhaseLockSettings;
-use crate::wake::WakeSettings;
 use crate::realtime::RealtimeConfig;
+use crate::wake::WakeSettings;
 use detour_interface::ipc::IpcConfig;
 use detour_interface::validation::check_goal_position;
 
@@ -440,7 +440,10 @@ mod tests {
         assert_eq!(key_of("[loop]\nphase_lock = \"maybe\"\n"), "loop.phase_lock");
         assert_eq!(key_of("[loop]\nwake_early_us = -1.0\n"), "loop.wake_early_us");
         assert_eq!(key_of("[loop]\nwake_wait_us = inf\n"), "loop.wake_wait_us");
-        assert_eq!(key_of("[loop]\nrate_hz = 2000.0\nwake_early_us = 100.0\nwake_wait_us = 200.0\n"), "loop.wake_wait_us");
+        assert_eq!(
+            key_of("[loop]\nrate_hz = 2000.0\nwake_early_us = 100.0\nwake_wait_us = 200.0\n"),
+            "loop.wake_wait_us"
+        );
     }
 
     #[test]

@@ -268,7 +268,7 @@ impl ControlLoop {
         self.first_release_ns = schedule.release_ns();
         let mut phase = self.settings.phase_lock.map(PhaseLock::new);
         let mut opened = self.first_release_ns - self.settings.period_ns;
-        let mut due = self.settings.wake.map(|wake| DueEstimator::new(wake));
+        let mut due = self.settings.wake.map(DueEstimator::new);
         while !shutdown.load(Ordering::Relaxed) {
             let backstop = schedule.release_ns();
             let locked = phase.as_ref().is_some_and(|lock| lock.state() == LockState::Locked);

@@ -68,7 +68,13 @@ pub struct DueEstimator {
 
 impl DueEstimator {
     pub fn new(settings: WakeSettings) -> Self {
-        Self { period_ns: settings.period_ns, wait_ns: settings.wait_ns, expected_ns: None, newest_ns: None, outliers: 0 }
+        Self {
+            period_ns: settings.period_ns,
+            wait_ns: settings.wait_ns,
+            expected_ns: None,
+            newest_ns: None,
+            outliers: 0,
+        }
     }
 
     /// One cycle: the timestamp of the newest accepted IR sample (the same again when none came).

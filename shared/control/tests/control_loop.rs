@@ -282,7 +282,10 @@ impl JitteryDriver {
         let first = start + (phase + PERIOD_NS - start % PERIOD_NS) % PERIOD_NS;
         let last_time = t.min(stop - 1);
         let n = last_time.checked_sub(first)? / period;
-        (0..=n).rev().find(|&n| self.stamp(first, period, n) <= last_time).map(|n| (n + 1, self.stamp(first, period, n)))
+        (0..=n)
+            .rev()
+            .find(|&n| self.stamp(first, period, n) <= last_time)
+            .map(|n| (n + 1, self.stamp(first, period, n)))
     }
 }
 
@@ -311,7 +314,10 @@ impl<'a> LivePorts<'a> {
 }
 
 impl detour_control::control_loop::Ports for LivePorts<'_> {
-    fn receive_ir(&mut self, accept: &mut dyn FnMut(IrSample)) -> Result<(), detour_interface::ipc::IpcError> {
+    fn receive_ir(
+        &mut self,
+        accept: &mut dyn FnMut(IrSample),
+    ) -> Result<(), detour_interface::ipc::IpcError> {
         self.deliver();
         self.ports.receive_ir(accept)
     }
@@ -319,7 +325,10 @@ impl detour_control::control_loop::Ports for LivePorts<'_> {
         self.deliver();
         self.ports.pending_ir_ns()
     }
-    fn receive_pose(&mut self, accept: &mut dyn FnMut(PoseSample)) -> Result<(), detour_interface::ipc::IpcError> {
+    fn receive_pose(
+        &mut self,
+        accept: &mut dyn FnMut(PoseSample),
+    ) -> Result<(), detour_interface::ipc::IpcError> {
         self.ports.receive_pose(accept)
     }
     fn receive_goal(&mut self, accept: &mut dyn FnMut(Goal)) -> Result<(), detour_interface::ipc::IpcError> {
@@ -329,7 +338,10 @@ impl detour_control::control_loop::Ports for LivePorts<'_> {
         self.commands.push(*command);
         Ok(())
     }
-    fn publish_status(&mut self, status: &detour_interface::messages::DaemonStatus) -> Result<(), detour_interface::ipc::IpcError> {
+    fn publish_status(
+        &mut self,
+        status: &detour_interface::messages::DaemonStatus,
+    ) -> Result<(), detour_interface::ipc::IpcError> {
         self.ports.publish_status(status)
     }
 }
@@ -374,8 +386,7 @@ fn woken_by_samples_the_loop_answers_each_at_once_late_ones_too_and_keeps_its_ra
     assert!(!answered_at_once(0..30), "the driver's rate is verified first");
     assert!(answered_at_once(40..148), "once locked, on-time and 150 µs late samples alike");
     // A sample later than the wait is used by the backstop, within half a period.
-    let very_late: Vec<u64> =
-        commands[40..148].iter().filter(|c| late(c) == 2 * MS).map(latency).collect();
+    let very_late: Vec<u64> = commands[40..148].iter().filter(|c| late(c) == 2 * MS).map(latency).collect();
     assert!(!very_late.is_empty() && very_late.iter().all(|l| *l < PERIOD_NS / 2), "{very_late:?}");
     // The silence: a cycle every period, the robot held (stale) once the samples are old.
     assert!(commands[152..160].windows(2).all(|w| w[1].timestamp_ns - w[0].timestamp_ns == PERIOD_NS));
