@@ -33,7 +33,10 @@ fn the_short_benchmark_produces_every_figure_and_its_baseline() {
             .filter(|f| f["section"] == "e2e" && f["name"].as_str().unwrap().ends_with(mode))
             .count()
     };
-    assert!(e2e("phase-locked") >= 2 && e2e("free") >= 2, "free and locked at 100 Hz and 1 kHz");
+    assert!(
+        e2e("phase-locked") >= 2 && e2e("free") >= 2 && e2e("wake-on-sample") >= 2,
+        "free, locked and woken at 100 Hz and 1 kHz"
+    );
     // Every loop figure has a baseline, installed or not: cyclictest, or the built-in sleep loop.
     let loops: Vec<_> = figures.iter().filter(|f| f["section"] == "loop").collect();
     assert!(loops.len() >= 3, "the loop at every rate");

@@ -283,9 +283,10 @@ pub fn end_to_end(
     rate_hz: f64,
     sync: Sync,
     fifo: bool,
-    seconds: f64,
+    plan: &super::Plan,
     stop: &AtomicBool,
 ) -> Figure {
+    let seconds = plan.e2e_seconds;
     let policy = if fifo { "SCHED_FIFO 80" } else { "SCHED_OTHER" };
     let namespace =
         format!("e2e-{}-{sync:?}-{}", rate_hz as u64, if fifo { "fifo" } else { "other" }).to_lowercase();
@@ -335,7 +336,7 @@ pub fn end_to_end(
             .with_extra(extra);
         }
         // Long enough for the lock to converge from any phase (it slews 1 % of a period per cycle).
-        let settle = 3.0 + 200.0 / rate_hz;
+        let settle = plan.e2e_settle_seconds + 200.0 / rate_hz;
         let start = monotonic_now_ns();
         let first = drive(&mut driver, start, period, settle + seconds, stop);
         let settle_ns = (settle * 1e9) as u64;

@@ -5,7 +5,8 @@
 //!    the same as iceoryx2's own benchmark measures it, round trip / 2 ([`ipc_pingpong`]);
 //! 3. timing of the real daemon loop, free and phase-locked, against cyclictest, or a built-in
 //!    bare sleep loop where cyclictest is not installed ([`loop_timing`], [`sleep_loop`]);
-//! 4. end-to-end sensor-to-actuator latency and 5. cost as work grows ([`daemons`]).
+//! 4. end-to-end sensor-to-actuator latency, free, phase-locked and woken by samples, and
+//!    5. cost as work grows ([`daemons`]). `--only` picks stages ([`Stage`]).
 
 pub mod compute;
 pub mod daemons;
@@ -153,6 +154,9 @@ pub struct Plan {
     pub ipc_samples: usize,
     pub loop_seconds: f64,
     pub e2e_seconds: f64,
+    /// How long a locked or woken end-to-end run settles before its latencies count, s (plus
+    /// 200 periods; the lock slews 1 % of a period per cycle).
+    pub e2e_settle_seconds: f64,
     pub cost_seconds: f64,
 }
 
@@ -166,6 +170,7 @@ impl Plan {
                 ipc_samples: 2_000,
                 loop_seconds: 0.5,
                 e2e_seconds: 1.0,
+                e2e_settle_seconds: 0.5,
                 cost_seconds: 1.0,
             }
         } else {
@@ -176,6 +181,7 @@ impl Plan {
                 ipc_samples: 50_000,
                 loop_seconds: 30.0,
                 e2e_seconds: 20.0,
+                e2e_settle_seconds: 3.0,
                 cost_seconds: 10.0,
             }
         }
@@ -233,7 +239,7 @@ pub fn run(plan: Plan, stop: &AtomicBool) -> Option<Results> {
         for rate in [100.0, 1000.0] {
             for &fifo in &fifo {
                 for sync in [daemons::Sync::Free, daemons::Sync::Locked, daemons::Sync::Wake] {
-                    figures.push(daemons::end_to_end(&sandbox, rate, sync, fifo, plan.e2e_seconds, stop));
+                    figures.push(daemons::end_to_end(&sandbox, rate, sync, fifo, &plan, stop));
                 }
             }
         }
