@@ -49,6 +49,9 @@ impl RunError {
 /// from another thread would reach the wheels later every cycle, not once per new peer).
 pub struct IpcPorts {
     ir: Subscriber<IrSample>,
+    /// IR samples taken from the subscriber while wake-on-sample polled for its slot's, oldest
+    /// first, at most the channel's buffer (the oldest dropped, as iceoryx2's safe overflow).
+    held_ir: std::collections::VecDeque<IrSample>,
     pose: Subscriber<PoseSample>,
     goal: GoalInbox,
     command: Publisher<WheelCommand>,
@@ -63,14 +66,29 @@ impl IpcPorts {
         let command = link.publisher()?;
         let status = link.publisher()?;
         let (ir, pose) = (link.subscriber()?, link.subscriber()?);
+        let held_ir = std::collections::VecDeque::with_capacity(Channel::Ir.qos().subscriber_buffer_size);
         let (intake, goal) = GoalIntake::start(ipc, link.namespace())?;
-        Ok((Self { ir, pose, goal, command, status }, intake))
+        Ok((Self { ir, held_ir, pose, goal, command, status }, intake))
     }
 }
 
 impl Ports for IpcPorts {
     fn receive_ir(&mut self, accept: &mut dyn FnMut(IrSample)) -> Result<(), IpcError> {
+        self.held_ir.drain(..).for_each(&mut *accept);
         self.ir.drain(accept)
+    }
+    fn pending_ir_ns(&mut self) -> Option<u64> {
+        let held = &mut self.held_ir;
+        let taken = self.ir.drain(|sample| {
+            if held.len() == Channel::Ir.qos().subscriber_buffer_size {
+                held.pop_front();
+            }
+            held.push_back(sample);
+        });
+        match taken {
+            Ok(()) => held.back().map(|s| s.timestamp_ns),
+            Err(_) => Some(u64::MAX),
+        }
     }
     fn receive_pose(&mut self, accept: &mut dyn FnMut(PoseSample)) -> Result<(), IpcError> {
         self.pose.drain(accept)
