@@ -210,7 +210,7 @@ fn a_websocket_client_receives_the_advertised_foxglove_channels_and_messages() {
     let (mut socket, _) = wait_for(Duration::from_secs(20), || tungstenite::connect(request()).ok())
         .expect("the Foxglove server accepts a client");
     let mut advertised = std::collections::BTreeMap::new();
-    let wanted = ["/tf", "/robot/pose", "/world", "/robot/scene", "/wheel_cmd", "/loop"];
+    let wanted = ["/tf", "/robot/pose", "/world", "/robot/scene", "/wheel_cmd", "/loop", "/controller"];
     while advertised.len() < wanted.len() {
         if let tungstenite::Message::Text(text) = socket.read().unwrap() {
             let message: serde_json::Value = serde_json::from_str(&text).unwrap();
@@ -249,10 +249,11 @@ fn a_websocket_client_receives_the_advertised_foxglove_channels_and_messages() {
     }
     assert_eq!(received["/tf"]["child_frame_id"], "base_link");
     assert!(received["/wheel_cmd"]["wheel0_rad_s"].is_number());
+    assert_eq!(received["/controller"]["strategy"], "guarded");
     let scene = received["/robot/scene"]["entities"].as_array().unwrap();
     assert_eq!(
         scene.iter().map(|e| e["id"].as_str().unwrap()).collect::<Vec<_>>(),
-        ["robot", "path", "target"]
+        ["robot", "path", "target", "memory"]
     );
     assert_eq!(scene[0]["lines"].as_array().unwrap().len(), 6, "six IR rays");
     drop(socket);
