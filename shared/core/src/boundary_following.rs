@@ -5,7 +5,7 @@
 //! a sum can point between two free beams at a blocked one, and it forgets the obstacle as soon
 //! as the beams leave it. Here every candidate direction is checked against every remembered
 //! point for the whole width of the body, the way Egerstedt's follow-wall behaviour (the
-//! handout's reference [1]) keeps a boundary on one side.
+//! handout's reference \[1\]) keeps a boundary on one side.
 //!
 //! ```
 //! use detour_core::boundary_following::{Side, first_free_direction, free_distance};
@@ -109,8 +109,8 @@ pub fn first_free_direction(
     first_free_direction_by(offsets, start_rad, side, max_sweep_rad, half_width_m, needed_m, SWEEP_STEP_RAD)
 }
 
-/// [`first_free_direction`] in coarse steps of `step_rad`: a way barely wider than the body is
-/// free over a few degrees only, which steps of [`SWEEP_STEP_RAD`] jump over.
+/// [`first_free_direction`] in steps of `step_rad` instead of [`SWEEP_STEP_RAD`] (15°): a way
+/// barely wider than the body is free over a few degrees only, which the 15° steps jump over.
 pub fn first_free_direction_by(
     offsets: &[Vector2<f64>],
     start_rad: f64,
