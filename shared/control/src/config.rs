@@ -83,6 +83,11 @@ pub struct LoopConfig {
     /// late one before it sleeps to the backstop, µs (default 200; it covers the driver's
     /// jitter, and is CPU the loop spends when a sample is late or missing).
     pub wake_wait_us: f64,
+    /// With `phase_lock = "wake"`: after that polling, how often the loop looks again for a
+    /// sample still overdue until the backstop, asleep in between, µs (default 100; 0: sleep to
+    /// the backstop; else 10 to half the period). It bounds what a sample later than the
+    /// polling waits, at a wake-up per recheck while one is overdue.
+    pub wake_recheck_us: f64,
 }
 
 impl Default for LoopConfig {
@@ -96,6 +101,7 @@ impl Default for LoopConfig {
             phase_slew_percent: 1.0,
             wake_early_us: 30.0,
             wake_wait_us: 200.0,
+            wake_recheck_us: 100.0,
         }
     }
 }
@@ -264,6 +270,7 @@ impl DaemonConfig {
         (l.phase_lock == PhaseLockMode::Wake).then(|| WakeSettings {
             early_ns: (l.wake_early_us * 1e3).round() as u64,
             wait_ns: (l.wake_wait_us * 1e3).round() as u64,
+            recheck_ns: (l.wake_recheck_us * 1e3).round() as u64,
             period_ns: self.period_ns(),
         })
     }
@@ -327,6 +334,15 @@ impl DaemonConfig {
                     format!("must be between 0 and half the period ({half_period_us} µs), got {value}"),
                 ));
             }
+        }
+        let r = l.wake_recheck_us;
+        if !(r == 0.0 || (10.0..=half_period_us).contains(&r)) {
+            return Err(ConfigError::new(
+                "loop.wake_recheck_us",
+                format!(
+                    "must be 0 (sleep to the backstop) or between 10 µs and half the period ({half_period_us} µs), got {r}"
+                ),
+            ));
         }
         if l.wake_early_us + l.wake_wait_us > half_period_us {
             return Err(ConfigError::new(
@@ -418,7 +434,7 @@ mod tests {
         let c = DaemonConfig::parse("[loop]\nrate_hz = 1000.0\nphase_lock = \"wake\"\n", "wake").unwrap();
         assert_eq!(c.phase_lock().unwrap().lead_ns, 500_000);
         let wake = c.wake().unwrap();
-        assert_eq!((wake.early_ns, wake.wait_ns), (30_000, 200_000));
+        assert_eq!((wake.early_ns, wake.wait_ns, wake.recheck_ns), (30_000, 200_000, 100_000));
         assert_eq!(DaemonConfig::parse("", "default").unwrap().wake(), None, "the timer is the default");
     }
 
@@ -440,6 +456,9 @@ mod tests {
         assert_eq!(key_of("[loop]\nphase_lock = \"maybe\"\n"), "loop.phase_lock");
         assert_eq!(key_of("[loop]\nwake_early_us = -1.0\n"), "loop.wake_early_us");
         assert_eq!(key_of("[loop]\nwake_wait_us = inf\n"), "loop.wake_wait_us");
+        assert_eq!(key_of("[loop]\nwake_recheck_us = 1.0\n"), "loop.wake_recheck_us");
+        assert_eq!(key_of("[loop]\nrate_hz = 1000.0\nwake_recheck_us = 600.0\n"), "loop.wake_recheck_us");
+        assert_eq!(key_of("[loop]\nwake_recheck_us = nan\n"), "loop.wake_recheck_us");
         assert_eq!(
             key_of("[loop]\nrate_hz = 2000.0\nwake_early_us = 100.0\nwake_wait_us = 200.0\n"),
             "loop.wake_wait_us"

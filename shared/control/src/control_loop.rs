@@ -352,14 +352,22 @@ impl ControlLoop {
     }
 
     /// Waits for the slot's cycle as `plan` says: sleeps to the start of polling, polls for
-    /// the slot's IR sample until its end, else sleeps to the backstop. Returns whether a
-    /// sample woke it.
+    /// the slot's IR sample until its end, then looks again at every recheck, else sleeps to
+    /// the backstop. Returns whether a sample woke it.
     fn wait_for_sample(clock: &impl Clock, ports: &mut impl Ports, plan: &WakePlan) -> bool {
         if plan.polls() {
             clock.sleep_until_ns(plan.poll_from_ns);
             let mut ready = || ports.pending_ir_ns().is_some_and(|t| plan.is_this_slots(t));
             if clock.spin_until_ns(plan.poll_until_ns, &mut ready) {
                 return true;
+            }
+            let mut looked = plan.poll_until_ns;
+            while let Some(next) = plan.recheck_after(looked) {
+                clock.sleep_until_ns(next);
+                if ready() {
+                    return true;
+                }
+                looked = clock.now_ns();
             }
         }
         clock.sleep_until_ns(plan.backstop_ns);

@@ -11,6 +11,11 @@
 //! stopped driver still gets a cycle every period (and the stale-input fail-safe), and the
 //! deadline monitor still sees every cycle.
 //!
+//! A sample later than the spin (a driver the host stalled) is not left for the backstop, half
+//! a period away: until the backstop the loop looks again every `wake_recheck_us`, asleep in
+//! between, so such a sample waits one recheck at most and the CPU is spent only while one is
+//! overdue.
+//!
 //! The wait is a bounded spin on the subscriber after an absolute `clock_nanosleep`: an
 //! iceoryx2 event would need every driver to signal one, and its timed wait (a Unix datagram
 //! socket's `SO_RCVTIMEO`) is rounded up to the kernel's tick (4 ms with `CONFIG_HZ=250`), as is
@@ -23,6 +28,8 @@ pub struct WakeSettings {
     pub early_ns: u64,
     /// How long after the expected sample the polling goes on.
     pub wait_ns: u64,
+    /// After the polling, how often the loop looks again until the backstop (0: never).
+    pub recheck_ns: u64,
     /// The loop's period.
     pub period_ns: u64,
 }
@@ -40,6 +47,8 @@ pub struct WakePlan {
     pub this_slot_from_ns: u64,
     /// The slot's fixed-rate release: its cycle runs then at the latest.
     pub backstop_ns: u64,
+    /// See [`WakeSettings::recheck_ns`].
+    pub recheck_ns: u64,
 }
 
 /// Consecutive samples off the expected phase by more than the wait after which the estimate
@@ -124,13 +133,14 @@ impl WakePlan {
                 poll_until_ns: backstop_ns,
                 this_slot_from_ns: 0,
                 backstop_ns,
+                recheck_ns: 0,
             };
         };
         let opened = opened_ns.min(backstop_ns);
         let poll_from_ns = due.saturating_sub(settings.early_ns).clamp(opened, backstop_ns);
         let poll_until_ns = due.saturating_add(settings.wait_ns).clamp(poll_from_ns, backstop_ns);
         let this_slot_from_ns = due.saturating_sub(settings.period_ns / 2);
-        Self { poll_from_ns, poll_until_ns, this_slot_from_ns, backstop_ns }
+        Self { poll_from_ns, poll_until_ns, this_slot_from_ns, backstop_ns, recheck_ns: settings.recheck_ns }
     }
 
     /// Whether a sample stamped `sample_ns` is the one this slot waits for.
@@ -141,6 +151,14 @@ impl WakePlan {
     /// Whether this slot polls for a sample at all.
     pub fn polls(&self) -> bool {
         self.poll_from_ns < self.backstop_ns
+    }
+
+    /// After a look at `looked_ns` that found no sample (the polling's end, then each
+    /// recheck's wake-up), when to look again: a recheck later, if that is before the backstop
+    /// (which runs the cycle anyway).
+    pub fn recheck_after(&self, looked_ns: u64) -> Option<u64> {
+        let next = looked_ns.saturating_add(self.recheck_ns);
+        (self.recheck_ns > 0 && next < self.backstop_ns).then_some(next)
     }
 
     /// The release the deadline monitor measures a cycle woken at `wake_ns` by the sample
@@ -156,13 +174,25 @@ impl WakePlan {
 mod tests {
     use super::*;
 
-    const SETTINGS: WakeSettings = WakeSettings { early_ns: 30, wait_ns: 200, period_ns: 10_000 };
+    const SETTINGS: WakeSettings =
+        WakeSettings { early_ns: 30, wait_ns: 200, recheck_ns: 1_000, period_ns: 10_000 };
 
     #[test]
     fn a_slot_polls_around_the_expected_sample() {
         let plan = WakePlan::new(SETTINGS, 0, 10_000, Some(5_000));
         assert_eq!((plan.poll_from_ns, plan.poll_until_ns, plan.backstop_ns), (4_970, 5_200, 10_000));
         assert!(plan.polls());
+    }
+
+    #[test]
+    fn after_the_polling_the_slot_looks_again_every_recheck_until_its_backstop() {
+        let plan = WakePlan::new(SETTINGS, 0, 10_000, Some(5_000));
+        assert_eq!(plan.recheck_after(5_200), Some(6_200));
+        assert_eq!(plan.recheck_after(8_999), Some(9_999));
+        assert_eq!(plan.recheck_after(9_000), None, "the backstop runs the cycle then anyway");
+        let never = WakePlan::new(WakeSettings { recheck_ns: 0, ..SETTINGS }, 0, 10_000, Some(5_000));
+        assert_eq!(never.recheck_after(5_200), None);
+        assert_eq!(WakePlan::new(SETTINGS, 0, 10_000, None).recheck_after(0), None, "not locked: no polling");
     }
 
     #[test]

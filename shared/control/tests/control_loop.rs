@@ -346,14 +346,12 @@ impl detour_control::control_loop::Ports for LivePorts<'_> {
     }
 }
 
-#[test]
-fn woken_by_samples_the_loop_answers_each_at_once_late_ones_too_and_keeps_its_rate_without_them() {
-    let clock = FakeClock::starting_at(MS);
-    // Every 4th sample 150 µs late (beyond the phase lock's 20 µs lead, within the 200 µs
-    // wait), every 10th 2 ms late (beyond the wait, within the rate check's quarter period). 3.7 ms into each period until 1.5 s,
-    // silence, 8.1 ms into each period from 1.6 s to 3 s, then at twice the loop's rate
-    // until 3.5 s, then nothing until 4 s.
-    let driver = JitteryDriver {
+/// Every 4th sample 150 µs late (beyond the phase lock's 20 µs lead, within the 200 µs wait),
+/// every 10th 2 ms late (beyond the wait, within the rate check's quarter period). 3.7 ms into
+/// each period until 1.5 s, silence, 8.1 ms into each period from 1.6 s to 3 s, then at twice
+/// the loop's rate until 3.5 s, then nothing until 4 s.
+fn jittery_driver() -> JitteryDriver {
+    JitteryDriver {
         runs: vec![
             (0, 1_500 * MS, 3_700_000, PERIOD_NS),
             (1_600 * MS, 3_000 * MS, 8_100_000, PERIOD_NS),
@@ -364,30 +362,54 @@ fn woken_by_samples_the_loop_answers_each_at_once_late_ones_too_and_keeps_its_ra
             (_, 0) => 150_000,
             _ => 0,
         },
-    };
+    }
+}
+
+/// Runs the wake-on-sample loop with `[loop]` settings `settings` for 400 cycles on
+/// [`jittery_driver`]; returns its commands and the loop.
+fn run_woken(settings: &str) -> (Vec<WheelCommand>, ControlLoop) {
+    let clock = FakeClock::starting_at(MS);
+    let driver = jittery_driver();
     let mut ports = LivePorts::new(&clock, &driver);
-    let mut control = control_loop(
-        "[loop]\nphase_lock = \"wake\"\nwake_early_us = 30.0\nwake_wait_us = 200.0\n",
-        Some(Point2::new(1.0, 0.0)),
-    );
+    let mut control =
+        control_loop(&format!("[loop]\nphase_lock = \"wake\"\n{settings}"), Some(Point2::new(1.0, 0.0)));
     let shutdown = AtomicBool::new(false);
     control.run(&clock, &mut ports, &shutdown, |c| {
         if c.monitor().cycles == 400 {
             shutdown.store(true, Ordering::Relaxed);
         }
     });
-    let commands = &ports.commands[..400];
-    // With no cost charged, a command is stamped when its cycle woke.
-    let latency = |c: &WheelCommand| c.timestamp_ns - c.ir_timestamp_ns;
-    let late = |c: &WheelCommand| (driver.late_ns)(c.ir_seq);
+    ports.commands.truncate(400);
+    (ports.commands, control)
+}
+
+/// With no cost charged, a command is stamped when its cycle woke.
+fn latency(c: &WheelCommand) -> u64 {
+    c.timestamp_ns - c.ir_timestamp_ns
+}
+
+/// The latencies of the locked cycles (40..148) on samples later than the wait.
+fn very_late_latencies(commands: &[WheelCommand]) -> Vec<u64> {
+    let late = jittery_driver().late_ns;
+    commands[40..148].iter().filter(|c| late(c.ir_seq) == 2 * MS).map(latency).collect()
+}
+
+#[test]
+fn woken_by_samples_the_loop_answers_each_at_once_late_ones_too_and_keeps_its_rate_without_them() {
+    let (commands, control) =
+        run_woken("wake_early_us = 30.0\nwake_wait_us = 200.0\nwake_recheck_us = 100.0\n");
+    let late = jittery_driver().late_ns;
     let answered_at_once = |range: std::ops::Range<usize>| {
-        commands[range].iter().filter(|c| late(c) < 2 * MS).all(|c| latency(c) <= FakeClock::SPIN_STEP_NS)
+        commands[range]
+            .iter()
+            .filter(|c| late(c.ir_seq) < 2 * MS)
+            .all(|c| latency(c) <= FakeClock::SPIN_STEP_NS)
     };
     assert!(!answered_at_once(0..30), "the driver's rate is verified first");
     assert!(answered_at_once(40..148), "once locked, on-time and 150 µs late samples alike");
-    // A sample later than the wait is used by the backstop, within half a period.
-    let very_late: Vec<u64> = commands[40..148].iter().filter(|c| late(c) == 2 * MS).map(latency).collect();
-    assert!(!very_late.is_empty() && very_late.iter().all(|l| *l < PERIOD_NS / 2), "{very_late:?}");
+    // A sample later than the wait is taken at the next recheck.
+    let very_late = very_late_latencies(&commands);
+    assert!(!very_late.is_empty() && very_late.iter().all(|l| *l <= 100_000), "{very_late:?}");
     // The silence: a cycle every period, the robot held (stale) once the samples are old.
     assert!(commands[152..160].windows(2).all(|w| w[1].timestamp_ns - w[0].timestamp_ns == PERIOD_NS));
     assert!(commands[155..160].iter().all(|c| mode(c) == Mode::Stale));
@@ -398,5 +420,17 @@ fn woken_by_samples_the_loop_answers_each_at_once_late_ones_too_and_keeps_its_ra
     assert!((2..400).all(|k| t(k) - t(k - 2) > PERIOD_NS - PERIOD_NS / 100), "three cycles in a period");
     let span = commands[399].timestamp_ns - commands[0].timestamp_ns;
     assert!(span.abs_diff(399 * PERIOD_NS) <= PERIOD_NS, "{span}");
+    assert_eq!(control.monitor().deadline_misses, 0);
+}
+
+#[test]
+fn without_rechecks_a_sample_later_than_the_wait_is_left_to_the_backstop() {
+    let (commands, control) = run_woken("wake_recheck_us = 0.0\n");
+    // The backstop comes half a period after the samples' phase: 3 ms after these samples.
+    let very_late = very_late_latencies(&commands);
+    assert!(
+        !very_late.is_empty() && very_late.iter().all(|l| (MS..PERIOD_NS / 2).contains(l)),
+        "{very_late:?}"
+    );
     assert_eq!(control.monitor().deadline_misses, 0);
 }
