@@ -27,6 +27,24 @@ fn the_short_benchmark_produces_every_figure_and_its_baseline() {
         figures.iter().filter(|f| f["section"] == section && f["baseline"].is_object()).count()
     };
     assert_eq!(baselines("ipc"), 3, "iceoryx2 against the socket: polling, blocking, ping-pong");
+    // The floor of shared memory on this machine, beside the ping-pong it explains.
+    let ipc = |name: &str| {
+        figures
+            .iter()
+            .find(|f| f["section"] == "ipc" && f["name"].as_str().unwrap().starts_with(name))
+            .unwrap_or_else(|| panic!("no ipc figure {name}"))
+    };
+    let floor = ipc("IPC floor");
+    assert!(floor["baseline"].is_null(), "the floor is a reference, not a comparison");
+    assert!(floor["extra"]["iceoryx2_over_floor_p50"].as_f64().unwrap() > 0.0);
+    assert!(floor["extra"]["socket_over_floor_p50"].as_f64().unwrap() > 0.0);
+    let ping_pong = ipc("IPC ping-pong");
+    for transport in ["iceoryx2", "socket"] {
+        assert!(
+            ping_pong["extra"]["batch_half_mean_ns"][transport].as_f64().unwrap() > 0.0,
+            "upstream's figure (round trips timed together) for {transport}"
+        );
+    }
     let e2e = |mode: &str| {
         figures
             .iter()

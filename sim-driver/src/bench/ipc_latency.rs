@@ -234,6 +234,6 @@ pub fn measure(sandbox: &Sandbox, count: usize, stop: &AtomicBool) -> Vec<Figure
         )
     });
     let mut figures: Vec<Figure> = one_way.collect();
-    figures.push(super::ipc_pingpong::measure(sandbox, count, stop));
+    figures.extend(super::ipc_pingpong::measure(sandbox, count, stop));
     figures
 }

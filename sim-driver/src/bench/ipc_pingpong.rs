@@ -13,22 +13,17 @@
 
 use std::os::unix::net::UnixDatagram;
 use std::path::Path;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 
 use detour_interface::ipc::{IpcConfig, Link};
 use detour_interface::messages::IrSample;
-use detour_rt::monotonic_now_ns;
 
 use super::ipc_latency::{Peer, Transport, Wait, decode, encode};
-use super::stats::Distribution;
+use super::round_trip::{self, RoundTrips, Trip};
 use super::{Figure, Ratio, Sandbox};
 
-/// Pings sent before measuring, to connect the ports and warm the caches.
-const WARM_UP: u64 = 1_000;
 /// A ping whose pong does not come back within this time is sent again (ports connecting).
 const RETRY_NS: u64 = 10_000_000;
-/// The echo gives up after this long without a ping.
-const SILENCE_NS: u64 = 2_000_000_000;
 
 fn back_name(namespace: &str) -> String {
     format!("{namespace}-back")
@@ -99,114 +94,108 @@ impl End {
     }
 }
 
-/// The echoing side, run in the child process: prints `ready`, returns every ping at once.
+/// The echoing side, run in the child process: prints `ready`, returns every ping at once,
+/// polling as the pinging end does ([`round_trip::wait`]).
 pub fn echo(transport: Transport, count: usize, ipc: &IpcConfig, namespace: &str, socket: &Path) {
     let dir = socket.parent().expect("the socket's directory");
     pin_to(usable_cpus().last().copied());
     let end = End::open(transport, ipc, &back_name(namespace), namespace, dir);
     println!("ready");
-    let mut last = monotonic_now_ns();
-    let last_seq = WARM_UP + count as u64;
     loop {
-        if let Some(sample) = end.try_receive() {
-            end.send(sample);
-            last = monotonic_now_ns();
-            if sample.seq >= last_seq {
-                break;
-            }
-        } else if monotonic_now_ns() - last > SILENCE_NS {
+        let mut ping = None;
+        if round_trip::wait(|| end.try_receive().map(|s| ping = Some(s)).is_some(), None, || {}) == Trip::Lost {
             break;
         }
-        std::hint::spin_loop();
+        let sample = ping.expect("answered");
+        end.send(sample);
+        if sample.seq >= round_trip::last_seq(count) {
+            break;
+        }
     }
     println!("[]");
 }
 
-fn usable_cpus() -> Vec<usize> {
+pub(super) fn usable_cpus() -> Vec<usize> {
     detour_rt::usable_cpus().unwrap_or_default()
 }
 
 /// Pins the calling thread to `cpu` when there are two CPUs or more to share between the ends,
 /// and raises it to SCHED_FIFO 80 where permitted (a round trip takes about a microsecond, so
-/// a whole run spins far less than the kernel's real-time throttling allows).
-fn pin_to(cpu: Option<usize>) {
-    if let Some(cpu) = cpu.filter(|_| usable_cpus().len() >= 2)
-        && let Err(e) = detour_rt::set_cpu_affinity(&[cpu])
-    {
+/// a whole run spins far less than the kernel's real-time throttling allows). On one CPU it
+/// does neither: two ends spinning at SCHED_FIFO there would starve each other.
+pub(super) fn pin_to(cpu: Option<usize>) {
+    let Some(cpu) = cpu.filter(|_| usable_cpus().len() >= 2) else { return };
+    if let Err(e) = detour_rt::set_cpu_affinity(&[cpu]) {
         eprintln!("bench: cannot pin the ping-pong end to CPU {cpu}: {e}");
     }
     // Not permitted: the end stays at SCHED_OTHER, and the figure says so by its tail.
     let _ = detour_rt::set_scheduling(detour_rt::SchedulingPolicy::Fifo(80));
 }
 
-/// Half of each of `count` round trips, ns, pinging from a thread pinned to the first CPU.
+/// Round trips to the echo child from a thread pinned to the first CPU.
 /// (The echo is started first: a child inherits the CPUs and policy of the thread that starts it.)
-fn run(sandbox: &Sandbox, transport: Transport, count: usize, stop: &AtomicBool) -> Distribution {
+fn run(sandbox: &Sandbox, transport: Transport, count: usize, stop: &AtomicBool) -> RoundTrips {
     let namespace = format!("pingpong-{transport:?}").to_lowercase();
     let peer = Peer::start(sandbox, transport, Wait::Echo, count, &namespace);
-    std::thread::scope(|scope| {
+    let trips = std::thread::scope(|scope| {
         scope
             .spawn(|| {
                 pin_to(usable_cpus().first().copied());
-                ping(sandbox, transport, count, &namespace, peer, stop)
+                let end = End::open(transport, &sandbox.ipc(), &namespace, &back_name(&namespace), &sandbox.root);
+                let sample = |seq| IrSample { seq, timestamp_ns: 0, raw: [76; 6], reserved: 0 };
+                round_trip::time(count, stop, |seq| {
+                    end.send(sample(seq));
+                    let pong = || end.try_receive().is_some_and(|s| s.seq == seq);
+                    let trip = round_trip::wait(pong, Some(RETRY_NS), || end.send(sample(seq)));
+                    if trip == Trip::Lost {
+                        eprintln!("bench: no pong for ping {seq} ({transport:?}): the echo stopped");
+                    }
+                    trip
+                })
             })
             .join()
             .expect("the ping thread does not panic")
-    })
-}
-
-fn ping(
-    sandbox: &Sandbox,
-    transport: Transport,
-    count: usize,
-    namespace: &str,
-    peer: Peer,
-    stop: &AtomicBool,
-) -> Distribution {
-    let end = End::open(transport, &sandbox.ipc(), namespace, &back_name(namespace), &sandbox.root);
-    let mut halves = Vec::with_capacity(count);
-    for seq in 1..=WARM_UP + count as u64 {
-        if stop.load(Ordering::Relaxed) {
-            break;
-        }
-        let sent = monotonic_now_ns();
-        let mut ping = sent;
-        end.send(IrSample { seq, timestamp_ns: sent, raw: [76; 6], reserved: 0 });
-        let back = loop {
-            if end.try_receive().is_some_and(|s| s.seq == seq) {
-                break Some(monotonic_now_ns());
-            }
-            if stop.load(Ordering::Relaxed) || monotonic_now_ns() - sent > SILENCE_NS {
-                eprintln!("bench: no pong for ping {seq} ({transport:?}): the echo stopped");
-                break None;
-            }
-            if monotonic_now_ns() - ping > RETRY_NS {
-                ping = monotonic_now_ns();
-                end.send(IrSample { seq, timestamp_ns: ping, raw: [76; 6], reserved: 0 });
-            }
-            std::hint::spin_loop();
-        };
-        let Some(back) = back else { break };
-        if seq > WARM_UP && ping == sent {
-            halves.push((back - sent) / 2);
-        }
-    }
+    });
     peer.finish();
-    Distribution::from_u64(halves)
+    trips
 }
 
-pub fn measure(sandbox: &Sandbox, count: usize, stop: &AtomicBool) -> Figure {
+/// The ping-pong of iceoryx2 and of the socket (one figure, the socket its baseline), then the
+/// bare cache line's ([`super::ipc_floor`]) with how many of its hand-overs each costs.
+pub fn measure(sandbox: &Sandbox, count: usize, stop: &AtomicBool) -> Vec<Figure> {
     let iceoryx2 = run(sandbox, Transport::Iceoryx2, count, stop);
     let uds = run(sandbox, Transport::Uds, count, stop);
-    let mean_ratio = uds.mean_ns / iceoryx2.mean_ns;
-    Figure::new(
+    let floor = super::ipc_floor::measure(count, stop);
+    let over = |a: Option<f64>, b: Option<f64>| a.zip(b).map(|(a, b)| a / b);
+    let ping_pong = Figure::new(
         "ipc",
         "IPC ping-pong, round trip / 2 (iceoryx2's method): iceoryx2",
         format!(
-            "IrSample (32 B), {count} round trips back to back, both ends busy-polling (one receive per turn), each pinned to its own CPU at SCHED_FIFO 80 where permitted; socket connected"
+            "IrSample (32 B), {count} round trips each timed alone, then {count} timed together (upstream's figure: batch mean), both ends busy-polling (one receive per poll, the clock read every {} polls), each pinned to its own CPU at SCHED_FIFO 80 where permitted; socket connected",
+            round_trip::POLLS_PER_CLOCK_READ
         ),
-        iceoryx2,
+        iceoryx2.halves.clone(),
     )
-    .with_baseline("Unix datagram socket", uds, Ratio::BaselineOverValue)
-    .with_extra(serde_json::json!({ "mean_ratio_socket_over_iceoryx2": mean_ratio }))
+    .with_baseline("Unix datagram socket", uds.halves.clone(), Ratio::BaselineOverValue)
+    .with_extra(serde_json::json!({
+        "mean_ratio_socket_over_iceoryx2": uds.halves.mean_ns / iceoryx2.halves.mean_ns,
+        "batch_half_mean_ns": { "iceoryx2": iceoryx2.batch_half_mean_ns, "socket": uds.batch_half_mean_ns },
+        "batch_ratio_socket_over_iceoryx2": over(uds.batch_half_mean_ns, iceoryx2.batch_half_mean_ns),
+    }));
+    let floor_figure = Figure::new(
+        "ipc",
+        "IPC floor: one cache line between the pinned CPUs, round trip / 2",
+        format!(
+            "two threads pinned and scheduled as the ping-pong's ends, one atomic u64 each way (its own 128-byte line pair), same timing: {count} round trips alone, {count} together"
+        ),
+        floor.halves.clone(),
+    )
+    .with_extra(serde_json::json!({
+        "batch_half_mean_ns": floor.batch_half_mean_ns,
+        "iceoryx2_over_floor_p50": iceoryx2.halves.p50_ns / floor.halves.p50_ns,
+        "socket_over_floor_p50": uds.halves.p50_ns / floor.halves.p50_ns,
+        "iceoryx2_over_floor_batch_mean": over(iceoryx2.batch_half_mean_ns, floor.batch_half_mean_ns),
+        "socket_over_floor_batch_mean": over(uds.batch_half_mean_ns, floor.batch_half_mean_ns),
+    }));
+    vec![ping_pong, floor_figure]
 }

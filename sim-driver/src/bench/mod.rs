@@ -2,7 +2,8 @@
 //!
 //! 1. compute time of the core's `step` ([`compute`]);
 //! 2. IPC one-way latency, iceoryx2 against a Unix datagram socket ([`ipc_latency`]), and
-//!    the same as iceoryx2's own benchmark measures it, round trip / 2 ([`ipc_pingpong`]);
+//!    the same as iceoryx2's own benchmark measures it, round trip / 2 ([`ipc_pingpong`]),
+//!    and the floor of any shared-memory transport here, one cache line ([`ipc_floor`]);
 //! 3. timing of the real daemon loop, free and phase-locked, against cyclictest, or a built-in
 //!    bare sleep loop where cyclictest is not installed ([`loop_timing`], [`sleep_loop`]);
 //! 4. end-to-end sensor-to-actuator latency, free, phase-locked and woken by samples, and
@@ -11,10 +12,12 @@
 pub mod compute;
 pub mod daemons;
 pub mod ipc_latency;
+pub mod ipc_floor;
 pub mod ipc_pingpong;
 pub mod loop_timing;
 pub mod machine;
 pub mod plot;
+pub mod round_trip;
 pub mod sleep_loop;
 pub mod stats;
 
