@@ -103,7 +103,8 @@ pub fn echo(transport: Transport, count: usize, ipc: &IpcConfig, namespace: &str
     println!("ready");
     loop {
         let mut ping = None;
-        if round_trip::wait(|| end.try_receive().map(|s| ping = Some(s)).is_some(), None, || {}) == Trip::Lost {
+        if round_trip::wait(|| end.try_receive().map(|s| ping = Some(s)).is_some(), None, || {}) == Trip::Lost
+        {
             break;
         }
         let sample = ping.expect("answered");
@@ -141,7 +142,8 @@ fn run(sandbox: &Sandbox, transport: Transport, count: usize, stop: &AtomicBool)
         scope
             .spawn(|| {
                 pin_to(usable_cpus().first().copied());
-                let end = End::open(transport, &sandbox.ipc(), &namespace, &back_name(&namespace), &sandbox.root);
+                let end =
+                    End::open(transport, &sandbox.ipc(), &namespace, &back_name(&namespace), &sandbox.root);
                 let sample = |seq| IrSample { seq, timestamp_ns: 0, raw: [76; 6], reserved: 0 };
                 round_trip::time(count, stop, |seq| {
                     end.send(sample(seq));

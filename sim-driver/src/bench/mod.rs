@@ -11,8 +11,8 @@
 
 pub mod compute;
 pub mod daemons;
-pub mod ipc_latency;
 pub mod ipc_floor;
+pub mod ipc_latency;
 pub mod ipc_pingpong;
 pub mod loop_timing;
 pub mod machine;

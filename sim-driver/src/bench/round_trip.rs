@@ -58,7 +58,9 @@ pub fn time(count: usize, stop: &AtomicBool, mut trip: impl FnMut(u64) -> Trip) 
         match trip(seq) {
             Trip::Clean if seq > WARM_UP => halves.push((monotonic_now_ns() - sent) / 2),
             Trip::Clean | Trip::Resent => {}
-            Trip::Lost => return RoundTrips { halves: Distribution::from_u64(halves), batch_half_mean_ns: None },
+            Trip::Lost => {
+                return RoundTrips { halves: Distribution::from_u64(halves), batch_half_mean_ns: None };
+            }
         }
     }
     let start = monotonic_now_ns();
