@@ -2,14 +2,17 @@
 //! between two processes, each busy-polling, one message in flight; half of each round trip
 //! is one one-way latency. Unlike the one-way figure it needs no shared clock and no pacing
 //! (the next ping leaves as soon as the pong is back), so both ends stay hot in their caches.
+//! The trips are timed one by one and then many together, as upstream ([`round_trip`]).
 //!
 //! The bench process pings on namespace `<ns>` (iceoryx2) or socket `<ns>.sock`; the child
 //! (`detour-sim bench-peer --wait echo`) sends every sample straight back on `<ns>-back`.
 //! As upstream, each end is pinned to a CPU of its own (the pinging thread to the first usable
 //! CPU, the echo to the last), here at SCHED_FIFO where permitted (on a shared host a pinned
-//! SCHED_OTHER spinner shares its CPU with whatever else runs there, in slices of ms), and polls with one non-blocking receive per turn; the socket is
-//! used at its best too: a connected datagram socket (`send`, no address lookup per message),
-//! non-blocking `recv` in the same busy loop.
+//! SCHED_OTHER spinner shares its CPU with whatever else runs there, in slices of ms), and
+//! polls with one non-blocking receive per turn. iceoryx2 goes through the daemon's own path
+//! (`Link`, the channel's QoS, `send` loaning on the critical path); the socket is used at its
+//! best too: a connected datagram socket (`send`, no address lookup per message), non-blocking
+//! `recv` in the same busy loop.
 
 use std::os::unix::net::UnixDatagram;
 use std::path::Path;
