@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use detour_interface::ipc::ROOT_ENV;
 use detour_interface::management_segment;
-use detour_interface::messages::Goal;
+use detour_interface::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
 use detour_testkit::other_user::OtherUser;
 use detour_testkit::process::{Observer, Process, Sandbox, exit_code, wait_for};
 use nix::sys::signal::Signal;
@@ -189,6 +189,25 @@ fn a_root_daemon_does_not_follow_a_planted_symbolic_link() {
     assert_eq!(std::fs::read_dir(&target.0).unwrap().count(), 0, "the daemon wrote through the link");
 }
 
+/// The names of the sandbox's shared-memory objects in /dev/shm.
+fn shared_memory_of(sandbox: &Sandbox) -> Vec<String> {
+    std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(&sandbox.prefix))
+        .collect()
+}
+
+/// Makes every shared-memory object of the sandbox that is not in `existing` unreadable (mode
+/// 0000, which iceoryx2 takes for "not yet initialised"): a peer that no one can map.
+fn make_unreadable_all_but(sandbox: &Sandbox, existing: &[String]) {
+    for name in shared_memory_of(sandbox).into_iter().filter(|n| !existing.contains(n)) {
+        std::fs::set_permissions(Path::new("/dev/shm").join(name), std::fs::Permissions::from_mode(0o000))
+            .unwrap();
+    }
+}
+
 #[test]
 fn goal_publishers_whose_memory_cannot_be_mapped_cost_the_loop_nothing() {
     let sandbox = Sandbox::new("unmappable");
@@ -196,27 +215,16 @@ fn goal_publishers_whose_memory_cannot_be_mapped_cost_the_loop_nothing() {
     let daemon = sandbox.daemon(&[]);
     let before = observer.status_where(Duration::from_secs(10), |s| s.cycles > 10).expect("the daemon runs");
     let hostile = sandbox.link("unmappable-peer");
-    let listed = || -> Vec<String> {
-        std::fs::read_dir("/dev/shm")
-            .unwrap()
-            .flatten()
-            .map(|e| e.file_name().to_string_lossy().into_owned())
-            .filter(|n| n.starts_with(&sandbox.prefix))
-            .collect()
-    };
     // Hold the daemon while the peers appear, so that it first sees them with their shared
     // memory already unreadable (mode 0000, which iceoryx2 takes for "not yet initialised").
     // Three of the goal channel's four publishers: the daemon's goal intake waits iceoryx2's
     // full second for each, on its own thread.
     daemon.signal(Signal::SIGSTOP);
     let stopped = Instant::now();
-    let existing = listed();
+    let existing = shared_memory_of(&sandbox);
     let publishers: Vec<_> =
         (0..3).map(|_| hostile.publisher::<Goal>().expect("the peer publishes goals")).collect();
-    for name in listed().into_iter().filter(|n| !existing.contains(n)) {
-        std::fs::set_permissions(Path::new("/dev/shm").join(name), std::fs::Permissions::from_mode(0o000))
-            .unwrap();
-    }
+    make_unreadable_all_but(&sandbox, &existing);
     let held = stopped.elapsed();
     daemon.signal(Signal::SIGCONT);
     let after = observer
@@ -246,6 +254,59 @@ fn goal_publishers_whose_memory_cannot_be_mapped_cost_the_loop_nothing() {
     });
     assert!(taken.is_some(), "the daemon never took the operator's goal");
     drop(publishers);
+    assert_eq!(exit_code(daemon.stop().status), 0);
+}
+
+#[test]
+fn peers_of_the_loops_own_ports_that_cannot_be_mapped_cost_the_loop_nothing_however_often_peers_come_and_go()
+{
+    let sandbox = Sandbox::new("unmappable-loop-peers");
+    let observer = Observer::new(&sandbox);
+    let daemon = sandbox.daemon(&[]);
+    let before = observer.status_where(Duration::from_secs(10), |s| s.cycles > 10).expect("the daemon runs");
+    let hostile = sandbox.link("unmappable-peer");
+    // As for goals: the daemon first sees these peers with their memory already unreadable.
+    // Six of the eight subscribers of each of the daemon's own channels (the observer, the
+    // legitimate driver here, holds one, the churn below takes the last) and three of the four
+    // publishers of each of its inputs.
+    daemon.signal(Signal::SIGSTOP);
+    let stopped = Instant::now();
+    let existing = shared_memory_of(&sandbox);
+    let commands: Vec<_> = (0..6).map(|_| hostile.subscriber::<WheelCommand>().expect("subscribes")).collect();
+    let statuses: Vec<_> = (0..6).map(|_| hostile.subscriber::<DaemonStatus>().expect("subscribes")).collect();
+    let ir: Vec<_> = (0..3).map(|_| hostile.publisher::<IrSample>().expect("publishes IR")).collect();
+    let poses: Vec<_> = (0..3).map(|_| hostile.publisher::<PoseSample>().expect("publishes poses")).collect();
+    make_unreadable_all_but(&sandbox, &existing);
+    let held = stopped.elapsed();
+    daemon.signal(Signal::SIGCONT);
+    // Every change of a channel's peer list makes iceoryx2 retry each peer it could not connect,
+    // inside the loop's `send` and `receive`: a peer coming and going every 20 ms for 3 s.
+    let churn = sandbox.link("churning-peer");
+    let until = Instant::now() + Duration::from_secs(3);
+    while Instant::now() < until {
+        drop((
+            churn.subscriber::<WheelCommand>().expect("the eighth wheel_cmd subscriber"),
+            churn.subscriber::<DaemonStatus>().expect("the eighth status subscriber"),
+            churn.publisher::<IrSample>().expect("the fourth IR publisher"),
+            churn.publisher::<PoseSample>().expect("the fourth pose publisher"),
+        ));
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let churned = observer.status_where(Duration::from_secs(10), |_| true).expect("status keeps coming");
+    let after = observer
+        .status_where(Duration::from_secs(10), |s| s.cycles > churned.cycles + 50)
+        .expect("the daemon keeps running");
+    // With iceoryx2's waits on the loop: 2 ms per unreadable peer and change, 12 ms per channel
+    // each time, a period (10 ms) overrun at every change.
+    let covered_by_stop = held.as_nanos() as u64 / before.period_ns + 1;
+    let missed = after.missed_releases - before.missed_releases;
+    let late = after.deadline_misses - before.deadline_misses;
+    assert!(missed <= covered_by_stop + 5, "{missed} releases missed; the stop covered {covered_by_stop} ({held:?})");
+    assert!(late <= covered_by_stop + 5, "{late} deadline misses; the stop covered {covered_by_stop} ({held:?})");
+    // Commands kept flowing to the legitimate subscriber, one per cycle.
+    let flowing = observer.command_where(Duration::from_secs(2), |c| c.seq >= after.cycles);
+    assert!(flowing.is_some(), "no wheel command after {} cycles", after.cycles);
+    drop((commands, statuses, ir, poses));
     assert_eq!(exit_code(daemon.stop().status), 0);
 }
 
