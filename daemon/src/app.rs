@@ -10,6 +10,7 @@ use detour_interface::exit::ExitCode;
 use detour_interface::goal_intake::{GoalInbox, GoalIntake};
 use detour_interface::ipc::{AnnouncementError, Channel, IpcConfig, IpcError, Link, Publisher, Subscriber};
 use detour_interface::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
+use detour_interface::peer_retry::PeerRetry;
 use nalgebra::Point2;
 
 use crate::goal_file::{GoalFile, GoalSaver};
@@ -44,14 +45,12 @@ impl RunError {
 /// user who may open the namespace can publish one, and a publisher whose memory cannot be
 /// mapped would hold up the subscriber's `receive`. IR and pose have the robot's driver as
 /// their publisher, and the command and status publishers connect to new subscribers inside
-/// `send`: those stay on the loop, where each wait for a peer's memory is bounded to
-/// [`REALTIME_PEER_TIMEOUT`](detour_interface::ipc::REALTIME_PEER_TIMEOUT) (a command sent
-/// from another thread would reach the wheels later every cycle, not once per new peer).
+/// `send`: those stay on the loop (a command sent from another thread would reach the wheels
+/// later every cycle), where iceoryx2 waits for no peer's memory
+/// ([`REALTIME_PEER_TIMEOUT`](detour_interface::ipc::REALTIME_PEER_TIMEOUT)) and a
+/// [`PeerRetry`] thread retries, at most once a second, the peers it could not connect.
 pub struct IpcPorts {
     ir: Subscriber<IrSample>,
-    /// IR samples taken from the subscriber while wake-on-sample polled for its slot's, oldest
-    /// first, at most the channel's buffer (the oldest dropped, as iceoryx2's safe overflow).
-    held_ir: std::collections::VecDeque<IrSample>,
     pose: Subscriber<PoseSample>,
     goal: GoalInbox,
     command: Publisher<WheelCommand>,
@@ -66,27 +65,18 @@ impl IpcPorts {
         let command = link.publisher()?;
         let status = link.publisher()?;
         let (ir, pose) = (link.subscriber()?, link.subscriber()?);
-        let held_ir = std::collections::VecDeque::with_capacity(Channel::Ir.qos().subscriber_buffer_size);
         let (intake, goal) = GoalIntake::start(ipc, link.namespace())?;
-        Ok((Self { ir, held_ir, pose, goal, command, status }, intake))
+        Ok((Self { ir, pose, goal, command, status }, intake))
     }
 }
 
 impl Ports for IpcPorts {
     fn receive_ir(&mut self, accept: &mut dyn FnMut(IrSample)) -> Result<(), IpcError> {
-        self.held_ir.drain(..).for_each(&mut *accept);
         self.ir.drain(accept)
     }
     fn pending_ir_ns(&mut self) -> Option<u64> {
-        let held = &mut self.held_ir;
-        let taken = self.ir.drain(|sample| {
-            if held.len() == Channel::Ir.qos().subscriber_buffer_size {
-                held.pop_front();
-            }
-            held.push_back(sample);
-        });
-        match taken {
-            Ok(()) => held.back().map(|s| s.timestamp_ns),
+        match self.ir.hold_pending() {
+            Ok(newest) => newest.map(|s| s.timestamp_ns),
             Err(_) => Some(u64::MAX),
         }
     }
@@ -109,11 +99,13 @@ impl Ports for IpcPorts {
 /// runtime directory disappears.
 pub fn run(config: &DaemonConfig, namespace: &str, shutdown: &AtomicBool) -> Result<LoopEnd, RunError> {
     let controller = config.controller().expect("validated when the configuration was loaded");
-    // Every wait for a peer's shared memory on the loop's thread is bounded: iceoryx2 sets up
-    // connections to new peers inside `receive` and `send`. Goals come in on a thread of their
-    // own (started here, before the loop takes its real-time settings).
+    // iceoryx2 sets up connections to new peers inside `receive` and `send`: on the loop's
+    // thread it waits for none. Goals come in on a thread of their own, and peers the loop's
+    // ports could not connect are retried on another (both started here, before the loop takes
+    // its real-time settings).
     let link = Link::attach_realtime(&config.ipc, namespace, "detourd")?;
     let (mut ports, goal_intake) = IpcPorts::open(&link, &config.ipc)?;
+    let peer_retry = PeerRetry::start(&config.ipc, namespace, link.failed_connections())?;
     let announcement = link.announcement(Channel::WheelCmd)?;
     std::thread::scope(|scope| {
         // Threads started from here on inherit the loop's real-time settings: start the
@@ -147,6 +139,7 @@ pub fn run(config: &DaemonConfig, namespace: &str, shutdown: &AtomicBool) -> Res
         });
         goal_saver.stop();
         goal_intake.stop();
+        peer_retry.stop();
         supervisor.stop();
         match watch.stop() {
             Some(lost) => Err(RunError::from(lost)),

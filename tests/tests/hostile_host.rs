@@ -272,8 +272,10 @@ fn peers_of_the_loops_own_ports_that_cannot_be_mapped_cost_the_loop_nothing_howe
     daemon.signal(Signal::SIGSTOP);
     let stopped = Instant::now();
     let existing = shared_memory_of(&sandbox);
-    let commands: Vec<_> = (0..6).map(|_| hostile.subscriber::<WheelCommand>().expect("subscribes")).collect();
-    let statuses: Vec<_> = (0..6).map(|_| hostile.subscriber::<DaemonStatus>().expect("subscribes")).collect();
+    let commands: Vec<_> =
+        (0..6).map(|_| hostile.subscriber::<WheelCommand>().expect("subscribes")).collect();
+    let statuses: Vec<_> =
+        (0..6).map(|_| hostile.subscriber::<DaemonStatus>().expect("subscribes")).collect();
     let ir: Vec<_> = (0..3).map(|_| hostile.publisher::<IrSample>().expect("publishes IR")).collect();
     let poses: Vec<_> = (0..3).map(|_| hostile.publisher::<PoseSample>().expect("publishes poses")).collect();
     make_unreadable_all_but(&sandbox, &existing);
@@ -301,8 +303,14 @@ fn peers_of_the_loops_own_ports_that_cannot_be_mapped_cost_the_loop_nothing_howe
     let covered_by_stop = held.as_nanos() as u64 / before.period_ns + 1;
     let missed = after.missed_releases - before.missed_releases;
     let late = after.deadline_misses - before.deadline_misses;
-    assert!(missed <= covered_by_stop + 5, "{missed} releases missed; the stop covered {covered_by_stop} ({held:?})");
-    assert!(late <= covered_by_stop + 5, "{late} deadline misses; the stop covered {covered_by_stop} ({held:?})");
+    assert!(
+        missed <= covered_by_stop + 5,
+        "{missed} releases missed; the stop covered {covered_by_stop} ({held:?})"
+    );
+    assert!(
+        late <= covered_by_stop + 5,
+        "{late} deadline misses; the stop covered {covered_by_stop} ({held:?})"
+    );
     // Commands kept flowing to the legitimate subscriber, one per cycle.
     let flowing = observer.command_where(Duration::from_secs(2), |c| c.seq >= after.cycles);
     assert!(flowing.is_some(), "no wheel command after {} cycles", after.cycles);

@@ -20,10 +20,11 @@
 //! intake.stop();
 //! ```
 
+use std::io;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::sync_channel;
-use std::thread::JoinHandle;
+use std::thread::{Builder, JoinHandle};
 use std::time::Duration;
 
 use crossbeam_queue::ArrayQueue;
@@ -36,6 +37,8 @@ use crate::messages::Goal;
 pub const POLL_INTERVAL: Duration = Duration::from_millis(5);
 /// The intake's iceoryx2 node name.
 pub const NODE_NAME: &str = "detourd-goals";
+/// The intake thread's name, in logs and errors.
+const THREAD_NAME: &str = "goal-intake";
 
 /// The loop's end: the goals received since the last [`GoalInbox::drain`], oldest first.
 #[derive(Debug, Clone)]
@@ -74,14 +77,23 @@ impl GoalIntake {
     /// from opening. The thread inherits the caller's scheduling: start it before the loop
     /// takes a real-time priority or a pinned CPU.
     pub fn start(ipc: &IpcConfig, namespace: &str) -> Result<(GoalIntake, GoalInbox), IpcError> {
+        Self::start_with(ipc, namespace, |builder, body| builder.spawn(body))
+    }
+
+    /// [`GoalIntake::start`] with the thread started by `spawn` (tests make it fail).
+    fn start_with(
+        ipc: &IpcConfig,
+        namespace: &str,
+        spawn: impl FnOnce(Builder, Box<dyn FnOnce() + Send>) -> io::Result<JoinHandle<()>>,
+    ) -> Result<(GoalIntake, GoalInbox), IpcError> {
         let inbox = GoalInbox::new();
         let stop = Arc::new(AtomicBool::new(false));
         let (opened, result) = sync_channel(1);
         let (ipc, namespace) = (ipc.clone(), namespace.to_owned());
         let (thread_inbox, thread_stop) = (inbox.clone(), Arc::clone(&stop));
-        let thread = std::thread::Builder::new()
-            .name("goal-intake".into())
-            .spawn(move || {
+        let thread = spawn(
+            Builder::new().name(THREAD_NAME.into()),
+            Box::new(move || {
                 // iceoryx2's own patience for a peer's memory (1 s): on this thread a peer that
                 // cannot be mapped delays goals only, and the loop keeps its period.
                 let subscriber = Link::attach(&ipc, &namespace, NODE_NAME)
@@ -97,13 +109,14 @@ impl GoalIntake {
                     }
                 };
                 forward(&subscriber, &thread_inbox, &thread_stop);
-            })
-            .expect("the goal-intake thread starts");
+            }),
+        )
+        .map_err(|source| IpcError::Thread { name: THREAD_NAME, source })?;
         let intake = GoalIntake { stop, thread: Some(thread) };
         match result.recv() {
             Ok(Ok(())) => Ok((intake, inbox)),
             Ok(Err(e)) => Err(e),
-            Err(_) => panic!("the goal-intake thread ended before opening its subscriber"),
+            Err(_) => Err(IpcError::ThreadEnded { name: THREAD_NAME }),
         }
     }
 
@@ -158,6 +171,28 @@ mod tests {
         inbox.drain(&mut |g| received.push(g.seq));
         assert_eq!(received, (3..=capacity + 2).collect::<Vec<_>>());
         inbox.drain(&mut |_| panic!("drained twice"));
+    }
+
+    #[test]
+    fn an_intake_whose_thread_cannot_start_is_an_error_that_says_what_to_do() {
+        let sandbox = Sandbox::new("gi");
+        let out_of_threads = |_: Builder, _: Box<dyn FnOnce() + Send>| Err(io::ErrorKind::WouldBlock.into());
+        let error = GoalIntake::start_with(&sandbox.ipc(), "intake", out_of_threads).err().expect("refused");
+        assert!(matches!(error, IpcError::Thread { name: "goal-intake", .. }), "{error:?}");
+        assert!(error.to_string().contains("TasksMax="), "{error}");
+        assert_eq!(error.exit_code(), crate::exit::ExitCode::Software);
+    }
+
+    #[test]
+    fn an_intake_whose_thread_ends_before_opening_is_an_error_not_a_panic() {
+        let sandbox = Sandbox::new("gi");
+        let never_runs = |builder: Builder, body: Box<dyn FnOnce() + Send>| {
+            drop(body);
+            builder.spawn(|| ())
+        };
+        let error = GoalIntake::start_with(&sandbox.ipc(), "intake", never_runs).err().expect("refused");
+        assert!(matches!(error, IpcError::ThreadEnded { name: "goal-intake" }), "{error:?}");
+        assert_eq!(error.exit_code(), crate::exit::ExitCode::Software);
     }
 
     #[test]

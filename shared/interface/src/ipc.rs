@@ -4,8 +4,12 @@
 //! simulator, `detourctl`, a Python driver) opens the services with the same settings, listed
 //! in [`Channel::qos`] and in `docs/interface.md`.
 
+use std::cell::RefCell;
+use std::collections::VecDeque;
 use std::fmt::Debug;
 use std::path::Path as FsPath;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use crate::management_segment::{self, ManagementSegmentError};
@@ -19,6 +23,7 @@ use iceoryx2::port::listener::ListenerCreateError;
 use iceoryx2::port::notifier::NotifierCreateError;
 use iceoryx2::port::publisher::PublisherCreateError;
 use iceoryx2::port::subscriber::SubscriberCreateError;
+use iceoryx2::port::{DegradationAction, DegradationCause, DegradationFn, DegradationInfo};
 use iceoryx2::port::{LoanError, ReceiveError, SendError};
 use iceoryx2::prelude::*;
 use iceoryx2::service::builder::event::EventOpenOrCreateError;
@@ -35,10 +40,13 @@ pub const PREFIX_ENV: &str = "DETOUR_IPC_PREFIX";
 pub const SERVICE_ROOT: &str = "/run/detour/";
 
 /// How long a real-time process lets iceoryx2 wait for one peer's shared memory to become
-/// usable (iceoryx2's own default is 1 s). A ready peer's memory opens at once; a peer that
-/// cannot be opened (another user's, a chmod-000 segment) fails after this long instead of
-/// stalling the loop, once per change of the peer list.
-pub const REALTIME_PEER_TIMEOUT: Duration = Duration::from_millis(2);
+/// usable (iceoryx2's own default is 1 s): not at all. iceoryx2 retries every peer it could not
+/// connect each time the peer list changes, inside `send` and `receive`, and any wait it is
+/// allowed is at least a 1 ms tick: a peer coming and going beside unmappable ones (another
+/// user's, a chmod-000 segment) would stall the loop at every change. With no wait such a
+/// peer costs one failed `open` per change; a peer caught while still initialising its memory
+/// is retried off the loop's thread ([`crate::peer_retry`]).
+pub const REALTIME_PEER_TIMEOUT: Duration = Duration::ZERO;
 /// How long set-up (node, services) keeps retrying when peers are still creating what it opens:
 /// the patience iceoryx2 itself has by default.
 const SETUP_PATIENCE: Duration = Duration::from_secs(1);
@@ -253,6 +261,12 @@ pub enum IpcError {
     Notifier { service: String, source: NotifierCreateError },
     #[error("cannot create a listener on {service}: {source}")]
     Listener { service: String, source: ListenerCreateError },
+    #[error(
+        "cannot start the {name} thread: {source} (the process is out of threads or memory: raise its task limit, e.g. systemd's TasksMax= or `ulimit -u`, or free memory)"
+    )]
+    Thread { name: &'static str, source: std::io::Error },
+    #[error("the {name} thread stopped before opening its port (see the panic message above)")]
+    ThreadEnded { name: &'static str },
     #[error("no shared-memory sample to send on {service}: {source}")]
     Loan { service: String, source: LoanError },
     #[error("sending on {service} failed: {source}")]
@@ -280,6 +294,9 @@ pub struct Link {
     namespace: String,
     config: IceoryxConfig,
     runtime_dir: RuntimeDir,
+    /// The channels where a port could not connect a peer; recorded on real-time links only.
+    failed: Arc<FailedConnections>,
+    realtime: bool,
 }
 
 impl Link {
@@ -291,11 +308,20 @@ impl Link {
         Self::attach_with_peer_timeout(ipc, namespace, node_name, SETUP_PATIENCE)
     }
 
-    /// [`Link::attach`] for a real-time loop: every wait for a peer's shared memory, including
-    /// the connection set-up that iceoryx2 runs inside `receive` and `send` when a peer appears,
-    /// is bounded by [`REALTIME_PEER_TIMEOUT`]. Set-up retries for as long as `attach` waits.
+    /// [`Link::attach`] for a real-time loop: iceoryx2 never waits for a peer's shared memory
+    /// ([`REALTIME_PEER_TIMEOUT`]), including in the connection set-up it runs inside `receive`
+    /// and `send` when the peer list changes. Set-up retries for as long as `attach` waits.
+    /// Every peer its ports fail to connect is recorded in [`Link::failed_connections`], for a
+    /// [`PeerRetry`](crate::peer_retry::PeerRetry) to retry off the loop's thread.
     pub fn attach_realtime(ipc: &IpcConfig, namespace: &str, node_name: &str) -> Result<Link, IpcError> {
-        Self::attach_with_peer_timeout(ipc, namespace, node_name, REALTIME_PEER_TIMEOUT)
+        let link = Self::attach_with_peer_timeout(ipc, namespace, node_name, REALTIME_PEER_TIMEOUT)?;
+        Ok(Link { realtime: true, ..link })
+    }
+
+    /// The channels where this real-time link's ports could not connect a peer (never any for
+    /// a link of [`Link::attach`], whose ports wait iceoryx2's patience and log instead).
+    pub fn failed_connections(&self) -> Arc<FailedConnections> {
+        Arc::clone(&self.failed)
     }
 
     fn attach_with_peer_timeout(
@@ -342,7 +368,14 @@ impl Link {
             },
         )?;
         management_segment::protect(&prefix)?;
-        let link = Link { node, namespace: namespace.to_owned(), config, runtime_dir };
+        let link = Link {
+            node,
+            namespace: namespace.to_owned(),
+            config,
+            runtime_dir,
+            failed: Arc::default(),
+            realtime: false,
+        };
         link.remove_dead_nodes();
         Ok(link)
     }
@@ -437,9 +470,26 @@ impl Link {
         event.listener_builder().create().map_err(|source| IpcError::Listener { service, source })
     }
 
+    /// Records, on a real-time link, each peer a port of `channel` fails to connect: no log
+    /// line and no allocation on the loop's thread, one atomic store. Other degradations (a
+    /// corrupt connection), and every one on other links, iceoryx2 logs as a warning.
+    fn degradation_handler(&self, channel: Channel) -> impl DegradationFn + 'static {
+        let (failed, realtime) = (self.failed_connections(), self.realtime);
+        move |cause: DegradationCause, _info: &DegradationInfo| match cause {
+            DegradationCause::FailedToEstablishConnection if realtime => {
+                failed.record(channel);
+                DegradationAction::Ignore
+            }
+            _ => DegradationAction::Warn,
+        }
+    }
+
     pub fn publisher<T: Payload>(&self) -> Result<Publisher<T>, IpcError> {
         let service = T::CHANNEL.service_name(&self.namespace);
-        let port = self.service::<T>()?.publisher_builder().create().map_err(|e| match e {
+        let factory = self.service::<T>()?;
+        let builder =
+            factory.publisher_builder().set_degradation_handler(self.degradation_handler(T::CHANNEL));
+        let port = builder.create().map_err(|e| match e {
             PublisherCreateError::ExceedsMaxSupportedPublishers => {
                 IpcError::Owned { service: service.clone() }
             }
@@ -453,9 +503,37 @@ impl Link {
         let port = self
             .service::<T>()?
             .subscriber_builder()
+            .set_degradation_handler(self.degradation_handler(T::CHANNEL))
             .create()
             .map_err(|source| IpcError::Subscriber { service: service.clone(), source })?;
-        Ok(Subscriber { port, service })
+        Ok(Subscriber::new(port, service))
+    }
+}
+
+/// The channels where a real-time link's ports could not connect a peer since the last
+/// [`FailedConnections::take`]: set on the loop's thread, taken by [`crate::peer_retry`].
+#[derive(Debug, Default)]
+pub struct FailedConnections {
+    channels: [AtomicBool; CHANNELS.len()],
+}
+
+/// Every channel, in the order of [`FailedConnections`]' flags.
+pub const CHANNELS: [Channel; 5] =
+    [Channel::Ir, Channel::Pose, Channel::Goal, Channel::WheelCmd, Channel::Status];
+
+impl FailedConnections {
+    fn index(channel: Channel) -> usize {
+        CHANNELS.iter().position(|c| *c == channel).expect("every channel is listed")
+    }
+
+    /// Notes that a port of `channel` could not connect a peer.
+    pub fn record(&self, channel: Channel) {
+        self.channels[Self::index(channel)].store(true, Ordering::Relaxed);
+    }
+
+    /// Whether a port of `channel` failed to connect a peer since the last call; clears it.
+    pub fn take(&self, channel: Channel) -> bool {
+        self.channels[Self::index(channel)].swap(false, Ordering::Relaxed)
     }
 }
 
@@ -567,11 +645,25 @@ impl<T: Payload> Publisher<T> {
 pub struct Subscriber<T: Payload> {
     port: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
     service: String,
+    /// Samples taken from the port by [`Subscriber::hold_pending`] and not yet handed out,
+    /// oldest first, at most the channel's buffer: allocated once, never grown.
+    held: RefCell<VecDeque<T>>,
 }
 
 impl<T: Payload> Subscriber<T> {
-    /// Hands every sample received since the last call to `accept`, oldest first.
+    fn new(port: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>, service: String) -> Self {
+        let held = RefCell::new(VecDeque::with_capacity(T::CHANNEL.qos().subscriber_buffer_size));
+        Self { port, service, held }
+    }
+
+    /// Hands every sample received since the last call to `accept`, oldest first: the held
+    /// ones, then those waiting in the port.
     pub fn drain(&self, mut accept: impl FnMut(T)) -> Result<(), IpcError> {
+        self.held.borrow_mut().drain(..).for_each(&mut accept);
+        self.drain_port(accept)
+    }
+
+    fn drain_port(&self, mut accept: impl FnMut(T)) -> Result<(), IpcError> {
         loop {
             match self.port.receive() {
                 Ok(Some(sample)) => accept(*sample),
@@ -581,8 +673,27 @@ impl<T: Payload> Subscriber<T> {
         }
     }
 
+    /// Takes every sample waiting in the port and holds it for the next [`Subscriber::drain`],
+    /// and returns the newest held: a loop that polls for a sample without consuming it (wake
+    /// on sample). Holds at most the channel's buffer, dropping the oldest as iceoryx2's safe
+    /// overflow does; never allocates.
+    pub fn hold_pending(&self) -> Result<Option<T>, IpcError> {
+        let mut held = self.held.borrow_mut();
+        let capacity = T::CHANNEL.qos().subscriber_buffer_size;
+        let taken = self.drain_port(|sample| {
+            if held.len() == capacity {
+                held.pop_front();
+            }
+            held.push_back(sample);
+        });
+        taken.map(|()| held.back().copied())
+    }
+
     /// The oldest waiting sample, if any: one poll of the subscriber (a benchmark's busy loop).
     pub fn try_receive(&self) -> Result<Option<T>, IpcError> {
+        if let Some(held) = self.held.borrow_mut().pop_front() {
+            return Ok(Some(held));
+        }
         match self.port.receive() {
             Ok(sample) => Ok(sample.map(|s| *s)),
             Err(source) => Err(IpcError::Receive { service: self.service.clone(), source }),

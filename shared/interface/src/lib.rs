@@ -8,6 +8,7 @@
 //! - [`ipc`]: channel names, QoS, root path and prefix, and the iceoryx2 link every peer opens.
 //! - [`goal_intake`]: goals received off the real-time thread, handed over through a lock-free
 //!   queue.
+//! - [`peer_retry`]: peers a real-time link's ports could not connect, retried off its thread.
 //! - [`runtime_dir`]: the runtime directory, checked so no other local user can have planted it.
 //! - [`management_segment`]: iceoryx2's node-id segment, kept private and recreated if corrupt.
 //! - [`remote`]: Zenoh key expressions and the payload encoding of `detour-bridge`.
@@ -25,6 +26,7 @@ pub mod ipc;
 pub mod management_segment;
 #[allow(unsafe_code)]
 pub mod messages;
+pub mod peer_retry;
 pub mod remote;
 pub mod runtime_dir;
 pub mod sandbox;
