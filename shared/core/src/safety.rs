@@ -95,6 +95,12 @@ pub struct Guard {
 
 /// Scales `velocity` so that its closing speed toward every point of `offsets` (obstacle points
 /// relative to the robot's centre) is at most k·(clearance − stop margin).
+///
+/// Most points cannot limit the speed: the robot moves away from them, or they are so far that
+/// the whole requested speed toward them would be allowed. Both are told from the squared
+/// distance and the dot product, so only the few points that can limit cost a square root and a
+/// division; the nearest clearance is the square root of the least squared distance, the same
+/// number as the least of the clearances (the square root is monotone).
 pub fn limit(
     offsets: &[Vector2<f64>],
     velocity: &Vector2<f64>,
@@ -102,21 +108,31 @@ pub fn limit(
     cfg: &SafetyConfig,
 ) -> Guard {
     let k = cfg.approach_gain_per_s();
+    // Beyond `reach` a point allows at least |v| toward it, and its closing speed is at most
+    // |v|: it cannot lower the scale. The relative margin is far above any rounding of the
+    // comparison, so skipping such a point changes no bit of the result.
+    let reach = (body_radius_m + cfg.stop_margin_m + velocity.norm() / k) * (1.0 + 1e-9) + 1e-12;
+    let reach_squared = reach * reach;
     let mut scale = 1.0f64;
-    let mut nearest = f64::INFINITY;
+    let mut nearest_squared = f64::INFINITY;
     for q in offsets {
-        let r = q.norm();
-        let clearance = r - body_radius_m;
-        nearest = nearest.min(clearance);
+        let r_squared = q.norm_squared();
+        nearest_squared = nearest_squared.min(r_squared);
+        let toward = velocity.dot(q);
+        if toward <= 0.0 || r_squared > reach_squared {
+            continue;
+        }
+        let r = r_squared.sqrt();
         if r <= 0.0 {
             continue;
         }
-        let closing = velocity.dot(q) / r;
+        let closing = toward / r;
         if closing > 0.0 {
-            let allowed = k * (clearance - cfg.stop_margin_m);
+            let allowed = k * (r - body_radius_m - cfg.stop_margin_m);
             scale = scale.min((allowed / closing).max(0.0));
         }
     }
+    let nearest = nearest_squared.sqrt() - body_radius_m;
     Guard { scale, clearance_m: nearest.is_finite().then_some(nearest) }
 }
 
