@@ -172,6 +172,11 @@ impl ObstacleMemory {
             (iso * frames.origin(i), Vector2::new(angle.cos(), angle.sin()))
         });
         let half = cfg.beam_half_angle_deg.to_radians();
+        // The arc's spread across a beam, the same for every beam: one rotation per arc point.
+        let spread: [Rotation2<f64>; ARC_POINTS] = std::array::from_fn(|k| {
+            let across = if ARC_POINTS > 1 { 2.0 * k as f64 / (ARC_POINTS - 1) as f64 - 1.0 } else { 0.0 };
+            Rotation2::new(across * half)
+        });
         // The hits of this cycle, packed at the front: most cycles have none or a few, and every
         // live point is compared with each of them.
         let mut hits = [Point2::origin(); SENSOR_COUNT * ARC_POINTS];
@@ -181,16 +186,44 @@ impl ObstacleMemory {
                 // At or below the sensor's shortest range the surface may be anywhere closer:
                 // it is stored on the sensor ring itself.
                 let d = if distances[i] <= nearest_reading_m { 0.0 } else { distances[i] };
-                for k in 0..ARC_POINTS {
-                    let spread =
-                        if ARC_POINTS > 1 { 2.0 * k as f64 / (ARC_POINTS - 1) as f64 - 1.0 } else { 0.0 };
-                    let direction = Rotation2::new(spread * half) * axis;
-                    hits[hit_count] = origin + direction * d;
+                for rotation in &spread {
+                    hits[hit_count] = origin + (rotation * axis) * d;
                     hit_count += 1;
                 }
             }
         }
         let hits = &hits[..hit_count];
+        // A point outside the hits' bounding box, widened by the merge radius and a margin far
+        // above rounding, is farther than the merge radius from every hit: it skips the loop.
+        let reach = cfg.merge_radius_m * (1.0 + 1e-9) + 1e-12;
+        let (low, high) = hits.iter().fold(
+            (Point2::new(f64::INFINITY, f64::INFINITY), Point2::new(f64::NEG_INFINITY, f64::NEG_INFINITY)),
+            |(low, high), h| (low.inf(h), high.sup(h)),
+        );
+        let near_hits = |p: &Point2<f64>| {
+            p.x >= low.x - reach && p.x <= high.x + reach && p.y >= low.y - reach && p.y <= high.y + reach
+        };
+        // A beam clears points up to `end` along it, and only those whose lateral offset is at
+        // most along·tan(half) − CLEAR_LATERAL_MARGIN_M: a beam whose end·tan(half) is below the
+        // margin clears nothing (a short reading), and is left out of the test.
+        let mut clearing = [(Point2::origin(), Vector2::zeros(), 0.0); SENSOR_COUNT];
+        let mut clearing_count = 0;
+        for (&(origin, axis), &d) in beams.iter().zip(distances) {
+            let end = d - cfg.clear_tolerance_m;
+            if end * tan_half >= CLEAR_LATERAL_MARGIN_M {
+                clearing[clearing_count] = (origin, axis, end);
+                clearing_count += 1;
+            }
+        }
+        let clearing = &clearing[..clearing_count];
+        let cleared = |p: &Point2<f64>| {
+            clearing.iter().any(|(origin, axis, end)| {
+                let w = p - origin;
+                let along = w.dot(axis);
+                let lateral = w.perp(axis).abs();
+                along > 0.0 && along < *end && lateral <= along * tan_half - CLEAR_LATERAL_MARGIN_M
+            })
+        };
         let mut merged = [false; SENSOR_COUNT * ARC_POINTS];
         let merge = cfg.merge_radius_m * cfg.merge_radius_m;
         let mut i = 0;
@@ -198,17 +231,13 @@ impl ObstacleMemory {
             let p = self.points[i];
             let stale = self.cycle.saturating_sub(p.seen_cycle) > max_age_cycles
                 || self.odometer_m - p.seen_odometer_m > cfg.max_travel_m;
-            let cleared = beams.iter().zip(distances).any(|((origin, axis), &d)| {
-                let w = p.position - origin;
-                let along = w.dot(axis);
-                let lateral = w.perp(axis).abs();
-                along > 0.0
-                    && along < d - cfg.clear_tolerance_m
-                    && lateral <= along * tan_half - CLEAR_LATERAL_MARGIN_M
-            });
-            if stale || cleared {
+            if stale || cleared(&p.position) {
                 self.len -= 1;
                 self.points[i] = self.points[self.len];
+                continue;
+            }
+            if !near_hits(&p.position) {
+                i += 1;
                 continue;
             }
             for (k, h) in hits.iter().enumerate() {
