@@ -117,7 +117,9 @@ pub fn limit(
     let mut nearest_squared = f64::INFINITY;
     for q in offsets {
         let r_squared = q.norm_squared();
-        nearest_squared = nearest_squared.min(r_squared);
+        if r_squared < nearest_squared {
+            nearest_squared = r_squared;
+        }
         let toward = velocity.dot(q);
         if toward <= 0.0 || r_squared > reach_squared {
             continue;
