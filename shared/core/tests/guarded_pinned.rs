@@ -14,7 +14,7 @@ mod common;
 
 use std::fmt::Write;
 
-use common::{PHYSICS_DT_S, STEPS_PER_CYCLE, advance, readings, wall};
+use common::{STEPS_PER_CYCLE, advance, readings, wall};
 use detour_core::config::CoreConfig;
 use detour_core::cycle::{Controller, ControllerState, Mode, Step, step};
 use detour_core::frames::Pose;
@@ -134,7 +134,7 @@ fn pinned_hash(runs: usize, cycles: usize) -> (u64, Vec<Mode>, usize) {
         let goal = free_spot(&mut rng, &points, start, body + 0.01);
         let mut goal = Point2::new(goal.x, goal.y);
         let mut pose = Pose::new(start.x, start.y, rng.range(-4.0, 4.0));
-        let (mut state, mut wheels, mut commanded) = (ControllerState::default(), [0.0; 3], [0.0; 3]);
+        let (mut state, mut wheels) = (ControllerState::default(), [0.0; 3]);
         for cycle in 0..cycles {
             // Beyond 0.5 m of the centre a point is past the sensors' range (0.4 m from a ring
             // of 0.1 m): leaving it out changes no reading, and keeps the test quick.
@@ -164,9 +164,9 @@ fn pinned_hash(runs: usize, cycles: usize) -> (u64, Vec<Mode>, usize) {
                 modes.push(out.diagnostics.mode);
             }
             fullest = fullest.max(out.state.memory.points().len());
-            (state, commanded) = (out.state, out.wheels);
+            state = out.state;
             for _ in 0..STEPS_PER_CYCLE {
-                advance(&controller, &mut pose, &mut wheels, &commanded);
+                advance(&controller, &mut pose, &mut wheels, &out.wheels);
             }
         }
     }
