@@ -15,8 +15,11 @@ fn main() {
     divan::main();
 }
 
-/// Far-range readings everywhere (go-to-goal) and an obstacle 4 cm from S_3 and S_4 (avoid).
-const READINGS: [(&str, [u16; 6]); 2] = [("free", [76u16; 6]), ("obstacle", [76, 76, 900, 2727, 2727, 76])];
+/// Far-range readings everywhere (go-to-goal), an obstacle 4 cm from S_3 and S_4 (avoid), and
+/// every sensor 4 cm from an obstacle: no beam clears a remembered point, so a full memory stays
+/// full and each of the cycle's 18 hits replaces one of its oldest points.
+const READINGS: [(&str, [u16; 6]); 3] =
+    [("free", [76u16; 6]), ("obstacle", [76, 76, 900, 2727, 2727, 76]), ("blocked", [2727; 6])];
 
 fn controller(strategy: Strategy) -> Controller {
     let mut config = CoreConfig::default();

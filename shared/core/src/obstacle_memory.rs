@@ -251,12 +251,18 @@ impl ObstacleMemory {
             i += 1;
         }
         let first_new = self.len;
+        let mut evictions = EvictionOrder::default();
         for (h, _) in hits.iter().zip(merged).filter(|(_, m)| !m) {
             if self.points[first_new.min(self.len)..self.len]
                 .iter()
                 .all(|p| (h - p.position).norm_squared() > merge)
             {
-                self.insert(*h);
+                if self.len < MEMORY_CAPACITY {
+                    self.insert(*h);
+                } else {
+                    let slot = evictions.next(self);
+                    self.points[slot] = self.stamp(*h);
+                }
             }
         }
     }
@@ -272,11 +278,67 @@ impl ObstacleMemory {
             self.points[self.len] = point;
             self.len += 1;
         } else {
-            let oldest = (0..MEMORY_CAPACITY)
-                .min_by_key(|&i| self.points[i].seen_cycle)
-                .expect("the memory has capacity");
+            let oldest = self.oldest();
             self.points[oldest] = point;
         }
+    }
+
+    /// The slot of the point seen longest ago (the first of several as old), in a full memory.
+    fn oldest(&self) -> usize {
+        (0..MEMORY_CAPACITY).min_by_key(|&i| self.points[i].seen_cycle).expect("the memory has capacity")
+    }
+}
+
+/// The slots a full memory gives up for a cycle's new hits, oldest first: what
+/// [`ObstacleMemory::insert`] would pick hit after hit, from one pass over the memory instead of
+/// one per hit.
+///
+/// Each replaced point is stamped with the current cycle, so the next oldest is the next in this
+/// order as long as it was seen before the current cycle; should it have been seen in this
+/// cycle, a replaced point could tie with it, and the order falls back to `insert`'s own search
+/// for the rest of the cycle.
+#[derive(Default)]
+struct EvictionOrder {
+    /// (seen cycle, slot) of the oldest points, ascending; empty until first needed.
+    slots: [(u64, usize); SENSOR_COUNT * ARC_POINTS],
+    taken: usize,
+    filled: bool,
+    fallen_back: bool,
+}
+
+impl EvictionOrder {
+    /// The slot the next new hit replaces.
+    fn next(&mut self, memory: &ObstacleMemory) -> usize {
+        if !self.filled {
+            self.fill(memory);
+        }
+        match self.slots.get(self.taken) {
+            Some(&(seen, slot)) if !self.fallen_back && seen < memory.cycle => {
+                self.taken += 1;
+                slot
+            }
+            _ => {
+                self.fallen_back = true;
+                memory.oldest()
+            }
+        }
+    }
+
+    /// The oldest points by (seen cycle, slot): a slot goes after those seen as long ago.
+    fn fill(&mut self, memory: &ObstacleMemory) {
+        let mut len = 0;
+        for (slot, p) in memory.points.iter().enumerate() {
+            let key = (p.seen_cycle, slot);
+            if len == self.slots.len() && key >= self.slots[len - 1] {
+                continue;
+            }
+            let at = self.slots[..len].partition_point(|k| *k < key);
+            let end = len.min(self.slots.len() - 1);
+            self.slots.copy_within(at..end, at + 1);
+            self.slots[at] = key;
+            len = (len + 1).min(self.slots.len());
+        }
+        self.filled = true;
     }
 }
 
@@ -425,6 +487,27 @@ mod tests {
         let near = Neighbourhood::around(&memory, &Point2::new(1.0, 1.0), 0.5);
         assert!((near.nearest().unwrap() - Vector2::new(-0.1, 0.1)).norm() < 1e-12, "the nearest of two");
         assert_eq!(Neighbourhood::around(&ObstacleMemory::default(), &Point2::origin(), 0.5).nearest(), None);
+    }
+
+    #[test]
+    fn a_full_memory_gives_up_slots_to_new_hits_in_the_order_insert_would() {
+        // Stamps with many ties, some from the current cycle, so that the order falls back.
+        for current in [40, 1] {
+            let mut memory = ObstacleMemory::default();
+            for i in 0..MEMORY_CAPACITY {
+                memory.cycle = (i as u64 * 7919) % 41;
+                memory.insert(Point2::new(i as f64, 0.0));
+            }
+            memory.cycle = current;
+            let (mut by_insert, mut evictions) = (memory, EvictionOrder::default());
+            for k in 0..2 * SENSOR_COUNT * ARC_POINTS {
+                let hit = Point2::new(-1.0, k as f64);
+                let slot = evictions.next(&memory);
+                memory.points[slot] = memory.stamp(hit);
+                by_insert.insert(hit);
+                assert_eq!(memory.points, by_insert.points, "hit {k} at cycle {current}");
+            }
+        }
     }
 
     #[test]
