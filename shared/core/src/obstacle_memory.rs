@@ -193,15 +193,16 @@ impl ObstacleMemory {
             }
         }
         let hits = &hits[..hit_count];
-        // A point outside the hits' bounding box, widened by the merge radius and a margin far
-        // above rounding, is farther than the merge radius from every hit: it skips the loop.
+        // A point farther than the merge radius (and a margin far above rounding) outside the
+        // hits' bounding box is farther than that from every hit, in the same floating-point
+        // differences the merge test takes (rounding is monotone): it skips the test.
         let reach = cfg.merge_radius_m * (1.0 + 1e-9) + 1e-12;
         let (low, high) = hits.iter().fold(
             (Point2::new(f64::INFINITY, f64::INFINITY), Point2::new(f64::NEG_INFINITY, f64::NEG_INFINITY)),
             |(low, high), h| (low.inf(h), high.sup(h)),
         );
-        let near_hits = |p: &Point2<f64>| {
-            p.x >= low.x - reach && p.x <= high.x + reach && p.y >= low.y - reach && p.y <= high.y + reach
+        let far_from_hits = |p: &Point2<f64>| {
+            low.x - p.x > reach || p.x - high.x > reach || low.y - p.y > reach || p.y - high.y > reach
         };
         // A beam clears points up to `end` along it, and only those whose lateral offset is at
         // most along·tan(half) − CLEAR_LATERAL_MARGIN_M: a beam whose end·tan(half) is below the
@@ -236,7 +237,7 @@ impl ObstacleMemory {
                 self.points[i] = self.points[self.len];
                 continue;
             }
-            if !near_hits(&p.position) {
+            if far_from_hits(&p.position) {
                 i += 1;
                 continue;
             }
