@@ -86,14 +86,14 @@ impl Fnv {
 /// other one inside a room.
 fn world(rng: &mut XorShift) -> Vec<Point2<f64>> {
     let mut points = Vec::new();
-    if rng.next() % 2 == 0 {
+    if rng.next().is_multiple_of(2) {
         let corners = [(-1.4, -1.4), (1.4, -1.4), (1.4, 1.4), (-1.4, 1.4), (-1.4, -1.4)]
             .map(|(x, y)| Point2::new(x, y));
         corners.windows(2).for_each(|c| points.extend(wall(c[0], c[1])));
     }
     for _ in 0..(2 + rng.next() % 8) {
         let centre = Point2::new(rng.range(-1.2, 1.2), rng.range(-1.2, 1.2));
-        if rng.next() % 2 == 0 {
+        if rng.next().is_multiple_of(2) {
             let angle = rng.range(0.0, std::f64::consts::PI);
             let half = Vector2::new(angle.cos(), angle.sin()) * rng.range(0.1, 0.5);
             points.extend(wall(centre - half, centre + half));
