@@ -9,7 +9,7 @@
 //!
 //! ```
 //! use detour_core::boundary_following::{Side, first_free_direction, free_distance};
-//! use nalgebra::Vector2;
+//! use nalgebra::{Rotation2, Vector2};
 //! // A wall 0.2 m ahead, across the way.
 //! let wall: Vec<_> = (-10..=10).map(|i| Vector2::new(0.2, 0.02 * i as f64)).collect();
 //! assert!((free_distance(&wall, &Vector2::x(), 0.1, 1.0) - 0.1).abs() < 1e-3);
@@ -20,7 +20,7 @@
 
 use std::f64::consts::PI;
 
-use nalgebra::Vector2;
+use nalgebra::{Rotation2, Vector2};
 
 /// Which side of the robot the boundary is kept on.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -121,15 +121,28 @@ pub fn first_free_direction_by(
     step_rad: f64,
 ) -> Option<f64> {
     let sign = side.sweep_sign();
-    let is_free = |angle: f64| is_free(offsets, &unit(angle), half_width_m, needed_m);
-    if is_free(start_rad) {
+    let free_along = |direction: &Vector2<f64>| is_free(offsets, direction, half_width_m, needed_m);
+    let start = unit(start_rad);
+    if free_along(&start) {
         return Some(start_rad);
     }
     let steps = (max_sweep_rad / step_rad).ceil() as usize;
     let (mut blocked, mut free) = (0.0, None);
+    // The coarse directions are the start turned by one step after another: a few floating-point
+    // products each, where a sine and cosine of each angle cost ten times as much (the search
+    // tries up to 64 directions a cycle when surrounded). The last, clamped to the sweep's end,
+    // is taken at its angle.
+    let turn = Rotation2::new(sign * step_rad);
+    let mut turned = start;
     for k in 1..=steps {
-        let sweep = (k as f64 * step_rad).min(max_sweep_rad);
-        if is_free(start_rad + sign * sweep) {
+        turned = turn * turned;
+        let sweep = k as f64 * step_rad;
+        let (sweep, direction) = if sweep < max_sweep_rad {
+            (sweep, turned)
+        } else {
+            (max_sweep_rad, unit(start_rad + sign * max_sweep_rad))
+        };
+        if free_along(&direction) {
             free = Some(sweep);
             break;
         }
@@ -138,7 +151,7 @@ pub fn first_free_direction_by(
     let mut free = free?;
     for _ in 0..REFINEMENTS {
         let mid = 0.5 * (blocked + free);
-        if is_free(start_rad + sign * mid) {
+        if free_along(&unit(start_rad + sign * mid)) {
             free = mid;
         } else {
             blocked = mid;
