@@ -172,6 +172,11 @@ impl ObstacleMemory {
             (iso * frames.origin(i), Vector2::new(angle.cos(), angle.sin()))
         });
         let half = cfg.beam_half_angle_deg.to_radians();
+        // The arc's spread across a beam, the same for every beam: one rotation per arc point.
+        let spread: [Rotation2<f64>; ARC_POINTS] = std::array::from_fn(|k| {
+            let across = if ARC_POINTS > 1 { 2.0 * k as f64 / (ARC_POINTS - 1) as f64 - 1.0 } else { 0.0 };
+            Rotation2::new(across * half)
+        });
         // The hits of this cycle, packed at the front: most cycles have none or a few, and every
         // live point is compared with each of them.
         let mut hits = [Point2::origin(); SENSOR_COUNT * ARC_POINTS];
@@ -181,16 +186,45 @@ impl ObstacleMemory {
                 // At or below the sensor's shortest range the surface may be anywhere closer:
                 // it is stored on the sensor ring itself.
                 let d = if distances[i] <= nearest_reading_m { 0.0 } else { distances[i] };
-                for k in 0..ARC_POINTS {
-                    let spread =
-                        if ARC_POINTS > 1 { 2.0 * k as f64 / (ARC_POINTS - 1) as f64 - 1.0 } else { 0.0 };
-                    let direction = Rotation2::new(spread * half) * axis;
-                    hits[hit_count] = origin + direction * d;
+                for rotation in &spread {
+                    hits[hit_count] = origin + (rotation * axis) * d;
                     hit_count += 1;
                 }
             }
         }
         let hits = &hits[..hit_count];
+        // A point farther than the merge radius (and a margin far above rounding) outside the
+        // hits' bounding box is farther than that from every hit, in the same floating-point
+        // differences the merge test takes (rounding is monotone): it skips the test.
+        let reach = cfg.merge_radius_m * (1.0 + 1e-9) + 1e-12;
+        let (low, high) = hits.iter().fold(
+            (Point2::new(f64::INFINITY, f64::INFINITY), Point2::new(f64::NEG_INFINITY, f64::NEG_INFINITY)),
+            |(low, high), h| (low.inf(h), high.sup(h)),
+        );
+        let far_from_hits = |p: &Point2<f64>| {
+            low.x - p.x > reach || p.x - high.x > reach || low.y - p.y > reach || p.y - high.y > reach
+        };
+        // A beam clears points up to `end` along it, and only those whose lateral offset is at
+        // most along·tan(half) − CLEAR_LATERAL_MARGIN_M: a beam whose end·tan(half) is below the
+        // margin clears nothing (a short reading), and is left out of the test.
+        let mut clearing = [(Point2::origin(), Vector2::zeros(), 0.0); SENSOR_COUNT];
+        let mut clearing_count = 0;
+        for (&(origin, axis), &d) in beams.iter().zip(distances) {
+            let end = d - cfg.clear_tolerance_m;
+            if end * tan_half >= CLEAR_LATERAL_MARGIN_M {
+                clearing[clearing_count] = (origin, axis, end);
+                clearing_count += 1;
+            }
+        }
+        let clearing = &clearing[..clearing_count];
+        let cleared = |p: &Point2<f64>| {
+            clearing.iter().any(|(origin, axis, end)| {
+                let w = p - origin;
+                let along = w.dot(axis);
+                let lateral = w.perp(axis).abs();
+                along > 0.0 && along < *end && lateral <= along * tan_half - CLEAR_LATERAL_MARGIN_M
+            })
+        };
         let mut merged = [false; SENSOR_COUNT * ARC_POINTS];
         let merge = cfg.merge_radius_m * cfg.merge_radius_m;
         let mut i = 0;
@@ -198,17 +232,13 @@ impl ObstacleMemory {
             let p = self.points[i];
             let stale = self.cycle.saturating_sub(p.seen_cycle) > max_age_cycles
                 || self.odometer_m - p.seen_odometer_m > cfg.max_travel_m;
-            let cleared = beams.iter().zip(distances).any(|((origin, axis), &d)| {
-                let w = p.position - origin;
-                let along = w.dot(axis);
-                let lateral = w.perp(axis).abs();
-                along > 0.0
-                    && along < d - cfg.clear_tolerance_m
-                    && lateral <= along * tan_half - CLEAR_LATERAL_MARGIN_M
-            });
-            if stale || cleared {
+            if stale || cleared(&p.position) {
                 self.len -= 1;
                 self.points[i] = self.points[self.len];
+                continue;
+            }
+            if far_from_hits(&p.position) {
+                i += 1;
                 continue;
             }
             for (k, h) in hits.iter().enumerate() {
@@ -222,12 +252,18 @@ impl ObstacleMemory {
             i += 1;
         }
         let first_new = self.len;
+        let mut evictions = EvictionOrder::default();
         for (h, _) in hits.iter().zip(merged).filter(|(_, m)| !m) {
             if self.points[first_new.min(self.len)..self.len]
                 .iter()
                 .all(|p| (h - p.position).norm_squared() > merge)
             {
-                self.insert(*h);
+                if self.len < MEMORY_CAPACITY {
+                    self.insert(*h);
+                } else {
+                    let slot = evictions.next(self);
+                    self.points[slot] = self.stamp(*h);
+                }
             }
         }
     }
@@ -243,11 +279,67 @@ impl ObstacleMemory {
             self.points[self.len] = point;
             self.len += 1;
         } else {
-            let oldest = (0..MEMORY_CAPACITY)
-                .min_by_key(|&i| self.points[i].seen_cycle)
-                .expect("the memory has capacity");
+            let oldest = self.oldest();
             self.points[oldest] = point;
         }
+    }
+
+    /// The slot of the point seen longest ago (the first of several as old), in a full memory.
+    fn oldest(&self) -> usize {
+        (0..MEMORY_CAPACITY).min_by_key(|&i| self.points[i].seen_cycle).expect("the memory has capacity")
+    }
+}
+
+/// The slots a full memory gives up for a cycle's new hits, oldest first: what
+/// [`ObstacleMemory::insert`] would pick hit after hit, from one pass over the memory instead of
+/// one per hit.
+///
+/// Each replaced point is stamped with the current cycle, so the next oldest is the next in this
+/// order as long as it was seen before the current cycle; should it have been seen in this
+/// cycle, a replaced point could tie with it, and the order falls back to `insert`'s own search
+/// for the rest of the cycle.
+#[derive(Default)]
+struct EvictionOrder {
+    /// (seen cycle, slot) of the oldest points, ascending; empty until first needed.
+    slots: [(u64, usize); SENSOR_COUNT * ARC_POINTS],
+    taken: usize,
+    filled: bool,
+    fallen_back: bool,
+}
+
+impl EvictionOrder {
+    /// The slot the next new hit replaces.
+    fn next(&mut self, memory: &ObstacleMemory) -> usize {
+        if !self.filled {
+            self.fill(memory);
+        }
+        match self.slots.get(self.taken) {
+            Some(&(seen, slot)) if !self.fallen_back && seen < memory.cycle => {
+                self.taken += 1;
+                slot
+            }
+            _ => {
+                self.fallen_back = true;
+                memory.oldest()
+            }
+        }
+    }
+
+    /// The oldest points by (seen cycle, slot): a slot goes after those seen as long ago.
+    fn fill(&mut self, memory: &ObstacleMemory) {
+        let mut len = 0;
+        for (slot, p) in memory.points.iter().enumerate() {
+            let key = (p.seen_cycle, slot);
+            if len == self.slots.len() && key >= self.slots[len - 1] {
+                continue;
+            }
+            let at = self.slots[..len].partition_point(|k| *k < key);
+            let end = len.min(self.slots.len() - 1);
+            self.slots.copy_within(at..end, at + 1);
+            self.slots[at] = key;
+            len = (len + 1).min(self.slots.len());
+        }
+        self.filled = true;
     }
 }
 
@@ -396,6 +488,27 @@ mod tests {
         let near = Neighbourhood::around(&memory, &Point2::new(1.0, 1.0), 0.5);
         assert!((near.nearest().unwrap() - Vector2::new(-0.1, 0.1)).norm() < 1e-12, "the nearest of two");
         assert_eq!(Neighbourhood::around(&ObstacleMemory::default(), &Point2::origin(), 0.5).nearest(), None);
+    }
+
+    #[test]
+    fn a_full_memory_gives_up_slots_to_new_hits_in_the_order_insert_would() {
+        // Stamps with many ties, some from the current cycle, so that the order falls back.
+        for current in [40, 1] {
+            let mut memory = ObstacleMemory::default();
+            for i in 0..MEMORY_CAPACITY {
+                memory.cycle = (i as u64 * 7919) % 41;
+                memory.insert(Point2::new(i as f64, 0.0));
+            }
+            memory.cycle = current;
+            let (mut by_insert, mut evictions) = (memory, EvictionOrder::default());
+            for k in 0..2 * SENSOR_COUNT * ARC_POINTS {
+                let hit = Point2::new(-1.0, k as f64);
+                let slot = evictions.next(&memory);
+                memory.points[slot] = memory.stamp(hit);
+                by_insert.insert(hit);
+                assert_eq!(memory.points, by_insert.points, "hit {k} at cycle {current}");
+            }
+        }
     }
 
     #[test]
