@@ -266,18 +266,18 @@ fn peers_of_the_loops_own_ports_that_cannot_be_mapped_cost_the_loop_nothing_howe
     let before = observer.status_where(Duration::from_secs(10), |s| s.cycles > 10).expect("the daemon runs");
     let hostile = sandbox.link("unmappable-peer");
     // As for goals: the daemon first sees these peers with their memory already unreadable.
-    // Six of the eight subscribers of each of the daemon's own channels (the observer, the
-    // legitimate driver here, holds one, the churn below takes the last) and three of the four
-    // publishers of each of its inputs.
+    // Five of the eight subscribers of each of the daemon's own channels (the observer, the
+    // legitimate driver here, holds one, the churn below another, and one stays free for the
+    // daemon's own retry, `peer_retry`) and two of the four publishers of each of its inputs.
     daemon.signal(Signal::SIGSTOP);
     let stopped = Instant::now();
     let existing = shared_memory_of(&sandbox);
     let commands: Vec<_> =
-        (0..6).map(|_| hostile.subscriber::<WheelCommand>().expect("subscribes")).collect();
+        (0..5).map(|_| hostile.subscriber::<WheelCommand>().expect("subscribes")).collect();
     let statuses: Vec<_> =
-        (0..6).map(|_| hostile.subscriber::<DaemonStatus>().expect("subscribes")).collect();
-    let ir: Vec<_> = (0..3).map(|_| hostile.publisher::<IrSample>().expect("publishes IR")).collect();
-    let poses: Vec<_> = (0..3).map(|_| hostile.publisher::<PoseSample>().expect("publishes poses")).collect();
+        (0..5).map(|_| hostile.subscriber::<DaemonStatus>().expect("subscribes")).collect();
+    let ir: Vec<_> = (0..2).map(|_| hostile.publisher::<IrSample>().expect("publishes IR")).collect();
+    let poses: Vec<_> = (0..2).map(|_| hostile.publisher::<PoseSample>().expect("publishes poses")).collect();
     make_unreadable_all_but(&sandbox, &existing);
     let held = stopped.elapsed();
     daemon.signal(Signal::SIGCONT);
@@ -287,10 +287,10 @@ fn peers_of_the_loops_own_ports_that_cannot_be_mapped_cost_the_loop_nothing_howe
     let until = Instant::now() + Duration::from_secs(3);
     while Instant::now() < until {
         drop((
-            churn.subscriber::<WheelCommand>().expect("the eighth wheel_cmd subscriber"),
-            churn.subscriber::<DaemonStatus>().expect("the eighth status subscriber"),
-            churn.publisher::<IrSample>().expect("the fourth IR publisher"),
-            churn.publisher::<PoseSample>().expect("the fourth pose publisher"),
+            churn.subscriber::<WheelCommand>().expect("a seventh wheel_cmd subscriber"),
+            churn.subscriber::<DaemonStatus>().expect("a seventh status subscriber"),
+            churn.publisher::<IrSample>().expect("a third IR publisher"),
+            churn.publisher::<PoseSample>().expect("a third pose publisher"),
         ));
         std::thread::sleep(Duration::from_millis(20));
     }
@@ -298,7 +298,7 @@ fn peers_of_the_loops_own_ports_that_cannot_be_mapped_cost_the_loop_nothing_howe
     let after = observer
         .status_where(Duration::from_secs(10), |s| s.cycles > churned.cycles + 50)
         .expect("the daemon keeps running");
-    // With iceoryx2's waits on the loop: 2 ms per unreadable peer and change, 12 ms per channel
+    // With iceoryx2's waits on the loop: 2 ms per unreadable peer and change, 10 ms per channel
     // each time, a period (10 ms) overrun at every change.
     let covered_by_stop = held.as_nanos() as u64 / before.period_ns + 1;
     let missed = after.missed_releases - before.missed_releases;

@@ -13,8 +13,8 @@
 //!
 //! A sample later than the spin (a driver the host stalled) is not left for the backstop, half
 //! a period away: until the backstop the loop looks again every `wake_recheck_us`, asleep in
-//! between, so such a sample waits one recheck at most and the CPU is spent only while one is
-//! overdue.
+//! between, so such a sample waits about a recheck (plus the timer's wake-up) and the CPU is
+//! spent only while one is overdue.
 //!
 //! The wait is a bounded spin on the subscriber after an absolute `clock_nanosleep`: an
 //! iceoryx2 event would need every driver to signal one, and its timed wait (a Unix datagram
@@ -39,7 +39,8 @@ pub struct WakeSettings {
 pub struct WakePlan {
     /// Sleep until then, then poll for a new IR sample.
     pub poll_from_ns: u64,
-    /// Stop polling then (at most the backstop) and sleep to the backstop.
+    /// Stop polling then (at most the backstop), then look again every recheck until the
+    /// backstop.
     pub poll_until_ns: u64,
     /// Samples stamped from then on are this slot's: after the midpoint between the one due
     /// and the one before. An earlier one is a late sample of the slot before, which does not

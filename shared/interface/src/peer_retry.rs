@@ -9,7 +9,11 @@
 //! once a second, for each channel where a port of the link recorded a failure
 //! ([`FailedConnections`]), its thread adds a port of its own (a subscriber beside a publisher,
 //! a publisher beside a subscriber) and drops it again, so the loop's port retries its
-//! unconnected peers at its next `send` or `receive`, with no wait.
+//! unconnected peers at its next `send` or `receive`, with no wait. A channel whose retries
+//! keep failing (a peer that can never be mapped) is retried ever less often, up to once every
+//! [`MAX_RETRY_INTERVAL`], and logged at each retry, so no local user can flood the log. The
+//! port takes one of the channel's slots while it exists (microseconds): a peer that needs the
+//! last slot at that moment is refused and must try again.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -21,6 +25,9 @@ use crate::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
 
 /// How often failed connections are retried at most.
 pub const RETRY_INTERVAL: Duration = Duration::from_secs(1);
+/// The longest wait between retries of a channel whose retries keep failing: the interval
+/// doubles from [`RETRY_INTERVAL`] after each retry that left a failure behind.
+pub const MAX_RETRY_INTERVAL: Duration = Duration::from_secs(64);
 /// The retry thread's iceoryx2 node name.
 pub const NODE_NAME: &str = "detourd-retry";
 
@@ -68,27 +75,70 @@ impl Drop for PeerRetry {
     }
 }
 
-/// Every [`RETRY_INTERVAL`] until `stop`: one port added and dropped on each channel that
+/// When one channel is retried next, backing off while its retries keep failing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Backoff {
+    interval: Duration,
+    next: Instant,
+}
+
+impl Backoff {
+    fn new(now: Instant) -> Self {
+        Self { interval: RETRY_INTERVAL, next: now }
+    }
+
+    fn due(&self, now: Instant) -> bool {
+        now >= self.next
+    }
+
+    /// After a retry at `now`: the next one waits twice as long as this one did (capped).
+    fn retried(&mut self, now: Instant) {
+        self.next = now + self.interval;
+        self.interval = (self.interval * 2).min(MAX_RETRY_INTERVAL);
+    }
+
+    /// A due channel that recorded no failure: its peers are connected; start afresh.
+    fn settled(&mut self, now: Instant) {
+        *self = Self::new(now);
+    }
+}
+
+/// Every [`RETRY_INTERVAL`] until `stop`: one port added and dropped on each due channel that
 /// recorded a failure. The node is attached on the first failure, so a daemon whose peers all
-/// connect never opens it.
+/// connect never opens it. A retry that could not be made leaves the failure recorded.
 fn retry(ipc: &IpcConfig, namespace: &str, failed: &FailedConnections, stop: &AtomicBool) {
     let mut link = None;
+    let mut backoff = CHANNELS.map(|_| Backoff::new(Instant::now()));
     while pause(stop) {
-        for channel in CHANNELS.into_iter().filter(|c| failed.take(*c)) {
+        let now = Instant::now();
+        for (channel, backoff) in CHANNELS.into_iter().zip(&mut backoff) {
+            if !backoff.due(now) {
+                continue;
+            }
+            if !failed.take(channel) {
+                backoff.settled(now);
+                continue;
+            }
             if link.is_none() {
                 link = Link::attach(ipc, namespace, NODE_NAME)
                     .inspect_err(|error| tracing::warn!(%error, "cannot attach to retry failed connections"))
                     .ok();
             }
-            let Some(link) = &link else { break };
+            let Some(link) = &link else {
+                failed.record(channel);
+                break;
+            };
             let service = channel.service_name(namespace);
             tracing::warn!(
                 %service,
+                next_retry_s = backoff.interval.as_secs(),
                 "a peer could not be connected (its shared memory cannot be mapped, or was not ready); retrying"
             );
             if let Err(error) = nudge(link, channel) {
                 tracing::warn!(%service, %error, "cannot change the peer list to retry");
+                failed.record(channel);
             }
+            backoff.retried(now);
         }
     }
 }
@@ -117,6 +167,8 @@ fn nudge(link: &Link, channel: Channel) -> Result<(), IpcError> {
     match channel {
         Channel::Ir => publish::<IrSample>(link),
         Channel::Pose => publish::<PoseSample>(link),
+        // Goals are taken by the goal intake, whose link is not real-time and records no
+        // failure; the arm keeps the match total.
         Channel::Goal => publish::<Goal>(link),
         Channel::WheelCmd => subscribe::<WheelCommand>(link),
         Channel::Status => subscribe::<DaemonStatus>(link),
@@ -138,6 +190,24 @@ mod tests {
             std::fs::set_permissions(path(name), std::fs::Permissions::from_mode(mode(i))).unwrap();
         }
         before
+    }
+
+    #[test]
+    fn retries_that_keep_failing_back_off_to_the_longest_interval_and_start_afresh_once_settled() {
+        let start = Instant::now();
+        let mut backoff = Backoff::new(start);
+        assert!(backoff.due(start));
+        let mut at = start;
+        let mut waits = Vec::new();
+        for _ in 0..9 {
+            backoff.retried(at);
+            waits.push((backoff.next - at).as_secs());
+            assert!(!backoff.due(at));
+            at = backoff.next;
+        }
+        assert_eq!(waits, [1, 2, 4, 8, 16, 32, 64, 64, 64]);
+        backoff.settled(at);
+        assert_eq!(backoff, Backoff::new(at));
     }
 
     #[test]
