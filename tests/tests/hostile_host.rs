@@ -208,6 +208,26 @@ fn make_unreadable_all_but(sandbox: &Sandbox, existing: &[String]) {
     }
 }
 
+/// Creates peers with `create` while the daemon is stopped and makes their shared memory
+/// unreadable (mode 0000, which iceoryx2 takes for "not yet initialised"), so that the daemon
+/// first sees them unmappable. Returns the peers, how long the daemon was held, and the
+/// releases that stop itself covered (it skips them, whatever the peers cost).
+fn unmappable_while_stopped<P>(
+    sandbox: &Sandbox,
+    daemon: &Process,
+    period_ns: u64,
+    create: impl FnOnce() -> P,
+) -> (P, Duration, u64) {
+    daemon.signal(Signal::SIGSTOP);
+    let stopped = Instant::now();
+    let existing = shared_memory_of(sandbox);
+    let peers = create();
+    make_unreadable_all_but(sandbox, &existing);
+    let held = stopped.elapsed();
+    daemon.signal(Signal::SIGCONT);
+    (peers, held, held.as_nanos() as u64 / period_ns + 1)
+}
+
 #[test]
 fn goal_publishers_whose_memory_cannot_be_mapped_cost_the_loop_nothing() {
     let sandbox = Sandbox::new("unmappable");
@@ -215,25 +235,17 @@ fn goal_publishers_whose_memory_cannot_be_mapped_cost_the_loop_nothing() {
     let daemon = sandbox.daemon(&[]);
     let before = observer.status_where(Duration::from_secs(10), |s| s.cycles > 10).expect("the daemon runs");
     let hostile = sandbox.link("unmappable-peer");
-    // Hold the daemon while the peers appear, so that it first sees them with their shared
-    // memory already unreadable (mode 0000, which iceoryx2 takes for "not yet initialised").
     // Three of the goal channel's four publishers: the daemon's goal intake waits iceoryx2's
     // full second for each, on its own thread.
-    daemon.signal(Signal::SIGSTOP);
-    let stopped = Instant::now();
-    let existing = shared_memory_of(&sandbox);
-    let publishers: Vec<_> =
-        (0..3).map(|_| hostile.publisher::<Goal>().expect("the peer publishes goals")).collect();
-    make_unreadable_all_but(&sandbox, &existing);
-    let held = stopped.elapsed();
-    daemon.signal(Signal::SIGCONT);
+    let (publishers, held, covered_by_stop) =
+        unmappable_while_stopped(&sandbox, &daemon, before.period_ns, || {
+            (0..3).map(|_| hostile.publisher::<Goal>().expect("the peer publishes goals")).collect::<Vec<_>>()
+        });
     let after = observer
         .status_where(Duration::from_secs(20), |s| s.cycles > before.cycles + 500)
         .expect("the daemon keeps running");
-    // The stop itself skips the releases it covered. Goals on the loop's thread would add a
-    // stall inside iceoryx2's connection set-up: 1 s per unmappable peer with iceoryx2's
-    // default (about 300 releases here), a few milliseconds with the loop's own bound.
-    let covered_by_stop = held.as_nanos() as u64 / before.period_ns + 1;
+    // Goals on the loop's thread would add a stall inside iceoryx2's connection set-up: 1 s per
+    // unmappable peer with iceoryx2's default (about 300 releases here).
     let missed = after.missed_releases - before.missed_releases;
     assert!(
         missed <= covered_by_stop + 5,
@@ -265,22 +277,20 @@ fn peers_of_the_loops_own_ports_that_cannot_be_mapped_cost_the_loop_nothing_howe
     let daemon = sandbox.daemon(&[]);
     let before = observer.status_where(Duration::from_secs(10), |s| s.cycles > 10).expect("the daemon runs");
     let hostile = sandbox.link("unmappable-peer");
-    // As for goals: the daemon first sees these peers with their memory already unreadable.
     // Five of the eight subscribers of each of the daemon's own channels (the observer, the
     // legitimate driver here, holds one, the churn below another, and one stays free for the
     // daemon's own retry, `peer_retry`) and two of the four publishers of each of its inputs.
-    daemon.signal(Signal::SIGSTOP);
-    let stopped = Instant::now();
-    let existing = shared_memory_of(&sandbox);
-    let commands: Vec<_> =
-        (0..5).map(|_| hostile.subscriber::<WheelCommand>().expect("subscribes")).collect();
-    let statuses: Vec<_> =
-        (0..5).map(|_| hostile.subscriber::<DaemonStatus>().expect("subscribes")).collect();
-    let ir: Vec<_> = (0..2).map(|_| hostile.publisher::<IrSample>().expect("publishes IR")).collect();
-    let poses: Vec<_> = (0..2).map(|_| hostile.publisher::<PoseSample>().expect("publishes poses")).collect();
-    make_unreadable_all_but(&sandbox, &existing);
-    let held = stopped.elapsed();
-    daemon.signal(Signal::SIGCONT);
+    let (peers, held, covered_by_stop) =
+        unmappable_while_stopped(&sandbox, &daemon, before.period_ns, || {
+            let commands: Vec<_> =
+                (0..5).map(|_| hostile.subscriber::<WheelCommand>().expect("subscribes")).collect();
+            let statuses: Vec<_> =
+                (0..5).map(|_| hostile.subscriber::<DaemonStatus>().expect("subscribes")).collect();
+            let ir: Vec<_> = (0..2).map(|_| hostile.publisher::<IrSample>().expect("publishes IR")).collect();
+            let poses: Vec<_> =
+                (0..2).map(|_| hostile.publisher::<PoseSample>().expect("publishes poses")).collect();
+            (commands, statuses, ir, poses)
+        });
     // Every change of a channel's peer list makes iceoryx2 retry each peer it could not connect,
     // inside the loop's `send` and `receive`: a peer coming and going every 20 ms for 3 s.
     let churn = sandbox.link("churning-peer");
@@ -300,7 +310,6 @@ fn peers_of_the_loops_own_ports_that_cannot_be_mapped_cost_the_loop_nothing_howe
         .expect("the daemon keeps running");
     // With iceoryx2's waits on the loop: 2 ms per unreadable peer and change, 10 ms per channel
     // each time, a period (10 ms) overrun at every change.
-    let covered_by_stop = held.as_nanos() as u64 / before.period_ns + 1;
     let missed = after.missed_releases - before.missed_releases;
     let late = after.deadline_misses - before.deadline_misses;
     assert!(
@@ -314,7 +323,7 @@ fn peers_of_the_loops_own_ports_that_cannot_be_mapped_cost_the_loop_nothing_howe
     // Commands kept flowing to the legitimate subscriber, one per cycle.
     let flowing = observer.command_where(Duration::from_secs(2), |c| c.seq >= after.cycles);
     assert!(flowing.is_some(), "no wheel command after {} cycles", after.cycles);
-    drop((commands, statuses, ir, poses));
+    drop(peers);
     assert_eq!(exit_code(daemon.stop().status), 0);
 }
 

@@ -8,13 +8,13 @@
 //! handout's reference \[1\]) keeps a boundary on one side.
 //!
 //! ```
-//! use detour_core::boundary_following::{Side, first_free_direction, free_distance};
-//! use nalgebra::{Rotation2, Vector2};
+//! use detour_core::boundary_following::{SWEEP_STEP_RAD, Side, first_free_direction, free_distance};
+//! use nalgebra::Vector2;
 //! // A wall 0.2 m ahead, across the way.
 //! let wall: Vec<_> = (-10..=10).map(|i| Vector2::new(0.2, 0.02 * i as f64)).collect();
 //! assert!((free_distance(&wall, &Vector2::x(), 0.1, 1.0) - 0.1).abs() < 1e-3);
 //! // Sweeping left from straight ahead, the first direction free for 0.15 m.
-//! let angle = first_free_direction(&wall, 0.0, Side::Right, std::f64::consts::PI, 0.1, 0.15).unwrap();
+//! let angle = first_free_direction(&wall, 0.0, Side::Right, std::f64::consts::PI, 0.1, 0.15, SWEEP_STEP_RAD).unwrap();
 //! assert!(angle > 0.5 && angle < 1.6, "{angle}");
 //! ```
 
@@ -95,23 +95,11 @@ fn unit(angle: f64) -> Vector2<f64> {
 }
 
 /// Sweeps from `start_rad` away from the boundary on `side` (counter-clockwise for a boundary on
-/// the right) through at most `max_sweep_rad`, and returns the first direction along which the
-/// body, widened to `half_width_m`, can travel `needed_m`. `None` if every direction swept is
-/// blocked.
+/// the right) through at most `max_sweep_rad` in steps of `step_rad`, and returns the first
+/// direction along which the body, widened to `half_width_m`, can travel `needed_m`. `None` if
+/// every direction swept is blocked. [`SWEEP_STEP_RAD`] (15°) suits a boundary; a way barely
+/// wider than the body is free over a few degrees only, which needs finer steps.
 pub fn first_free_direction(
-    offsets: &[Vector2<f64>],
-    start_rad: f64,
-    side: Side,
-    max_sweep_rad: f64,
-    half_width_m: f64,
-    needed_m: f64,
-) -> Option<f64> {
-    first_free_direction_by(offsets, start_rad, side, max_sweep_rad, half_width_m, needed_m, SWEEP_STEP_RAD)
-}
-
-/// [`first_free_direction`] in steps of `step_rad` instead of [`SWEEP_STEP_RAD`] (15°): a way
-/// barely wider than the body is free over a few degrees only, which the 15° steps jump over.
-pub fn first_free_direction_by(
     offsets: &[Vector2<f64>],
     start_rad: f64,
     side: Side,
@@ -200,14 +188,17 @@ mod tests {
 
     #[test]
     fn an_open_start_direction_is_taken_as_it_is() {
-        assert_eq!(first_free_direction(&wall_ahead(0.5), 0.0, Side::Right, PI, 0.1, 0.2), Some(0.0));
+        assert_eq!(
+            first_free_direction(&wall_ahead(0.5), 0.0, Side::Right, PI, 0.1, 0.2, SWEEP_STEP_RAD),
+            Some(0.0)
+        );
     }
 
     #[test]
     fn the_sweep_turns_away_from_the_boundary_side() {
         let wall = wall_ahead(0.15);
-        let left = first_free_direction(&wall, 0.0, Side::Right, PI, 0.1, 0.2).unwrap();
-        let right = first_free_direction(&wall, 0.0, Side::Left, PI, 0.1, 0.2).unwrap();
+        let left = first_free_direction(&wall, 0.0, Side::Right, PI, 0.1, 0.2, SWEEP_STEP_RAD).unwrap();
+        let right = first_free_direction(&wall, 0.0, Side::Left, PI, 0.1, 0.2, SWEEP_STEP_RAD).unwrap();
         assert!(left > 0.0 && left <= FRAC_PI_2 + 1e-9, "{left}");
         assert!((left + right).abs() < 1e-9, "a symmetric wall gives mirrored answers: {left} {right}");
     }
@@ -215,6 +206,6 @@ mod tests {
     #[test]
     fn surrounded_no_direction_is_free() {
         let ring: Vec<_> = (0..36).map(|i| unit(i as f64 * PI / 18.0) * 0.12).collect();
-        assert_eq!(first_free_direction(&ring, 0.0, Side::Right, 2.0 * PI, 0.1, 0.05), None);
+        assert_eq!(first_free_direction(&ring, 0.0, Side::Right, 2.0 * PI, 0.1, 0.05, SWEEP_STEP_RAD), None);
     }
 }

@@ -34,9 +34,7 @@ use nalgebra::{Point2, Rotation2, Vector2};
 use serde::{Deserialize, Serialize};
 
 use crate::avoidance::Distances;
-use crate::boundary_following::{
-    SWEEP_STEP_RAD, Side, first_free_direction, first_free_direction_by, free_distance,
-};
+use crate::boundary_following::{SWEEP_STEP_RAD, Side, first_free_direction, free_distance};
 use crate::config::{ConfigError, require_positive_at_most};
 use crate::controller::PolarError;
 use crate::cycle::{Controller, ControllerState, Diagnostics, Mode, Step};
@@ -435,7 +433,7 @@ fn plan(controller: &Controller, s: &mut GuardedState, at: &Situation<'_>) -> In
         body_half_width(controller, stop + (g.pass_margin_m - stop).max(0.0) * horizon / g.look_ahead_m);
     let preferred_side = s.deflection_side;
     let deflection = |half_width_m: f64, needed_m: f64, side: Side, max_sweep_rad: f64, step_rad: f64| {
-        first_free_direction_by(near, goal_rad, side, max_sweep_rad, half_width_m, needed_m, step_rad)
+        first_free_direction(near, goal_rad, side, max_sweep_rad, half_width_m, needed_m, step_rad)
             .map(|a| (side, wrap_angle(a - goal_rad).abs(), a))
     };
     // The other side wins only by SIDE_HYSTERESIS_RAD, so it is searched no further than that.
@@ -479,7 +477,15 @@ fn plan(controller: &Controller, s: &mut GuardedState, at: &Situation<'_>) -> In
             let follow = body_half_width(controller, g.follow_clearance_m);
             let start = s.travel_rad - side.sweep_sign() * FOLLOW_TURN_IN_RAD;
             let along = |half_width_m: f64| {
-                first_free_direction(near, start, side, 1.9 * PI, half_width_m, g.follow_look_ahead_m)
+                first_free_direction(
+                    near,
+                    start,
+                    side,
+                    1.9 * PI,
+                    half_width_m,
+                    g.follow_look_ahead_m,
+                    SWEEP_STEP_RAD,
+                )
             };
             // Inside a pocket narrower than the following clearance allows (a U a few centimetres
             // wider than the body), follow at the squeeze margin rather than stop.

@@ -14,7 +14,7 @@ mod common;
 
 use std::fmt::Write;
 
-use common::{STEPS_PER_CYCLE, advance, readings, wall};
+use common::{STEPS_PER_CYCLE, XorShift, advance, readings, wall};
 use detour_core::config::CoreConfig;
 use detour_core::cycle::{Controller, ControllerState, Mode, Step, step};
 use detour_core::frames::Pose;
@@ -24,20 +24,6 @@ use nalgebra::{Point2, Vector2};
 /// The hash of every cycle of every run, recorded at commit 32086e7, before the speed work of
 /// issue 11 item 7.
 const RECORDED: u64 = 0xd566_a6f9_50bd_353c;
-
-struct XorShift(u64);
-
-impl XorShift {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        self.0
-    }
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * ((self.next() >> 11) as f64 / (1u64 << 53) as f64)
-    }
-}
 
 /// FNV-1a over the `Debug` text of each cycle's output and the bits of every remembered point.
 struct Fnv {

@@ -5,6 +5,9 @@
 //! poses that follow the commanded wheel speeds (with occasional jumps), goals that change now
 //! and then. Every output bit (wheels, next state, diagnostics) enters an FNV-1a hash.
 
+mod common;
+
+use common::XorShift;
 use detour_core::avoidance::{Risk, Strategy};
 use detour_core::config::CoreConfig;
 use detour_core::controller::Direction;
@@ -18,23 +21,6 @@ use nalgebra::Point2;
 /// (15.000000000000002 rad/s), which is now clamped to it. With that clamp taken out (and the
 /// final guard's limit widened by one rounding step) the old value is reproduced exactly.
 const RECORDED: u64 = 0xf466_4fde_b860_ee4a;
-
-struct XorShift(u64);
-
-impl XorShift {
-    fn next(&mut self) -> u64 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        self.0
-    }
-    fn unit(&mut self) -> f64 {
-        (self.next() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.unit()
-    }
-}
 
 struct Fnv(u64);
 

@@ -63,3 +63,21 @@ pub fn wall(a: Point2<f64>, b: Point2<f64>) -> Vec<Point2<f64>> {
     let n = ((b - a).norm() / 0.01).ceil() as usize;
     (0..=n).map(|k| a + (b - a) * (k as f64 / n as f64)).collect()
 }
+
+/// A small, seedable generator for the pinned tests: the same draws on every machine.
+pub struct XorShift(pub u64);
+
+impl XorShift {
+    pub fn next(&mut self) -> u64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        self.0
+    }
+    pub fn unit(&mut self) -> f64 {
+        (self.next() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.unit()
+    }
+}
