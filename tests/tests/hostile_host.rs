@@ -199,33 +199,63 @@ fn shared_memory_of(sandbox: &Sandbox) -> Vec<String> {
         .collect()
 }
 
-/// Makes every shared-memory object of the sandbox that is not in `existing` unreadable (mode
-/// 0000, which iceoryx2 takes for "not yet initialised"): a peer that no one can map.
-fn make_unreadable_all_but(sandbox: &Sandbox, existing: &[String]) {
-    for name in shared_memory_of(sandbox).into_iter().filter(|n| !existing.contains(n)) {
+/// Makes the shared-memory objects `names` unreadable (mode 0000, which iceoryx2 takes for "not
+/// yet initialised"): a peer that no one can map.
+fn make_unreadable(names: &[String]) {
+    for name in names {
         std::fs::set_permissions(Path::new("/dev/shm").join(name), std::fs::Permissions::from_mode(0o000))
             .unwrap();
     }
 }
 
-/// Creates peers with `create` while the daemon is stopped and makes their shared memory
-/// unreadable (mode 0000, which iceoryx2 takes for "not yet initialised"), so that the daemon
-/// first sees them unmappable. Returns the peers, how long the daemon was held, and the
-/// releases that stop itself covered (it skips them, whatever the peers cost).
-fn unmappable_while_stopped<P>(
+/// A daemon held stopped while peers were made and spoilt.
+struct Stop {
+    /// How long the daemon was held.
+    held: Duration,
+    /// The releases the stop itself covered (the daemon skips them, whatever the peers cost).
+    covered: u64,
+}
+
+/// Creates peers with `create` while the daemon is stopped and hands the names of the
+/// shared-memory objects they created to `spoil`, so that the daemon first sees them spoilt.
+fn spoilt_while_stopped<P>(
     sandbox: &Sandbox,
     daemon: &Process,
     period_ns: u64,
     create: impl FnOnce() -> P,
-) -> (P, Duration, u64) {
+    spoil: impl FnOnce(&[String]),
+) -> (P, Stop) {
     daemon.signal(Signal::SIGSTOP);
     let stopped = Instant::now();
     let existing = shared_memory_of(sandbox);
     let peers = create();
-    make_unreadable_all_but(sandbox, &existing);
+    let created: Vec<String> =
+        shared_memory_of(sandbox).into_iter().filter(|n| !existing.contains(n)).collect();
+    spoil(&created);
     let held = stopped.elapsed();
     daemon.signal(Signal::SIGCONT);
-    (peers, held, held.as_nanos() as u64 / period_ns + 1)
+    (peers, Stop { held, covered: held.as_nanos() as u64 / period_ns + 1 })
+}
+
+/// Waits until the daemon is past `status_where`, then checks that it missed no more releases
+/// and deadlines than `stop` covered (plus 5, a noisy host's allowance) and that commands keep
+/// flowing, one per cycle. Returns the status it waited for.
+fn assert_the_loop_kept_its_period(
+    observer: &Observer,
+    before: &DaemonStatus,
+    stop: &Stop,
+    status_where: impl Fn(&DaemonStatus) -> bool,
+) -> DaemonStatus {
+    let after =
+        observer.status_where(Duration::from_secs(20), status_where).expect("the daemon keeps running");
+    let missed = after.missed_releases - before.missed_releases;
+    let late = after.deadline_misses - before.deadline_misses;
+    let Stop { held, covered } = stop;
+    assert!(missed <= covered + 5, "{missed} releases missed; the stop covered {covered} ({held:?})");
+    assert!(late <= covered + 5, "{late} deadline misses; the stop covered {covered} ({held:?})");
+    let flowing = observer.command_where(Duration::from_secs(2), |c| c.seq >= after.cycles);
+    assert!(flowing.is_some(), "no wheel command after {} cycles", after.cycles);
+    after
 }
 
 #[test]
@@ -237,23 +267,16 @@ fn goal_publishers_whose_memory_cannot_be_mapped_cost_the_loop_nothing() {
     let hostile = sandbox.link("unmappable-peer");
     // Three of the goal channel's four publishers: the daemon's goal intake waits iceoryx2's
     // full second for each, on its own thread.
-    let (publishers, held, covered_by_stop) =
-        unmappable_while_stopped(&sandbox, &daemon, before.period_ns, || {
-            (0..3).map(|_| hostile.publisher::<Goal>().expect("the peer publishes goals")).collect::<Vec<_>>()
-        });
-    let after = observer
-        .status_where(Duration::from_secs(20), |s| s.cycles > before.cycles + 500)
-        .expect("the daemon keeps running");
+    let (publishers, stop) = spoilt_while_stopped(
+        &sandbox,
+        &daemon,
+        before.period_ns,
+        || (0..3).map(|_| hostile.publisher::<Goal>().expect("the peer publishes goals")).collect::<Vec<_>>(),
+        make_unreadable,
+    );
     // Goals on the loop's thread would add a stall inside iceoryx2's connection set-up: 1 s per
     // unmappable peer with iceoryx2's default (about 300 releases here).
-    let missed = after.missed_releases - before.missed_releases;
-    assert!(
-        missed <= covered_by_stop + 5,
-        "{missed} releases missed; the stop covered {covered_by_stop} ({held:?})"
-    );
-    // Commands kept flowing, one per cycle.
-    let flowing = observer.command_where(Duration::from_secs(2), |c| c.seq >= after.cycles);
-    assert!(flowing.is_some(), "no wheel command after {} cycles", after.cycles);
+    assert_the_loop_kept_its_period(&observer, &before, &stop, |s| s.cycles > before.cycles + 500);
     // And goals still arrive from a peer that can be mapped, once the intake is past the others.
     let operator_link = sandbox.link("operator");
     let operator = operator_link.publisher::<Goal>().expect("a fourth goal publisher");
@@ -280,8 +303,11 @@ fn peers_of_the_loops_own_ports_that_cannot_be_mapped_cost_the_loop_nothing_howe
     // Five of the eight subscribers of each of the daemon's own channels (the observer, the
     // legitimate driver here, holds one, the churn below another, and one stays free for the
     // daemon's own retry, `peer_retry`) and two of the four publishers of each of its inputs.
-    let (peers, held, covered_by_stop) =
-        unmappable_while_stopped(&sandbox, &daemon, before.period_ns, || {
+    let (peers, stop) = spoilt_while_stopped(
+        &sandbox,
+        &daemon,
+        before.period_ns,
+        || {
             let commands: Vec<_> =
                 (0..5).map(|_| hostile.subscriber::<WheelCommand>().expect("subscribes")).collect();
             let statuses: Vec<_> =
@@ -290,7 +316,9 @@ fn peers_of_the_loops_own_ports_that_cannot_be_mapped_cost_the_loop_nothing_howe
             let poses: Vec<_> =
                 (0..2).map(|_| hostile.publisher::<PoseSample>().expect("publishes poses")).collect();
             (commands, statuses, ir, poses)
-        });
+        },
+        make_unreadable,
+    );
     // Every change of a channel's peer list makes iceoryx2 retry each peer it could not connect,
     // inside the loop's `send` and `receive`: a peer coming and going every 20 ms for 3 s.
     let churn = sandbox.link("churning-peer");
@@ -305,26 +333,80 @@ fn peers_of_the_loops_own_ports_that_cannot_be_mapped_cost_the_loop_nothing_howe
         std::thread::sleep(Duration::from_millis(20));
     }
     let churned = observer.status_where(Duration::from_secs(10), |_| true).expect("status keeps coming");
-    let after = observer
-        .status_where(Duration::from_secs(10), |s| s.cycles > churned.cycles + 50)
-        .expect("the daemon keeps running");
     // With iceoryx2's waits on the loop: 2 ms per unreadable peer and change, 10 ms per channel
     // each time, a period (10 ms) overrun at every change.
-    let missed = after.missed_releases - before.missed_releases;
-    let late = after.deadline_misses - before.deadline_misses;
-    assert!(
-        missed <= covered_by_stop + 5,
-        "{missed} releases missed; the stop covered {covered_by_stop} ({held:?})"
-    );
-    assert!(
-        late <= covered_by_stop + 5,
-        "{late} deadline misses; the stop covered {covered_by_stop} ({held:?})"
-    );
-    // Commands kept flowing to the legitimate subscriber, one per cycle.
-    let flowing = observer.command_where(Duration::from_secs(2), |c| c.seq >= after.cycles);
-    assert!(flowing.is_some(), "no wheel command after {} cycles", after.cycles);
+    assert_the_loop_kept_its_period(&observer, &before, &stop, |s| s.cycles > churned.cycles + 50);
     drop(peers);
     assert_eq!(exit_code(daemon.stop().status), 0);
+}
+
+/// Replaces the connection segment `name` in /dev/shm with one `other` creates: what another
+/// user who created it first (its name is two port ids, visible in /dev/shm) would leave. Empty
+/// (`copy` false), or a copy of the real one's contents, ready for use.
+fn plant_connection(other: &OtherUser, name: &str, copy: bool) {
+    let path = Path::new("/dev/shm").join(name);
+    let contents = std::fs::read(&path).unwrap();
+    std::fs::remove_file(&path).unwrap();
+    let planted = format!("umask 0; : > {0} && chmod 0666 {0}", path.display());
+    assert!(other.sh(&planted), "uid {} plants {name}", other.uid);
+    if copy {
+        std::fs::write(&path, contents).unwrap();
+    }
+    assert_eq!(std::fs::metadata(&path).unwrap().uid(), other.uid);
+}
+
+#[test]
+fn connections_planted_by_another_user_are_refused_and_cost_the_loop_nothing() {
+    let Some(other) =
+        OtherUser::get("connections_planted_by_another_user_are_refused_and_cost_the_loop_nothing")
+    else {
+        return;
+    };
+    let sandbox = Sandbox::new("planted-connections");
+    let observer = Observer::new(&sandbox);
+    let daemon = sandbox.daemon(&[]);
+    let before = observer.status_where(Duration::from_secs(10), |s| s.cycles > 10).expect("the daemon runs");
+    let driver = sandbox.link("driver");
+    // A driver's IR publisher and a new command subscriber, each with its connection to the
+    // daemon created but not yet opened by the daemon (stopped); then the other user's versions:
+    // an empty one (iceoryx2 0.10 waits for its size for ever, inside the loop's `receive`) and
+    // a working copy (mapped, its owner could truncate or rewrite it under the loop).
+    let mut connections = Vec::new();
+    let (ports, stop) = spoilt_while_stopped(
+        &sandbox,
+        &daemon,
+        before.period_ns,
+        || {
+            let ir = driver.publisher::<IrSample>().expect("publishes IR");
+            (ir, driver.subscriber::<WheelCommand>().expect("subscribes"))
+        },
+        |created| {
+            // `<service>_<publisher id>.data`, `<service>_<sender id>_<receiver id>.connection`.
+            let ir_publisher =
+                created.iter().find_map(|n| n.strip_suffix(".data")?.rsplit('_').next()).unwrap();
+            connections = created.iter().filter(|n| n.ends_with(".connection")).cloned().collect();
+            for name in &connections {
+                let from_the_driver = name.contains(&format!("_{ir_publisher}_"));
+                plant_connection(&other, name, !from_the_driver);
+            }
+        },
+    );
+    assert_the_loop_kept_its_period(&observer, &before, &stop, |s| s.cycles > before.cycles + 200);
+    drop(ports);
+    let output = daemon.stop();
+    assert_eq!(exit_code(output.status), 0);
+    // Both refused, retried off the loop, and named for root to delete.
+    let log = stderr(&output);
+    for channel in ["wheel_cmd", "ir"] {
+        let service = format!("detour/{}/{channel} ", sandbox.namespace);
+        assert!(
+            log.lines().any(|l| l.contains("a peer could not be connected") && l.contains(&service)),
+            "no refused peer on {service}: {log}"
+        );
+    }
+    for name in &connections {
+        assert!(log.contains(&format!("sudo rm /dev/shm/{name}")), "{name} not named: {log}");
+    }
 }
 
 #[test]

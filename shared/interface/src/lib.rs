@@ -11,6 +11,7 @@
 //! - [`peer_retry`]: peers a real-time link's ports could not connect, retried off its thread.
 //! - [`runtime_dir`]: the runtime directory, checked so no other local user can have planted it.
 //! - [`management_segment`]: iceoryx2's node-id segment, kept private and recreated if corrupt.
+//! - [`planted`]: shared-memory objects of the robot's prefix that another user created.
 //! - [`remote`]: Zenoh key expressions and the payload encoding of `detour-bridge`.
 //! - [`sandbox`]: a private root path and prefix, removed when dropped (tests, benchmarks).
 //! - [`exit`]: the exit codes of every Detour binary.
@@ -27,6 +28,7 @@ pub mod management_segment;
 #[allow(unsafe_code)]
 pub mod messages;
 pub mod peer_retry;
+pub mod planted;
 pub mod remote;
 pub mod runtime_dir;
 pub mod sandbox;

@@ -15,6 +15,7 @@
 //! port takes one of the channel's slots while it exists (microseconds): a peer that needs the
 //! last slot at that moment is refused and must try again.
 
+use std::collections::HashSet;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
@@ -22,6 +23,7 @@ use std::time::{Duration, Instant};
 
 use crate::ipc::{CHANNELS, Channel, FailedConnections, IpcConfig, IpcError, Link, Payload};
 use crate::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
+use crate::planted::{Planted, planted};
 
 /// How often failed connections are retried at most.
 pub const RETRY_INTERVAL: Duration = Duration::from_secs(1);
@@ -109,6 +111,7 @@ impl Backoff {
 fn retry(ipc: &IpcConfig, namespace: &str, failed: &FailedConnections, stop: &AtomicBool) {
     let mut link = None;
     let mut backoff = CHANNELS.map(|_| Backoff::new(Instant::now()));
+    let mut reported = HashSet::new();
     while pause(stop) {
         let now = Instant::now();
         for (channel, backoff) in CHANNELS.into_iter().zip(&mut backoff) {
@@ -134,11 +137,29 @@ fn retry(ipc: &IpcConfig, namespace: &str, failed: &FailedConnections, stop: &At
                 next_retry_s = backoff.interval.as_secs(),
                 "a peer could not be connected (its shared memory cannot be mapped, or was not ready); retrying"
             );
+            report_planted(ipc, &mut reported);
             if let Err(error) = nudge(link, channel) {
                 tracing::warn!(%service, %error, "cannot change the peer list to retry");
                 failed.record(channel);
             }
             backoff.retried(now);
+        }
+    }
+}
+
+/// Names, once each, the prefix's shared-memory objects another user created: the likely
+/// reason a peer cannot be connected, which only root can remove.
+fn report_planted(ipc: &IpcConfig, reported: &mut HashSet<Planted>) {
+    let Ok((_, prefix)) = ipc.resolved() else { return };
+    for object in planted(&prefix) {
+        if !reported.contains(&object) {
+            tracing::warn!(
+                path = %object.path.display(),
+                owner = object.owner,
+                "another user created this shared-memory object under the robot's prefix; iceoryx2 refuses it, so the peers it names stay unconnected until root deletes it (`sudo rm {}`)",
+                object.path.display()
+            );
+            reported.insert(object);
         }
     }
 }
