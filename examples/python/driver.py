@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import itertools
 import json
 import logging
 import math
@@ -64,6 +63,7 @@ GOAL_REPUBLISH_S = 1.0  # the goal is sent again this often, with a new seq
 COMMAND_TIMEOUT_S = 0.100  # stop the wheels when no new command arrived for this long
 COMMAND_POLL_S = 0.0002  # right after publishing, look for the answer this often
 ATTACH_TIMEOUT_S = 10.0  # give up when no daemon has commanded anything by then
+LATENCY_SETTLE_S = 2.0  # the reported latencies start this long after the first command
 
 # --- End of run -------------------------------------------------------------------------------
 GOAL_BOX_M = 0.01  # |x − x_g| and |y − y_g| within this
@@ -237,7 +237,9 @@ class Report:
     ``time_s`` counts from the daemon's first command. ``latency_*_ms`` is the IR-to-actuator
     latency: when this driver picked up the first command computed from an IR sample minus
     the sample's ``ir_timestamp_ns`` (so it includes this driver's polling: every 200 µs after
-    a sample, 5 ms otherwise).
+    a sample, 5 ms otherwise), over the samples from ``LATENCY_SETTLE_S`` after the first
+    command on. Before that the daemon is still verifying this driver's rate (32 samples)
+    and running free, so a sample waits up to a period: ``startup_latency_max_ms``.
     """
 
     outcome: str
@@ -254,6 +256,7 @@ class Report:
     latency_p90_ms: float | None
     latency_p99_ms: float | None
     latency_max_ms: float | None
+    startup_latency_max_ms: float | None
 
 
 @dataclass
@@ -268,7 +271,8 @@ class _CommandState:
     received: int = 0
     watchdog_tripped: bool = False
     watchdog_stops: int = 0
-    latencies_ns: list[int] = field(default_factory=list)
+    latencies_ns: list[int] = field(default_factory=list)  # from LATENCY_SETTLE_S on
+    startup_latency_max_ns: int | None = None  # the worst before
 
 
 class Driver:
@@ -332,7 +336,11 @@ class Driver:
                 cmd.mode = mode
             if command.ir_seq > 0 and command.ir_seq != cmd.last_ir_seq:
                 cmd.last_ir_seq = command.ir_seq
-                cmd.latencies_ns.append(now_ns - command.ir_timestamp_ns)
+                latency_ns = now_ns - command.ir_timestamp_ns
+                if now_ns - cmd.first_rx_ns < LATENCY_SETTLE_S * 1e9:
+                    cmd.startup_latency_max_ns = max(cmd.startup_latency_max_ns or 0, latency_ns)
+                else:
+                    cmd.latencies_ns.append(latency_ns)
             wheels = list(command.wheel_rad_s)
             valid = mode is not None and all(map(math.isfinite, wheels))
             self.robot.apply(wheels if valid else [0.0, 0.0, 0.0])
@@ -378,19 +386,26 @@ class Driver:
         last_goal_ns = model_ns = release_ns = start_ns
         settled_s = 0.0
 
-        for tick in itertools.count():
+        tick = -1  # releases since the start, the one being waited for included
+        while True:
             if stop:
                 log.info("%s: stopping", stop.signal_name)
                 return self._report("interrupted")
 
-            # Sleep until the next release; when late, skip the missed releases. Right after
-            # publishing, the daemon's answer is due: take it as soon as it arrives.
+            # Sleep until the next release; when late, skip the missed releases but keep their
+            # phase: the daemon wakes for each sample at the phase it learnt, and a driver that
+            # took the late instant as its new phase would be unfollowed for the next 32
+            # samples, each waiting up to a period. Right after publishing, the daemon's answer
+            # is due: take it as soon as it arrives.
             release_ns += dt_ns
+            tick += 1
             now_ns = time.monotonic_ns()
             if release_ns > now_ns:
                 self.wait_until(release_ns, poll=tick > 0 and (tick - 1) % publish_every == 0)
             else:
-                release_ns = now_ns
+                skipped = (now_ns - release_ns) // dt_ns
+                release_ns += skipped * dt_ns
+                tick += skipped
             now_ns = time.monotonic_ns()
 
             self.poll_commands(now_ns)
@@ -444,6 +459,9 @@ class Driver:
             latency_p90_ms=quantile_ms(0.9),
             latency_p99_ms=quantile_ms(0.99),
             latency_max_ms=latencies[-1] / 1e6 if latencies else None,
+            startup_latency_max_ms=(
+                cmd.startup_latency_max_ns / 1e6 if cmd.startup_latency_max_ns is not None else None
+            ),
         )
 
 

@@ -57,8 +57,9 @@ done
 
 cat "$out/bench.txt"
 echo
-echo "Python driver (examples/python/driver.py), IR sample to command picked up, ms:"
-printf '%-8s %-8s %8s %8s %8s %8s %8s\n' policy lock commands p50 p90 p99 max
+echo "Python driver (examples/python/driver.py), IR sample to command picked up, ms (from 2 s"
+echo "after the first command; 'first 2 s': the worst before, while the daemon verifies the rate):"
+printf '%-8s %-8s %8s %8s %8s %8s %8s %10s\n' policy lock commands p50 p90 p99 max "first 2 s"
 for policy in other fifo; do
     for lock in off sensor wake; do
         python3 - "$out/python-$policy-$lock.json" "$policy" "$lock" <<'PY'
@@ -70,7 +71,8 @@ except (OSError, ValueError):
     sys.exit()
 f = lambda v: "-" if v is None else f"{v:.3f}"
 print(f"{sys.argv[2]:<8} {sys.argv[3]:<8} {r['commands']:>8} {f(r['latency_p50_ms']):>8} "
-      f"{f(r['latency_p90_ms']):>8} {f(r['latency_p99_ms']):>8} {f(r['latency_max_ms']):>8}")
+      f"{f(r['latency_p90_ms']):>8} {f(r['latency_p99_ms']):>8} {f(r['latency_max_ms']):>8} "
+      f"{f(r['startup_latency_max_ms']):>10}")
 PY
     done
 done

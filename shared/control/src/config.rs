@@ -62,12 +62,14 @@ pub struct LoopConfig {
     /// Rate of the status message, Hz (default 10; 1 to `rate_hz`: `detourctl` waits 2 s for a
     /// status).
     pub status_rate_hz: f64,
-    /// `"sensor"` (default): move the releases, by at most `phase_slew_percent` of the period
-    /// per cycle, so that each comes `phase_lead_us` after the IR samples arrive, while a
-    /// driver publishes at the loop's rate; `"wake"`: wake on each IR sample instead (polled
-    /// from `wake_early_us` before it is due until `wake_wait_us` after), with the phase-locked
-    /// release half a period after the samples as the backstop; `"off"`: releases keep the
-    /// phase of start-up.
+    /// `"wake"` (default): wake on each IR sample (polled from `wake_early_us` before it is due
+    /// until `wake_wait_us` after), with the phase-locked release half a period after the
+    /// samples as the backstop; `"sensor"`: move the releases, by at most `phase_slew_percent`
+    /// of the period per cycle, so that each comes `phase_lead_us` after the IR samples arrive,
+    /// while a driver publishes at the loop's rate (no polling: for a SCHED_FIFO daemon that
+    /// shares its CPU with the driver); `"off"`: releases keep the phase of start-up. "wake" is
+    /// the default because it alone met p50 ≤ 100 µs at 100 Hz under SCHED_OTHER
+    /// (docs/benchmarks.md §4).
     pub phase_lock: PhaseLockMode,
     /// How long after an IR sample's timestamp the locked release comes, µs (default 20; at
     /// most half the period). It must cover the driver's publish and the IPC hop.
@@ -96,7 +98,7 @@ impl Default for LoopConfig {
             rate_hz: 100.0,
             deadline_ms: None,
             status_rate_hz: 10.0,
-            phase_lock: PhaseLockMode::Sensor,
+            phase_lock: PhaseLockMode::Wake,
             phase_lead_us: 20.0,
             phase_slew_percent: 1.0,
             wake_early_us: 30.0,
@@ -424,8 +426,8 @@ mod tests {
         let c = DaemonConfig::parse("", "empty").unwrap();
         assert_eq!(c.period_ns(), 10_000_000);
         assert_eq!(c.deadline_ns(), 10_000_000);
-        let lock = c.phase_lock().unwrap();
-        assert_eq!((lock.lead_ns, lock.max_slew_ns), (20_000, 100_000));
+        let wake = c.wake().unwrap();
+        assert_eq!((wake.early_ns, wake.wait_ns, wake.recheck_ns), (30_000, 200_000, 100_000));
         assert_eq!((c.controller.k_rho, c.controller.k_beta), (1.0, -1.0));
     }
 
@@ -433,9 +435,11 @@ mod tests {
     fn wake_on_sample_puts_the_backstop_half_a_period_after_the_samples() {
         let c = DaemonConfig::parse("[loop]\nrate_hz = 1000.0\nphase_lock = \"wake\"\n", "wake").unwrap();
         assert_eq!(c.phase_lock().unwrap().lead_ns, 500_000);
-        let wake = c.wake().unwrap();
-        assert_eq!((wake.early_ns, wake.wait_ns, wake.recheck_ns), (30_000, 200_000, 100_000));
-        assert_eq!(DaemonConfig::parse("", "default").unwrap().wake(), None, "the timer is the default");
+        assert!(c.wake().is_some());
+        let sensor = DaemonConfig::parse("[loop]\nphase_lock = \"sensor\"\n", "sensor").unwrap();
+        let lock = sensor.phase_lock().unwrap();
+        assert_eq!((lock.lead_ns, lock.max_slew_ns), (20_000, 100_000));
+        assert_eq!(sensor.wake(), None, "the phase lock alone has no polling");
     }
 
     #[test]

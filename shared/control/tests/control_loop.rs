@@ -229,7 +229,8 @@ fn the_loop_locks_to_the_drivers_phase_follows_its_restart_and_runs_free_when_it
     // period (numbering from 1 again) until 3.5 s, then nothing.
     let driver = PhasedDriver::new(vec![(0, 1_500 * MS, 3_700_000), (1_600 * MS, 3_500 * MS, 8_100_000)]);
     let mut ports = ScriptedPorts::new(|_, ports| driver.publish(clock.peek_ns(), ports));
-    let mut control = control_loop("[loop]\nphase_lead_us = 20.0\n", Some(Point2::new(1.0, 0.0)));
+    let mut control =
+        control_loop("[loop]\nphase_lock = \"sensor\"\nphase_lead_us = 20.0\n", Some(Point2::new(1.0, 0.0)));
     run_for(&mut control, &clock, &mut ports, 400);
     // With no cost charged, every command is stamped at its cycle's release.
     let releases: Vec<u64> = ports.commands[..400].iter().map(|c| c.timestamp_ns).collect();
