@@ -359,7 +359,7 @@ class Driver:
     def wait_until(self, release_ns: int, poll: bool) -> None:
         """Sleeps until ``release_ns``; with ``poll``, wakes every ``COMMAND_POLL_S`` to apply a
         new command the moment it arrives (iceoryx2's Python subscriber has no wake-up of its
-        own, and the daemon's phase-locked loop answers within about 100 µs of a sample)."""
+        own, and the daemon answers within about 100 µs of a sample)."""
         while (now_ns := time.monotonic_ns()) < release_ns:
             remaining_s = (release_ns - now_ns) / 1e9
             time.sleep(min(remaining_s, COMMAND_POLL_S) if poll else remaining_s)
@@ -393,10 +393,10 @@ class Driver:
                 return self._report("interrupted")
 
             # Sleep until the next release; when late, skip the missed releases but keep their
-            # phase: the daemon wakes for each sample at the phase it learnt, and a driver that
-            # took the late instant as its new phase would be unfollowed for the next 32
-            # samples, each waiting up to a period. Right after publishing, the daemon's answer
-            # is due: take it as soon as it arrives.
+            # phase: the daemon expects each sample at the phase it learnt, and a new phase
+            # would cost the next samples a recheck each (wake-on-sample takes a new phase
+            # after 4) or, with "sensor", a period each while the releases slew to it. Right
+            # after publishing, the daemon's answer is due: take it as soon as it arrives.
             release_ns += dt_ns
             tick += 1
             now_ns = time.monotonic_ns()

@@ -344,13 +344,16 @@ fn peers_of_the_loops_own_ports_that_cannot_be_mapped_cost_the_loop_nothing_howe
 /// user who created it first (its name is two port ids, visible in /dev/shm) would leave. Empty
 /// (`copy` false), or a copy of the real one's contents, ready for use.
 fn plant_connection(other: &OtherUser, name: &str, copy: bool) {
+    use std::io::Write;
     let path = Path::new("/dev/shm").join(name);
     let contents = std::fs::read(&path).unwrap();
     std::fs::remove_file(&path).unwrap();
     let planted = format!("umask 0; : > {0} && chmod 0666 {0}", path.display());
     assert!(other.sh(&planted), "uid {} plants {name}", other.uid);
     if copy {
-        std::fs::write(&path, contents).unwrap();
+        // Without O_CREAT: `fs.protected_regular` forbids even root to create-open another
+        // user's file in the sticky /dev/shm.
+        std::fs::OpenOptions::new().write(true).open(&path).unwrap().write_all(&contents).unwrap();
     }
     assert_eq!(std::fs::metadata(&path).unwrap().uid(), other.uid);
 }
@@ -364,7 +367,13 @@ fn connections_planted_by_another_user_are_refused_and_cost_the_loop_nothing() {
     };
     let sandbox = Sandbox::new("planted-connections");
     let observer = Observer::new(&sandbox);
-    let daemon = sandbox.daemon(&[]);
+    // The daemon's log in a file, read while it runs: the retry thread's lines come within a
+    // retry interval of the failure.
+    let log = Planted::new(&sandbox, "detourd.log");
+    let mut command = sandbox.command("detourd");
+    command.arg("--namespace").arg(&sandbox.namespace).stdout(Stdio::null());
+    command.stderr(std::fs::File::create(&log.0).unwrap());
+    let daemon = Process::from_child(command.spawn().expect("detourd starts"));
     let before = observer.status_where(Duration::from_secs(10), |s| s.cycles > 10).expect("the daemon runs");
     let driver = sandbox.link("driver");
     // A driver's IR publisher and a new command subscriber, each with its connection to the
@@ -382,9 +391,10 @@ fn connections_planted_by_another_user_are_refused_and_cost_the_loop_nothing() {
         },
         |created| {
             // `<service>_<publisher id>.data`, `<service>_<sender id>_<receiver id>.connection`.
-            let ir_publisher =
-                created.iter().find_map(|n| n.strip_suffix(".data")?.rsplit('_').next()).unwrap();
+            let data: Vec<&str> = created.iter().filter_map(|n| n.strip_suffix(".data")).collect();
             connections = created.iter().filter(|n| n.ends_with(".connection")).cloned().collect();
+            assert!(data.len() == 1 && connections.len() == 2, "{created:?}");
+            let ir_publisher = data[0].rsplit('_').next().unwrap();
             for name in &connections {
                 let from_the_driver = name.contains(&format!("_{ir_publisher}_"));
                 plant_connection(&other, name, !from_the_driver);
@@ -392,21 +402,21 @@ fn connections_planted_by_another_user_are_refused_and_cost_the_loop_nothing() {
         },
     );
     assert_the_loop_kept_its_period(&observer, &before, &stop, |s| s.cycles > before.cycles + 200);
-    drop(ports);
-    let output = daemon.stop();
-    assert_eq!(exit_code(output.status), 0);
     // Both refused, retried off the loop, and named for root to delete.
-    let log = stderr(&output);
-    for channel in ["wheel_cmd", "ir"] {
-        let service = format!("detour/{}/{channel} ", sandbox.namespace);
-        assert!(
-            log.lines().any(|l| l.contains("a peer could not be connected") && l.contains(&service)),
-            "no refused peer on {service}: {log}"
-        );
-    }
-    for name in &connections {
-        assert!(log.contains(&format!("sudo rm /dev/shm/{name}")), "{name} not named: {log}");
-    }
+    let services =
+        ["wheel_cmd", "ir"].map(|channel| format!("service=detour/{}/{channel} ", sandbox.namespace));
+    let logged = wait_for(Duration::from_secs(20), || {
+        let text = std::fs::read_to_string(&log.0).ok()?;
+        let refused = |service: &String| {
+            text.lines().any(|l| l.contains("a peer could not be connected") && l.contains(service.as_str()))
+        };
+        let named = |name: &String| text.contains(&format!("sudo rm /dev/shm/{name}"));
+        (services.iter().all(refused) && connections.iter().all(named)).then_some(())
+    });
+    let text = std::fs::read_to_string(&log.0).unwrap_or_default();
+    assert!(logged.is_some(), "{services:?} refused and {connections:?} named, expected in: {text}");
+    drop(ports);
+    assert_eq!(exit_code(daemon.stop().status), 0);
 }
 
 #[test]

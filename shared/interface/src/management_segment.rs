@@ -24,7 +24,6 @@ const SHM_DIR: &str = "/dev/shm";
 /// The part of the name after the prefix and the 40-hex-digit type hash.
 const NAME_INFIX: &str = "_node.";
 const NAME_SUFFIX: &str = ".global_mgmt";
-const TYPE_HASH_LEN: usize = 40;
 
 /// Why the management segment cannot be used.
 #[derive(Debug, thiserror::Error)]
@@ -53,11 +52,8 @@ pub fn segments(prefix: &str) -> Vec<PathBuf> {
 }
 
 fn is_segment_of(name: &str, prefix: &str) -> bool {
-    let Some(rest) = name.strip_prefix(prefix) else { return false };
-    rest.len() > TYPE_HASH_LEN
-        && rest.as_bytes()[..TYPE_HASH_LEN].iter().all(u8::is_ascii_hexdigit)
-        && rest[TYPE_HASH_LEN..].starts_with(NAME_INFIX)
-        && rest.ends_with(NAME_SUFFIX)
+    crate::planted::after_type_hash(name, prefix)
+        .is_some_and(|rest| rest.starts_with(NAME_INFIX) && rest.ends_with(NAME_SUFFIX))
 }
 
 /// Refuses a segment of another user and makes ours readable and writable by us alone.

@@ -147,21 +147,31 @@ fn retry(ipc: &IpcConfig, namespace: &str, failed: &FailedConnections, stop: &At
     }
 }
 
-/// Names, once each, the prefix's shared-memory objects another user created: the likely
-/// reason a peer cannot be connected, which only root can remove.
+/// At most this many planted objects are named per retry; the rest are counted.
+const PLANTED_NAMED_PER_RETRY: usize = 4;
+
+/// Names, once each while it exists, the prefix's shared-memory objects another user created:
+/// the likely reason a peer cannot be connected, which only root can remove.
 fn report_planted(ipc: &IpcConfig, reported: &mut HashSet<Planted>) {
     let Ok((_, prefix)) = ipc.resolved() else { return };
-    for object in planted(&prefix) {
-        if !reported.contains(&object) {
-            tracing::warn!(
-                path = %object.path.display(),
-                owner = object.owner,
-                "another user created this shared-memory object under the robot's prefix; iceoryx2 refuses it, so the peers it names stay unconnected until root deletes it (`sudo rm {}`)",
-                object.path.display()
-            );
-            reported.insert(object);
-        }
+    let present = planted(&prefix);
+    reported.retain(|object| present.contains(object));
+    let new: Vec<Planted> = present.into_iter().filter(|object| !reported.contains(object)).collect();
+    for object in new.iter().take(PLANTED_NAMED_PER_RETRY) {
+        tracing::warn!(
+            path = %object.path.display(),
+            owner = object.owner,
+            "another user created this shared-memory object under the robot's prefix; iceoryx2 refuses it, so the peers it names stay unconnected until root deletes it (`sudo rm {}`)",
+            object.path.display()
+        );
     }
+    if new.len() > PLANTED_NAMED_PER_RETRY {
+        tracing::warn!(
+            more = new.len() - PLANTED_NAMED_PER_RETRY,
+            "more shared-memory objects of the robot's prefix belong to other users (named at later retries)"
+        );
+    }
+    reported.extend(new.into_iter().take(PLANTED_NAMED_PER_RETRY));
 }
 
 /// Waits one [`RETRY_INTERVAL`], or until [`PeerRetry::end`] unparks it; false once stopped.

@@ -367,7 +367,7 @@ pub fn end_to_end(
             "e2e",
             name,
             format!(
-                "phase_lock = \"{}\" (defaults); driver at the loop's rate and the daemon's policy, {pinned}; latencies once converged",
+                "phase_lock = \"{}\" (other [loop] settings at their defaults); driver at the loop's rate and the daemon's policy, {pinned}; latencies once converged",
                 sync.config_value()
             ),
             value,
