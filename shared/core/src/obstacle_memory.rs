@@ -166,12 +166,12 @@ impl ObstacleMemory {
     ) {
         let max_age_cycles = (cfg.max_age_s / cycle_period_s).ceil() as u64;
         let iso = pose.isometry();
-        let tan_half = cfg.beam_half_angle_deg.to_radians().tan();
+        let half = cfg.beam_half_angle_deg.to_radians();
+        let tan_half = half.tan();
         let beams: [(Point2<f64>, Vector2<f64>); SENSOR_COUNT] = std::array::from_fn(|i| {
             let angle = pose.theta + SENSOR_ANGLES_RAD[i];
             (iso * frames.origin(i), Vector2::new(angle.cos(), angle.sin()))
         });
-        let half = cfg.beam_half_angle_deg.to_radians();
         // The arc's spread across a beam, the same for every beam: one rotation per arc point.
         let spread: [Rotation2<f64>; ARC_POINTS] = std::array::from_fn(|k| {
             let across = if ARC_POINTS > 1 { 2.0 * k as f64 / (ARC_POINTS - 1) as f64 - 1.0 } else { 0.0 };
@@ -304,7 +304,6 @@ struct EvictionOrder {
     slots: [(u64, usize); SENSOR_COUNT * ARC_POINTS],
     taken: usize,
     filled: bool,
-    fallen_back: bool,
 }
 
 impl EvictionOrder {
@@ -313,15 +312,14 @@ impl EvictionOrder {
         if !self.filled {
             self.fill(memory);
         }
+        // Once a slot fails the test it fails it for the rest of the cycle (neither it nor the
+        // cycle changes): the fall-back lasts, as it must.
         match self.slots.get(self.taken) {
-            Some(&(seen, slot)) if !self.fallen_back && seen < memory.cycle => {
+            Some(&(seen, slot)) if seen < memory.cycle => {
                 self.taken += 1;
                 slot
             }
-            _ => {
-                self.fallen_back = true;
-                memory.oldest()
-            }
+            _ => memory.oldest(),
         }
     }
 

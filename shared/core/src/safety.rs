@@ -111,7 +111,7 @@ pub fn limit(
     // Beyond `reach` a point allows at least |v| toward it, and its closing speed is at most
     // |v|: it cannot lower the scale. The relative margin is far above any rounding of the
     // comparison, so skipping such a point changes no bit of the result.
-    let reach = (body_radius_m + cfg.stop_margin_m + velocity.norm() / k) * (1.0 + 1e-9) + 1e-12;
+    let reach = (body_radius_m + cfg.reach_m(velocity.norm())) * (1.0 + 1e-9) + 1e-12;
     let reach_squared = reach * reach;
     let mut scale = 1.0f64;
     let mut nearest_squared = f64::INFINITY;

@@ -17,10 +17,10 @@
 
 use std::io;
 use std::os::unix::fs::{MetadataExt, PermissionsExt};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-/// Where POSIX shared memory lives on Linux.
-const SHM_DIR: &str = "/dev/shm";
+use crate::planted::objects_of;
+
 /// The part of the name after the prefix and the 40-hex-digit type hash.
 const NAME_INFIX: &str = "_node.";
 const NAME_SUFFIX: &str = ".global_mgmt";
@@ -42,18 +42,20 @@ pub enum ManagementSegmentError {
 
 /// The management segments of `prefix` in /dev/shm (one per iceoryx2 version that used it).
 pub fn segments(prefix: &str) -> Vec<PathBuf> {
-    let Ok(entries) = std::fs::read_dir(SHM_DIR) else { return Vec::new() };
-    entries
-        .flatten()
-        .filter_map(|e| e.file_name().into_string().ok())
-        .filter(|name| is_segment_of(name, prefix))
-        .map(|name| Path::new(SHM_DIR).join(name))
+    objects_of(prefix)
+        .filter(|(_, rest)| is_management_segment(rest))
+        .map(|(entry, _)| entry.path())
         .collect()
 }
 
+/// Whether the part of a name after the prefix and type hash is a management segment's.
+fn is_management_segment(rest: &str) -> bool {
+    rest.starts_with(NAME_INFIX) && rest.ends_with(NAME_SUFFIX)
+}
+
+#[cfg(test)]
 fn is_segment_of(name: &str, prefix: &str) -> bool {
-    crate::planted::after_type_hash(name, prefix)
-        .is_some_and(|rest| rest.starts_with(NAME_INFIX) && rest.ends_with(NAME_SUFFIX))
+    crate::planted::after_type_hash(name, prefix).is_some_and(is_management_segment)
 }
 
 /// Refuses a segment of another user and makes ours readable and writable by us alone.

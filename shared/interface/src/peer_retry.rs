@@ -114,6 +114,7 @@ fn retry(ipc: &IpcConfig, namespace: &str, failed: &FailedConnections, stop: &At
     let mut reported = HashSet::new();
     while pause(stop) {
         let now = Instant::now();
+        let mut retried = false;
         for (channel, backoff) in CHANNELS.into_iter().zip(&mut backoff) {
             if !backoff.due(now) {
                 continue;
@@ -137,17 +138,20 @@ fn retry(ipc: &IpcConfig, namespace: &str, failed: &FailedConnections, stop: &At
                 next_retry_s = backoff.interval.as_secs(),
                 "a peer could not be connected (its shared memory cannot be mapped, or was not ready); retrying"
             );
-            report_planted(ipc, &mut reported);
             if let Err(error) = nudge(link, channel) {
                 tracing::warn!(%service, %error, "cannot change the peer list to retry");
                 failed.record(channel);
             }
             backoff.retried(now);
+            retried = true;
+        }
+        if retried {
+            report_planted(ipc, &mut reported);
         }
     }
 }
 
-/// At most this many planted objects are named per retry; the rest are counted.
+/// At most this many planted objects are named per round of retries; the rest are counted.
 const PLANTED_NAMED_PER_RETRY: usize = 4;
 
 /// Names, once each while it exists, the prefix's shared-memory objects another user created:

@@ -7,7 +7,7 @@
 //! log can name what to delete.
 
 use std::os::unix::fs::MetadataExt;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// Where POSIX shared memory lives on Linux.
 const SHM_DIR: &str = "/dev/shm";
@@ -30,16 +30,23 @@ pub struct Planted {
     pub owner: u32,
 }
 
+/// The iceoryx2 objects of `prefix` in /dev/shm, with what follows the prefix and type hash in
+/// each name.
+pub(crate) fn objects_of(prefix: &str) -> impl Iterator<Item = (std::fs::DirEntry, String)> {
+    std::fs::read_dir(SHM_DIR).into_iter().flatten().flatten().filter_map(move |entry| {
+        let name = entry.file_name().into_string().ok()?;
+        let rest = after_type_hash(&name, prefix)?.to_owned();
+        Some((entry, rest))
+    })
+}
+
 /// Every iceoryx2 object of `prefix` in /dev/shm that another user owns.
 pub fn planted(prefix: &str) -> Vec<Planted> {
     let uid = crate::ipc::current_uid();
-    let Ok(entries) = std::fs::read_dir(SHM_DIR) else { return Vec::new() };
-    entries
-        .flatten()
-        .filter(|e| e.file_name().to_str().is_some_and(|name| after_type_hash(name, prefix).is_some()))
-        .filter_map(|e| {
-            let owner = e.metadata().ok()?.uid();
-            (owner != uid).then(|| Planted { path: Path::new(SHM_DIR).join(e.file_name()), owner })
+    objects_of(prefix)
+        .filter_map(|(entry, _)| {
+            let owner = entry.metadata().ok()?.uid();
+            (owner != uid).then(|| Planted { path: entry.path(), owner })
         })
         .collect()
 }
@@ -47,6 +54,7 @@ pub fn planted(prefix: &str) -> Vec<Planted> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::path::Path;
 
     const HASH: &str = "b9fc73e5c1f646968758453273c6c65cb372831b";
 

@@ -16,6 +16,7 @@ use detour_interface::messages::IrSample;
 use detour_rt::{monotonic_now_ns, sleep_until_ns};
 use serde::{Deserialize, Serialize};
 
+use super::round_trip::SILENCE_NS;
 use super::stats::Distribution;
 use super::{Figure, Ratio, Sandbox};
 
@@ -58,9 +59,6 @@ pub fn decode(bytes: &[u8]) -> IrSample {
     let raw = std::array::from_fn(|i| u16::from_le_bytes([bytes[16 + 2 * i], bytes[17 + 2 * i]]));
     IrSample { seq: word(0), timestamp_ns: timestamp_of(bytes), raw, reserved: 0 }
 }
-
-/// Gives up on samples that never come (lost while the ports connected) after this long.
-const SILENCE_NS: u64 = 2_000_000_000;
 
 /// The receiving side, run in the child process. Prints `ready`, then one JSON array of
 /// latencies (ns) once the last of `count` samples arrived (or the sender fell silent).
