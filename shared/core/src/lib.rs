@@ -8,8 +8,9 @@
 //! - [`avoidance`]: collision risk with hysteresis (Eq. 4.4–4.5), temporary goal (Eq. 4.6–4.11),
 //!   and the choice of strategy (`[avoidance] strategy = "guarded" | "handout"`).
 //! - [`guarded`]: the default strategy, beyond the handout: scan, go to goal, follow boundary,
-//!   arrive, over [`obstacle_memory`] (remembered hit points), [`boundary_following`] (free
-//!   directions for the body's width) and [`safety`] (speed limited by clearance).
+//!   arrive, over [`obstacle_memory`] (remembered hit points, filtered by [`bearing_sectors`]),
+//!   [`boundary_following`] (free directions for the body's width) and [`safety`] (speed
+//!   limited by clearance).
 //! - [`controller`]: the exponentially stabilising controller (Eq. 4.1–4.3, 4.12–4.13).
 //! - [`kinematics`]: 3WD inverse and forward kinematics, wheel-speed saturation.
 //! - [`cycle`]: the whole control cycle, `step`, and its modes and diagnostics.
@@ -22,6 +23,7 @@
 //! Set-up errors are typed ([`config::ConfigError`] names the key); the cycle itself never
 //! fails: bad input yields a zero command in a mode that says why.
 pub mod avoidance;
+pub mod bearing_sectors;
 pub mod boundary_following;
 pub mod config;
 pub mod controller;

@@ -27,6 +27,7 @@ use nalgebra::{Point2, Rotation2, Vector2};
 use serde::{Deserialize, Serialize};
 
 use crate::avoidance::Distances;
+use crate::bearing_sectors::{SectorIndex, Window, items, sector, subtended_rad};
 use crate::config::{ConfigError, require_positive_at_most};
 use crate::frames::{Pose, SENSOR_ANGLES_RAD, SENSOR_COUNT, SensorFrames};
 
@@ -166,6 +167,7 @@ impl ObstacleMemory {
     ) {
         let max_age_cycles = (cfg.max_age_s / cycle_period_s).ceil() as u64;
         let iso = pose.isometry();
+        let centre = pose.position();
         let half = cfg.beam_half_angle_deg.to_radians();
         let tan_half = half.tan();
         let beams: [(Point2<f64>, Vector2<f64>); SENSOR_COUNT] = std::array::from_fn(|i| {
@@ -177,19 +179,30 @@ impl ObstacleMemory {
             let across = if ARC_POINTS > 1 { 2.0 * k as f64 / (ARC_POINTS - 1) as f64 - 1.0 } else { 0.0 };
             Rotation2::new(across * half)
         });
-        // The hits of this cycle, packed at the front: most cycles have none or a few, and every
-        // live point is compared with each of them.
+        // The hits of this cycle, packed at the front: most cycles have none or a few.
         let mut hits = [Point2::origin(); SENSOR_COUNT * ARC_POINTS];
         let mut hit_count = 0;
+        // Seen from the centre, a beam's cone lies within `half` of its axis (the sensors sit on
+        // the ring and look outward along its radius), and its hits at least the ring's radius
+        // away: a point within the merge radius of a hit is within `half` plus the angle that
+        // radius subtends there. A live point is compared only with the hits of the beams whose
+        // windows hold its bearing sector.
+        let mut hit_sectors = SectorIndex::default();
+        let ring = (0..SENSOR_COUNT).map(|i| frames.origin(i).coords.norm()).fold(f64::INFINITY, f64::min);
+        let hit_window =
+            Window::new(half + subtended_rad(cfg.merge_radius_m * (1.0 + 1e-9), ring * (1.0 - 1e-9)));
         for (i, &(origin, axis)) in beams.iter().enumerate() {
             if distances[i] < cfg.max_hit_distance_m {
                 // At or below the sensor's shortest range the surface may be anywhere closer:
                 // it is stored on the sensor ring itself.
                 let d = if distances[i] <= nearest_reading_m { 0.0 } else { distances[i] };
+                let first = hit_count;
                 for rotation in &spread {
                     hits[hit_count] = origin + (rotation * axis) * d;
                     hit_count += 1;
                 }
+                let beam_hits = (first..hit_count).fold(0, |set, k| set | 1 << k);
+                hit_sectors.add(beam_hits, hit_window.around(&axis));
             }
         }
         let hits = &hits[..hit_count];
@@ -206,19 +219,23 @@ impl ObstacleMemory {
         };
         // A beam clears points up to `end` along it, and only those whose lateral offset is at
         // most along·tan(half) − CLEAR_LATERAL_MARGIN_M: a beam whose end·tan(half) is below the
-        // margin clears nothing (a short reading), and is left out of the test.
+        // margin clears nothing (a short reading), and is left out of the test. A point is tested
+        // only against the beams whose windows (the cone, as above) hold its bearing sector.
         let mut clearing = [(Point2::origin(), Vector2::zeros(), 0.0); SENSOR_COUNT];
         let mut clearing_count = 0;
+        let mut clearing_sectors = SectorIndex::default();
+        let clearing_window = Window::new(half);
         for (&(origin, axis), &d) in beams.iter().zip(distances) {
             let end = d - cfg.clear_tolerance_m;
             if end * tan_half >= CLEAR_LATERAL_MARGIN_M {
                 clearing[clearing_count] = (origin, axis, end);
+                clearing_sectors.add(1 << clearing_count, clearing_window.around(&axis));
                 clearing_count += 1;
             }
         }
-        let clearing = &clearing[..clearing_count];
-        let cleared = |p: &Point2<f64>| {
-            clearing.iter().any(|(origin, axis, end)| {
+        let cleared = |p: &Point2<f64>, beams: u32| {
+            items(beams).any(|j| {
+                let (origin, axis, end) = &clearing[j];
                 let w = p - origin;
                 let along = w.dot(axis);
                 let lateral = w.perp(axis).abs();
@@ -232,16 +249,19 @@ impl ObstacleMemory {
             let p = self.points[i];
             let stale = self.cycle.saturating_sub(p.seen_cycle) > max_age_cycles
                 || self.odometer_m - p.seen_odometer_m > cfg.max_travel_m;
-            if stale || cleared(&p.position) {
+            let bearing = sector(&(p.position - centre));
+            if stale || cleared(&p.position, clearing_sectors.items_in(bearing)) {
                 self.len -= 1;
                 self.points[i] = self.points[self.len];
                 continue;
             }
-            if far_from_hits(&p.position) {
+            let near_hits = hit_sectors.items_in(bearing);
+            if near_hits == 0 || far_from_hits(&p.position) {
                 i += 1;
                 continue;
             }
-            for (k, h) in hits.iter().enumerate() {
+            for k in items(near_hits) {
+                let h = hits[k];
                 if !merged[k] && (h - p.position).norm_squared() <= merge {
                     // Refresh the stamps but keep the position: moving it to the new hit would
                     // let a point walk along a surface as the robot passes it.
@@ -384,6 +404,7 @@ impl Neighbourhood {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::f64::consts::PI;
 
     const FAR: f64 = 0.4;
 
@@ -506,6 +527,84 @@ mod tests {
                 by_insert.insert(hit);
                 assert_eq!(memory.points, by_insert.points, "hit {k} at cycle {current}");
             }
+        }
+    }
+
+    #[test]
+    fn the_bearing_filter_spares_no_point_a_beam_clears_or_a_hit_refreshes() {
+        // Points on a fine polar grid around a robot at headings that put the sectors' edges
+        // everywhere across the beams, against readings that clear (far), hit (near) or both:
+        // each point's fate must be what testing it against every beam and every hit gives.
+        let (frames, cfg) = (SensorFrames::new(0.1), MemoryConfig::default());
+        let half = cfg.beam_half_angle_deg.to_radians();
+        let centre = Point2::new(0.3, -0.2);
+        let grid: Vec<Point2<f64>> = (0..40)
+            .flat_map(|r| (0..360).map(move |a| (0.09 + 0.008 * r as f64, a as f64 * PI / 180.0 + 0.3)))
+            .map(|(r, a)| centre + Vector2::new(a.cos(), a.sin()) * r)
+            .collect();
+        let readings = [[FAR; 6], [0.2, FAR, 0.05, FAR, 0.25, 0.12], [0.03; 6], [0.29; 6]];
+        for (heading, distances) in (0..12).flat_map(|k| readings.map(|d| (k as f64 * 0.1309, d))) {
+            let pose = Pose::new(centre.x, centre.y, heading);
+            let beams: Vec<(Point2<f64>, Vector2<f64>)> = (0..SENSOR_COUNT)
+                .map(|i| {
+                    let angle = pose.theta + SENSOR_ANGLES_RAD[i];
+                    (pose.isometry() * frames.origin(i), Vector2::new(angle.cos(), angle.sin()))
+                })
+                .collect();
+            let cleared = |p: &Point2<f64>| {
+                beams.iter().zip(distances).any(|((origin, axis), d)| {
+                    let end = d - cfg.clear_tolerance_m;
+                    let (w, tan_half) = (p - origin, half.tan());
+                    let along = w.dot(axis);
+                    end * tan_half >= CLEAR_LATERAL_MARGIN_M
+                        && along > 0.0
+                        && along < end
+                        && w.perp(axis).abs() <= along * tan_half - CLEAR_LATERAL_MARGIN_M
+                })
+            };
+            let hit = |p: &Point2<f64>| {
+                beams.iter().zip(distances).filter(|(_, d)| *d < cfg.max_hit_distance_m).any(
+                    |((origin, axis), d)| {
+                        let d = if d <= 0.03 { 0.0 } else { d };
+                        (0..ARC_POINTS).any(|k| {
+                            let across = 2.0 * k as f64 / (ARC_POINTS - 1) as f64 - 1.0;
+                            let h = origin + (Rotation2::new(across * half) * axis) * d;
+                            (h - p).norm_squared() <= cfg.merge_radius_m * cfg.merge_radius_m
+                        })
+                    },
+                )
+            };
+            let (mut spared, mut refreshed) = (0, 0);
+            for batch in grid.chunks(200) {
+                let mut memory = ObstacleMemory::default();
+                batch.iter().for_each(|p| memory.insert(*p));
+                memory.advance(0.0);
+                memory.observe(&distances, &frames, &pose, &cfg, 0.03, 0.01);
+                for p in batch {
+                    let kept = memory.points().iter().find(|q| q.position == *p);
+                    assert_eq!(kept.is_none(), cleared(p), "{p} with {distances:?}");
+                    if let Some(kept) = kept.filter(|kept| kept.seen_cycle == memory.cycle()) {
+                        assert!(hit(&kept.position), "{p} refreshed with {distances:?}");
+                        refreshed += 1;
+                    }
+                    spared += usize::from(kept.is_some());
+                }
+                // A hit is added only if no point was within the merge radius: none was spared
+                // by the filter. (Which point a hit refreshes depends on the memory's order.)
+                for added in memory.points().iter().filter(|q| !batch.contains(&q.position)) {
+                    assert!(
+                        memory.points().iter().filter(|q| batch.contains(&q.position)).all(|q| {
+                            (q.position - added.position).norm_squared()
+                                > cfg.merge_radius_m * cfg.merge_radius_m
+                        }),
+                        "{} added beside a kept point with {distances:?}",
+                        added.position
+                    );
+                }
+            }
+            // Each reading set decides some points each way.
+            assert!(spared > 0 && (spared < grid.len() || distances[0] < FAR), "{distances:?}");
+            assert!(refreshed > 0 || distances.iter().all(|d| *d >= cfg.max_hit_distance_m), "{distances:?}");
         }
     }
 
