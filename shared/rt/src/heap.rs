@@ -1,10 +1,15 @@
 //! A counting global allocator, for tests that prove a code path never touches the heap.
 //!
-//! ```ignore
+//! ```
 //! #[global_allocator]
 //! static HEAP: detour_rt::heap::CountingAllocator = detour_rt::heap::CountingAllocator;
-//! let used = detour_rt::heap::heap_use_in(|| { let _ = [0u8; 16]; });
-//! assert_eq!(used.allocations, 0);
+//!
+//! fn main() {
+//!     let used = detour_rt::heap::heap_use_in(|| { std::hint::black_box([0u8; 16]); });
+//!     assert_eq!(used.allocations, 0);
+//!     let used = detour_rt::heap::heap_use_in(|| drop(std::hint::black_box(vec![0u8; 16])));
+//!     assert_eq!(used.allocations, 1);
+//! }
 //! ```
 
 use std::alloc::{GlobalAlloc, Layout, System};
