@@ -1,7 +1,8 @@
 //! Micro-benchmark of the control cycle: `cargo bench -p detour-core`.
 //!
 //! The handout's strategy, and the guarded one with its obstacle memory empty and full (every
-//! point near enough to be checked by the direction search and the safety layer).
+//! point near enough to be checked by the direction search and the safety layer), its points in
+//! the order generated or sorted by bearing.
 
 use detour_core::avoidance::Strategy;
 use detour_core::config::CoreConfig;
@@ -47,13 +48,30 @@ fn guarded_empty_memory(bencher: divan::Bencher, (_, raw): (&str, [u16; 6])) {
 
 #[divan::bench(args = READINGS)]
 fn guarded_full_memory(bencher: divan::Bencher, (_, raw): (&str, [u16; 6])) {
-    let controller = controller(Strategy::Guarded);
-    // Past the cold-start scan, with a full memory of points 12 to 30 cm from the robot.
+    bench(bencher, &controller(Strategy::Guarded), &full_memory(false), raw);
+}
+
+/// The same points stored in order of bearing, as a robot passing along surfaces stores them:
+/// a direction's blockers then sit together, far down the array for most directions.
+#[divan::bench(args = READINGS)]
+fn guarded_full_memory_by_bearing(bencher: divan::Bencher, (_, raw): (&str, [u16; 6])) {
+    bench(bencher, &controller(Strategy::Guarded), &full_memory(true), raw);
+}
+
+/// Past the cold-start scan, with a full memory of points 12 to 30 cm from the robot, all around
+/// it, in the order they are generated or sorted by bearing.
+fn full_memory(by_bearing: bool) -> ControllerState {
     let mut state = ControllerState::default();
     state.guarded.phase = detour_core::guarded::Phase::GoToGoal;
-    for k in 0..MEMORY_CAPACITY {
-        let (angle, range) = (k as f64 * 0.37, 0.12 + 0.18 * (k % 7) as f64 / 6.0);
+    let mut points: Vec<(f64, f64)> =
+        (0..MEMORY_CAPACITY).map(|k| (k as f64 * 0.37, 0.12 + 0.18 * (k % 7) as f64 / 6.0)).collect();
+    if by_bearing {
+        points.sort_by(|a, b| {
+            a.0.rem_euclid(std::f64::consts::TAU).total_cmp(&b.0.rem_euclid(std::f64::consts::TAU))
+        });
+    }
+    for (angle, range) in points {
         state.memory.insert(Point2::new(0.2 + range * angle.cos(), 0.3 + range * angle.sin()));
     }
-    bench(bencher, &controller, &state, raw);
+    state
 }

@@ -76,18 +76,32 @@ pub fn free_distance(
     free
 }
 
-/// Whether the disc can move `needed_m` along `direction`: `free_distance(..) >= needed_m`,
-/// but it stops at the first point that blocks. The direction search asks this a few dozen
-/// times a cycle, and most directions it tries are blocked by one of the first points it looks
-/// at, so the full minimum over every point is paid only for the few free ones.
-pub fn is_free(offsets: &[Vector2<f64>], direction: &Vector2<f64>, half_width_m: f64, needed_m: f64) -> bool {
+/// The index of a point that keeps the disc from moving `needed_m` along `direction`, looking
+/// from point `first` on (and then at those before it); `None` if the way is free, i.e. if
+/// `free_distance(..) >= needed_m`, found without the minimum over every point.
+///
+/// The direction search asks this a few dozen times a cycle, and the directions it tries one
+/// after another are mostly blocked by the same point or by one stored near it (a surface's
+/// points sit together in the memory): starting from the previous blocker, it answers at once
+/// where a scan from the first point could pass a whole wall behind the robot before reaching
+/// the post ahead. Only the cost depends on where the scan starts, never the answer.
+fn blocker(
+    offsets: &[Vector2<f64>],
+    direction: &Vector2<f64>,
+    half_width_m: f64,
+    needed_m: f64,
+    first: usize,
+) -> Option<usize> {
     let w2 = half_width_m * half_width_m;
-    offsets.iter().all(|q| {
+    let blocks = |q: &Vector2<f64>| {
         let along = q.dot(direction);
         let lateral = q.perp(direction);
         let inside = w2 - lateral * lateral;
-        !(along > 0.0 && inside > 0.0) || (along - inside.sqrt()).max(0.0) >= needed_m
-    })
+        along > 0.0 && inside > 0.0 && (along - inside.sqrt()).max(0.0) < needed_m
+    };
+    let first = first.min(offsets.len());
+    let (before, from) = offsets.split_at(first);
+    from.iter().position(blocks).map(|i| first + i).or_else(|| before.iter().position(blocks))
 }
 
 fn unit(angle: f64) -> Vector2<f64> {
@@ -109,7 +123,15 @@ pub fn first_free_direction(
     step_rad: f64,
 ) -> Option<f64> {
     let sign = side.sweep_sign();
-    let free_along = |direction: &Vector2<f64>| is_free(offsets, direction, half_width_m, needed_m);
+    let mut last_blocker = 0;
+    let mut free_along =
+        |direction: &Vector2<f64>| match blocker(offsets, direction, half_width_m, needed_m, last_blocker) {
+            Some(index) => {
+                last_blocker = index;
+                false
+            }
+            None => true,
+        };
     let start = unit(start_rad);
     if free_along(&start) {
         return Some(start_rad);
@@ -171,17 +193,20 @@ mod tests {
     }
 
     #[test]
-    fn is_free_agrees_with_free_distance_on_every_direction() {
+    fn a_blocker_is_found_from_any_start_exactly_where_free_distance_falls_short() {
         let points: Vec<_> =
             wall_ahead(0.18).into_iter().chain([Vector2::new(-0.05, 0.12), Vector2::new(0.0, 0.0)]).collect();
         for k in 0..720 {
             let direction = unit(k as f64 * PI / 360.0);
             for needed in [0.0, 0.02, 0.05, 0.1, 0.3] {
-                assert_eq!(
-                    is_free(&points, &direction, 0.11, needed),
-                    free_distance(&points, &direction, 0.11, needed) >= needed,
-                    "direction {k}/720 π, needed {needed}"
-                );
+                let free = free_distance(&points, &direction, 0.11, needed) >= needed;
+                for first in [0, 7, points.len() - 1, points.len() + 3] {
+                    let found = blocker(&points, &direction, 0.11, needed, first);
+                    assert_eq!(found.is_none(), free, "direction {k}/720 π, needed {needed}, from {first}");
+                    if let Some(i) = found {
+                        assert!(free_distance(&points[i..=i], &direction, 0.11, needed) < needed);
+                    }
+                }
             }
         }
     }
