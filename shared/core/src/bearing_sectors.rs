@@ -29,7 +29,8 @@ pub const SLACK_RAD: f64 = 1e-6;
 const TAN_SECTOR: f64 = std::f64::consts::SQRT_2 - 1.0;
 
 /// The sector of the direction `q`: sector k covers bearings [k·22.5°, (k+1)·22.5°]
-/// counter-clockwise from +x (on a boundary, either neighbour). The zero vector is in sector 0.
+/// counter-clockwise from +x (on a boundary, either neighbour). The zero vector, which has no
+/// bearing, is in sector 3.
 pub fn sector(q: &Vector2<f64>) -> usize {
     // Quarter turns (exact: swaps and sign changes) bring q into the first quadrant as (u, v).
     // Branches, not selects: measured, the branch-free form was slower on the bench's layout.
@@ -68,13 +69,13 @@ impl SectorMask {
 /// onto several axes: its two rotations are computed once.
 #[derive(Debug, Clone, Copy)]
 pub struct Window {
-    /// `None` from a half-width of π/2 on: every sector.
+    /// `None` from a half-width of π/2 − [`SLACK_RAD`] on: every sector.
     edges: Option<(Rotation2<f64>, Rotation2<f64>)>,
 }
 
 impl Window {
     pub fn new(half_width_rad: f64) -> Self {
-        let half = half_width_rad + SLACK_RAD;
+        let half = half_width_rad.max(0.0) + SLACK_RAD;
         Self { edges: (half < FRAC_PI_2).then(|| (Rotation2::new(-half), Rotation2::new(half))) }
     }
 
@@ -133,7 +134,7 @@ pub fn items(mut set: u32) -> impl Iterator<Item = usize> {
 /// `distance_m` away, radians: a point within `radius_m` of a point in a window of half-width
 /// w is within w + this of the window's axis. π when the disc may contain the centre.
 pub fn subtended_rad(radius_m: f64, distance_m: f64) -> f64 {
-    let ratio = radius_m / distance_m;
+    let ratio = radius_m.abs() / distance_m;
     if ratio < 1.0 { ratio.asin() } else { PI }
 }
 

@@ -84,7 +84,8 @@ pub fn free_distance(
 /// after another are mostly blocked by the same point or by one stored near it (a surface's
 /// points sit together in the memory): starting from the previous blocker, it answers at once
 /// where a scan from the first point could pass a whole wall behind the robot before reaching
-/// the post ahead. Only the cost depends on where the scan starts, never the answer.
+/// the post ahead. Where the scan starts decides which blocker is returned and what it costs,
+/// never whether the way is free.
 fn blocker(
     offsets: &[Vector2<f64>],
     direction: &Vector2<f64>,
@@ -97,7 +98,7 @@ fn blocker(
         let along = q.dot(direction);
         let lateral = q.perp(direction);
         let inside = w2 - lateral * lateral;
-        along > 0.0 && inside > 0.0 && (along - inside.sqrt()).max(0.0) < needed_m
+        along > 0.0 && inside > 0.0 && !((along - inside.sqrt()).max(0.0) >= needed_m)
     };
     let first = first.min(offsets.len());
     let (before, from) = offsets.split_at(first);

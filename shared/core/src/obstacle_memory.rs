@@ -233,8 +233,8 @@ impl ObstacleMemory {
                 clearing_count += 1;
             }
         }
-        let cleared = |p: &Point2<f64>, beams: u32| {
-            items(beams).any(|j| {
+        let cleared = |p: &Point2<f64>, candidates: u32| {
+            items(candidates).any(|j| {
                 let (origin, axis, end) = &clearing[j];
                 let w = p - origin;
                 let along = w.dot(axis);
@@ -532,18 +532,20 @@ mod tests {
 
     #[test]
     fn the_bearing_filter_spares_no_point_a_beam_clears_or_a_hit_refreshes() {
-        // Points on a fine polar grid around a robot at headings that put the sectors' edges
-        // everywhere across the beams, against readings that clear (far), hit (near) or both:
-        // each point's fate must be what testing it against every beam and every hit gives.
+        // Points on a fine polar grid around a robot, at headings that put the sectors' edges at
+        // ever other places across the beams (0.1 rad does not divide 22.5°), against readings
+        // that clear (far), hit (near) or both. Each point is alone in its memory, so its fate
+        // is decided by the beams and hits alone: cleared exactly when a beam's exact test
+        // clears it, refreshed exactly when a hit lies within the merge radius.
         let (frames, cfg) = (SensorFrames::new(0.1), MemoryConfig::default());
         let half = cfg.beam_half_angle_deg.to_radians();
         let centre = Point2::new(0.3, -0.2);
-        let grid: Vec<Point2<f64>> = (0..40)
-            .flat_map(|r| (0..360).map(move |a| (0.09 + 0.008 * r as f64, a as f64 * PI / 180.0 + 0.3)))
+        let grid: Vec<Point2<f64>> = (0..30)
+            .flat_map(|r| (0..240).map(move |a| (0.09 + 0.011 * r as f64, a as f64 * PI / 120.0 + 0.3)))
             .map(|(r, a)| centre + Vector2::new(a.cos(), a.sin()) * r)
             .collect();
         let readings = [[FAR; 6], [0.2, FAR, 0.05, FAR, 0.25, 0.12], [0.03; 6], [0.29; 6]];
-        for (heading, distances) in (0..12).flat_map(|k| readings.map(|d| (k as f64 * 0.1309, d))) {
+        for (heading, distances) in (0..16).flat_map(|k| readings.map(|d| (k as f64 * 0.1, d))) {
             let pose = Pose::new(centre.x, centre.y, heading);
             let beams: Vec<(Point2<f64>, Vector2<f64>)> = (0..SENSOR_COUNT)
                 .map(|i| {
@@ -574,36 +576,23 @@ mod tests {
                     },
                 )
             };
-            let (mut spared, mut refreshed) = (0, 0);
-            for batch in grid.chunks(200) {
+            let (mut gone, mut refreshed) = (0, 0);
+            for p in &grid {
                 let mut memory = ObstacleMemory::default();
-                batch.iter().for_each(|p| memory.insert(*p));
+                memory.insert(*p);
                 memory.advance(0.0);
                 memory.observe(&distances, &frames, &pose, &cfg, 0.03, 0.01);
-                for p in batch {
-                    let kept = memory.points().iter().find(|q| q.position == *p);
-                    assert_eq!(kept.is_none(), cleared(p), "{p} with {distances:?}");
-                    if let Some(kept) = kept.filter(|kept| kept.seen_cycle == memory.cycle()) {
-                        assert!(hit(&kept.position), "{p} refreshed with {distances:?}");
-                        refreshed += 1;
-                    }
-                    spared += usize::from(kept.is_some());
+                let kept = memory.points().iter().find(|q| q.position == *p);
+                assert_eq!(kept.is_none(), cleared(p), "{p} at heading {heading} with {distances:?}");
+                if let Some(kept) = kept {
+                    let fresh = kept.seen_cycle == memory.cycle();
+                    assert_eq!(fresh, hit(p), "{p} at heading {heading} with {distances:?}");
+                    refreshed += usize::from(fresh);
                 }
-                // A hit is added only if no point was within the merge radius: none was spared
-                // by the filter. (Which point a hit refreshes depends on the memory's order.)
-                for added in memory.points().iter().filter(|q| !batch.contains(&q.position)) {
-                    assert!(
-                        memory.points().iter().filter(|q| batch.contains(&q.position)).all(|q| {
-                            (q.position - added.position).norm_squared()
-                                > cfg.merge_radius_m * cfg.merge_radius_m
-                        }),
-                        "{} added beside a kept point with {distances:?}",
-                        added.position
-                    );
-                }
+                gone += usize::from(kept.is_none());
             }
             // Each reading set decides some points each way.
-            assert!(spared > 0 && (spared < grid.len() || distances[0] < FAR), "{distances:?}");
+            assert!(gone > 0 || distances.iter().all(|d| *d < 0.1), "{distances:?}");
             assert!(refreshed > 0 || distances.iter().all(|d| *d >= cfg.max_hit_distance_m), "{distances:?}");
         }
     }
