@@ -98,7 +98,8 @@ fn blocker(
         let along = q.dot(direction);
         let lateral = q.perp(direction);
         let inside = w2 - lateral * lateral;
-        along > 0.0 && inside > 0.0 && !((along - inside.sqrt()).max(0.0) >= needed_m)
+        // A distance that is not a number is never met: the point blocks.
+        along > 0.0 && inside > 0.0 && ((along - inside.sqrt()).max(0.0) < needed_m || needed_m.is_nan())
     };
     let first = first.min(offsets.len());
     let (before, from) = offsets.split_at(first);
