@@ -67,7 +67,7 @@ impl SectorMask {
 
 /// A window of directions within a half-width (plus [`SLACK_RAD`]) of an axis, to be turned
 /// onto several axes: its two rotations are computed once.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Window {
     /// `None` from a half-width of π/2 − [`SLACK_RAD`] on: every sector.
     edges: Option<(Rotation2<f64>, Rotation2<f64>)>,

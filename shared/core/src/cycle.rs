@@ -24,7 +24,7 @@ use crate::controller::{Direction, PolarError};
 use crate::frames::{Pose, SENSOR_ANGLES_RAD, SENSOR_COUNT, SensorFrames, wrap_angle};
 use crate::guarded::GuardedState;
 use crate::kinematics::{Kinematics, WheelSpeeds};
-use crate::obstacle_memory::ObstacleMemory;
+use crate::obstacle_memory::{BeamModel, ObstacleMemory};
 
 /// What the controller is doing this cycle. The discriminants are part of the IPC contract
 /// (`docs/interface.md`).
@@ -184,11 +184,12 @@ impl Step {
 }
 
 /// A validated [`CoreConfig`] with everything derived from it computed once: the sensor frames
-/// H_{S_i}^R and the wheel matrices.
+/// H_{S_i}^R, the beams as the obstacle memory sees them and the wheel matrices.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Controller {
     config: CoreConfig,
     frames: SensorFrames,
+    beams: BeamModel,
     kinematics: Kinematics,
 }
 
@@ -217,8 +218,10 @@ impl Controller {
                 "must be at least avoidance.d_free_m, or no sensor could ever read collision-free",
             ));
         }
+        let frames = SensorFrames::new(config.robot.sensor_ring_radius_m);
         Ok(Self {
-            frames: SensorFrames::new(config.robot.sensor_ring_radius_m),
+            beams: BeamModel::new(&frames, &config.avoidance.memory),
+            frames,
             kinematics: Kinematics::new(config.robot)?,
             config,
         })
@@ -230,6 +233,11 @@ impl Controller {
 
     pub fn frames(&self) -> &SensorFrames {
         &self.frames
+    }
+
+    /// The beams as the obstacle memory sees them.
+    pub fn beams(&self) -> &BeamModel {
+        &self.beams
     }
 
     pub fn kinematics(&self) -> &Kinematics {

@@ -346,14 +346,7 @@ pub fn step(
     s.position_estimate = Some(position);
     let here = Pose::new(position.x, position.y, pose.theta);
     next.memory.advance(s.velocity_estimate.norm() * dt);
-    next.memory.observe(
-        distances,
-        controller.frames(),
-        &here,
-        &cfg.avoidance.memory,
-        cfg.ir.min_distance_m,
-        dt,
-    );
+    next.memory.observe(distances, controller.beams(), &here, cfg.ir.min_distance_m, dt);
     let radius =
         body + g.look_ahead_m.max(cfg.avoidance.safety.reach_m(g.max_speed_m_s)) + g.follow_clearance_m;
     let near = Neighbourhood::around(&next.memory, &position, radius);

@@ -14,12 +14,11 @@
 //!
 //! ```
 //! use detour_core::frames::{Pose, SensorFrames};
-//! use detour_core::obstacle_memory::{MemoryConfig, ObstacleMemory};
+//! use detour_core::obstacle_memory::{BeamModel, MemoryConfig, ObstacleMemory};
 //! let mut memory = ObstacleMemory::default();
-//! let frames = SensorFrames::new(0.1);
-//! let cfg = MemoryConfig::default();
+//! let beams = BeamModel::new(&SensorFrames::new(0.1), &MemoryConfig::default());
 //! // S_3 sees something 0.2 m away, the others see nothing.
-//! memory.observe(&[0.4, 0.4, 0.4, 0.2, 0.4, 0.4], &frames, &Pose::default(), &cfg, 0.03, 0.01);
+//! memory.observe(&[0.4, 0.4, 0.4, 0.2, 0.4, 0.4], &beams, &Pose::default(), 0.03, 0.01);
 //! assert_eq!(memory.points().len(), detour_core::obstacle_memory::ARC_POINTS);
 //! ```
 
@@ -96,6 +95,50 @@ impl MemoryConfig {
     }
 }
 
+/// The beams as the memory sees them, derived once from the sensor frames and `[avoidance.memory]`
+/// (the controller holds it): their origins, the tangent of their half-angle, the arc's
+/// rotations across a beam, and the bearing windows of [`bearing_sectors`](crate::bearing_sectors).
+///
+/// Seen from the robot's centre, a beam's cone lies within its half-angle of its axis (the
+/// sensors sit on the ring and look outward along its radius, Table 4.1), and its hits are at
+/// least the ring's radius away: a point within the merge radius of a hit is within the
+/// half-angle plus the angle that radius subtends there.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BeamModel {
+    cfg: MemoryConfig,
+    /// o_{S_i}, robot frame.
+    origins: [Point2<f64>; SENSOR_COUNT],
+    tan_half: f64,
+    /// The arc's spread across a beam, the same for every beam: one rotation per arc point.
+    spread: [Rotation2<f64>; ARC_POINTS],
+    /// The directions a beam's cone can reach.
+    clearing_window: Window,
+    /// The directions a point within the merge radius of a beam's hits can lie in.
+    hit_window: Window,
+}
+
+impl BeamModel {
+    pub fn new(frames: &SensorFrames, cfg: &MemoryConfig) -> Self {
+        let half = cfg.beam_half_angle_deg.to_radians();
+        let origins = std::array::from_fn(|i| frames.origin(i));
+        let ring = origins.iter().map(|o: &Point2<f64>| o.coords.norm()).fold(f64::INFINITY, f64::min);
+        Self {
+            cfg: *cfg,
+            origins,
+            tan_half: half.tan(),
+            spread: std::array::from_fn(|k| {
+                let across =
+                    if ARC_POINTS > 1 { 2.0 * k as f64 / (ARC_POINTS - 1) as f64 - 1.0 } else { 0.0 };
+                Rotation2::new(across * half)
+            }),
+            clearing_window: Window::new(half),
+            hit_window: Window::new(
+                half + subtended_rad(cfg.merge_radius_m * (1.0 + 1e-9), ring * (1.0 - 1e-9)),
+            ),
+        }
+    }
+}
+
 /// One remembered hit.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct RememberedPoint {
@@ -159,45 +202,33 @@ impl ObstacleMemory {
     pub fn observe(
         &mut self,
         distances: &Distances,
-        frames: &SensorFrames,
+        model: &BeamModel,
         pose: &Pose,
-        cfg: &MemoryConfig,
         nearest_reading_m: f64,
         cycle_period_s: f64,
     ) {
+        let BeamModel { cfg, origins, tan_half, spread, clearing_window, hit_window } = model;
         let max_age_cycles = (cfg.max_age_s / cycle_period_s).ceil() as u64;
         let iso = pose.isometry();
         let centre = pose.position();
-        let half = cfg.beam_half_angle_deg.to_radians();
-        let tan_half = half.tan();
+        let tan_half = *tan_half;
         let beams: [(Point2<f64>, Vector2<f64>); SENSOR_COUNT] = std::array::from_fn(|i| {
             let angle = pose.theta + SENSOR_ANGLES_RAD[i];
-            (iso * frames.origin(i), Vector2::new(angle.cos(), angle.sin()))
-        });
-        // The arc's spread across a beam, the same for every beam: one rotation per arc point.
-        let spread: [Rotation2<f64>; ARC_POINTS] = std::array::from_fn(|k| {
-            let across = if ARC_POINTS > 1 { 2.0 * k as f64 / (ARC_POINTS - 1) as f64 - 1.0 } else { 0.0 };
-            Rotation2::new(across * half)
+            (iso * origins[i], Vector2::new(angle.cos(), angle.sin()))
         });
         // The hits of this cycle, packed at the front: most cycles have none or a few.
         let mut hits = [Point2::origin(); SENSOR_COUNT * ARC_POINTS];
         let mut hit_count = 0;
-        // Seen from the centre, a beam's cone lies within `half` of its axis (the sensors sit on
-        // the ring and look outward along its radius), and its hits at least the ring's radius
-        // away: a point within the merge radius of a hit is within `half` plus the angle that
-        // radius subtends there. A live point is compared only with the hits of the beams whose
-        // windows hold its bearing sector.
+        // A live point is compared only with the hits of the beams whose windows (see
+        // `BeamModel`) hold its bearing sector.
         let mut hit_sectors = SectorIndex::default();
-        let ring = (0..SENSOR_COUNT).map(|i| frames.origin(i).coords.norm()).fold(f64::INFINITY, f64::min);
-        let hit_window =
-            Window::new(half + subtended_rad(cfg.merge_radius_m * (1.0 + 1e-9), ring * (1.0 - 1e-9)));
         for (i, &(origin, axis)) in beams.iter().enumerate() {
             if distances[i] < cfg.max_hit_distance_m {
                 // At or below the sensor's shortest range the surface may be anywhere closer:
                 // it is stored on the sensor ring itself.
                 let d = if distances[i] <= nearest_reading_m { 0.0 } else { distances[i] };
                 let first = hit_count;
-                for rotation in &spread {
+                for rotation in spread {
                     hits[hit_count] = origin + (rotation * axis) * d;
                     hit_count += 1;
                 }
@@ -220,11 +251,10 @@ impl ObstacleMemory {
         // A beam clears points up to `end` along it, and only those whose lateral offset is at
         // most along·tan(half) − CLEAR_LATERAL_MARGIN_M: a beam whose end·tan(half) is below the
         // margin clears nothing (a short reading), and is left out of the test. A point is tested
-        // only against the beams whose windows (the cone, as above) hold its bearing sector.
+        // only against the beams whose windows hold its bearing sector.
         let mut clearing = [(Point2::origin(), Vector2::zeros(), 0.0); SENSOR_COUNT];
         let mut clearing_count = 0;
         let mut clearing_sectors = SectorIndex::default();
-        let clearing_window = Window::new(half);
         for (&(origin, axis), &d) in beams.iter().zip(distances) {
             let end = d - cfg.clear_tolerance_m;
             if end * tan_half >= CLEAR_LATERAL_MARGIN_M {
@@ -409,7 +439,8 @@ mod tests {
     const FAR: f64 = 0.4;
 
     fn seen(memory: &mut ObstacleMemory, distances: Distances, pose: &Pose) {
-        memory.observe(&distances, &SensorFrames::new(0.1), pose, &MemoryConfig::default(), 0.03, 0.01);
+        let beams = BeamModel::new(&SensorFrames::new(0.1), &MemoryConfig::default());
+        memory.observe(&distances, &beams, pose, 0.03, 0.01);
     }
 
     #[test]
@@ -538,6 +569,7 @@ mod tests {
         // is decided by the beams and hits alone: cleared exactly when a beam's exact test
         // clears it, refreshed exactly when a hit lies within the merge radius.
         let (frames, cfg) = (SensorFrames::new(0.1), MemoryConfig::default());
+        let model = BeamModel::new(&frames, &cfg);
         let half = cfg.beam_half_angle_deg.to_radians();
         let centre = Point2::new(0.3, -0.2);
         let grid: Vec<Point2<f64>> = (0..30)
@@ -581,7 +613,7 @@ mod tests {
                 let mut memory = ObstacleMemory::default();
                 memory.insert(*p);
                 memory.advance(0.0);
-                memory.observe(&distances, &frames, &pose, &cfg, 0.03, 0.01);
+                memory.observe(&distances, &model, &pose, 0.03, 0.01);
                 let kept = memory.points().iter().find(|q| q.position == *p);
                 assert_eq!(kept.is_none(), cleared(p), "{p} at heading {heading} with {distances:?}");
                 if let Some(kept) = kept {

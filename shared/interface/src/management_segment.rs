@@ -53,11 +53,6 @@ fn is_management_segment(rest: &str) -> bool {
     rest.starts_with(NAME_INFIX) && rest.ends_with(NAME_SUFFIX)
 }
 
-#[cfg(test)]
-fn is_segment_of(name: &str, prefix: &str) -> bool {
-    crate::planted::after_type_hash(name, prefix).is_some_and(is_management_segment)
-}
-
 /// Refuses a segment of another user and makes ours readable and writable by us alone.
 pub fn protect(prefix: &str) -> Result<(), ManagementSegmentError> {
     let uid = crate::ipc::current_uid();
@@ -100,6 +95,10 @@ pub fn remove_corrupt(prefix: &str, alive: usize) -> Result<(), ManagementSegmen
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn is_segment_of(name: &str, prefix: &str) -> bool {
+        crate::planted::after_type_hash(name, prefix).is_some_and(is_management_segment)
+    }
 
     #[test]
     fn only_the_segment_of_the_exact_prefix_matches() {
