@@ -111,9 +111,13 @@ impl SweepConfig {
     pub fn load(path: &Path) -> Result<Self, String> {
         let text =
             std::fs::read_to_string(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-        let config: SweepConfig =
-            toml::from_str(&text).map_err(|e| format!("sweep file {}: {e}", path.display()))?;
-        config.validate().map_err(|e| format!("sweep file {}: {e}", path.display()))?;
+        Self::parse(&text, &path.display().to_string())
+    }
+
+    /// A sweep file's text; `origin` names it in errors.
+    pub fn parse(text: &str, origin: &str) -> Result<Self, String> {
+        let config: SweepConfig = toml::from_str(text).map_err(|e| format!("sweep file {origin}: {e}"))?;
+        config.validate().map_err(|e| format!("sweep file {origin}: {e}"))?;
         Ok(config)
     }
 
@@ -337,7 +341,7 @@ pub fn sweep(
 }
 
 /// Nearest-rank percentiles of `values` (empty: nulls).
-fn percentiles(mut values: Vec<f64>) -> serde_json::Value {
+pub fn percentiles(mut values: Vec<f64>) -> serde_json::Value {
     values.sort_by(f64::total_cmp);
     let q = |p: f64| values.get(((p * values.len() as f64).ceil() as usize).max(1) - 1).copied();
     json!({"p50": q(0.5), "p90": q(0.9), "p99": q(0.99), "max": values.last().copied()})

@@ -27,6 +27,17 @@ fn the_short_benchmark_produces_every_figure_and_its_baseline() {
         figures.iter().filter(|f| f["section"] == section && f["baseline"].is_object()).count()
     };
     assert_eq!(baselines("ipc"), 3, "iceoryx2 against the socket: polling, blocking, ping-pong");
+    // `step` along the clutter sweep's runs, for both strategies, beside the same calls on warm
+    // caches; the guarded strategy's memory fills, the handout's has none.
+    for (strategy, remembers) in [("guarded", true), ("handout", false)] {
+        let along = figures
+            .iter()
+            .find(|f| f["name"].as_str().unwrap().ends_with(&format!("clutter-sweep runs, {strategy}")))
+            .unwrap_or_else(|| panic!("no compute figure along the clutter sweep for {strategy}"));
+        assert!(along["baseline"]["name"].as_str().unwrap().contains("warm caches"));
+        let most = along["extra"]["remembered_points"]["max"].as_f64().unwrap();
+        assert_eq!(most > 0.0, remembers, "{strategy} remembered at most {most} points");
+    }
     // The floor of shared memory on this machine, beside the ping-pong it explains.
     let ipc = |name: &str| {
         figures

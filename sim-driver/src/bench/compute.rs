@@ -1,24 +1,35 @@
 //! Figure 1: compute time of the core's `step` on realistic inputs, against the cost of the
-//! two clock reads that time it.
+//! two clock reads that time it; and along the runs of the shipped clutter sweep, each call
+//! against the same call repeated at once.
 
+use detour_control::config::DaemonConfig;
+use detour_core::avoidance::Strategy;
 use detour_core::config::CoreConfig;
 use detour_core::cycle::{Controller, ControllerState, step};
 use detour_core::frames::Pose;
 use detour_rt::monotonic_now_ns;
 use nalgebra::Point2;
+use serde_json::json;
 
 use super::{Figure, Ratio};
 use crate::bench::stats::Distribution;
+use crate::simulation::Simulation;
+use crate::sweep::{SweepConfig, percentiles};
+
+/// The shipped sweep with the densest obstacles, whose runs the second figure drives through.
+const CLUTTER_SWEEP: &str = include_str!("../../../scenarios/sweeps/clutter.toml");
+
+/// The time of one call of `f`, nanoseconds, by two clock reads.
+fn timed<T>(f: impl FnOnce() -> T) -> (T, f64) {
+    let start = monotonic_now_ns();
+    let value = f();
+    std::hint::black_box(&value);
+    (value, (monotonic_now_ns() - start) as f64)
+}
 
 /// Times `samples` calls of `f`, one by one.
 fn time_each(samples: usize, mut f: impl FnMut(usize)) -> Distribution {
-    let mut ns = Vec::with_capacity(samples);
-    for i in 0..samples {
-        let start = monotonic_now_ns();
-        f(i);
-        ns.push((monotonic_now_ns() - start) as f64);
-    }
-    Distribution::from_samples(ns)
+    Distribution::from_samples((0..samples).map(|i| timed(|| f(i)).1).collect())
 }
 
 pub fn measure(samples: usize) -> Vec<Figure> {
@@ -47,4 +58,53 @@ pub fn measure(samples: usize) -> Vec<Figure> {
             )
         })
         .collect()
+}
+
+/// `step` in each cycle of the first `runs` runs of the clutter sweep, with `strategy`: the
+/// states, readings and poses a robot meets among 2–6 obstacles, the simulated physics and
+/// sensors running between calls as the rest of a loop's work does. The baseline is the same
+/// call repeated at once (same inputs, so the same result, on warm caches): the ratio is what
+/// the caches left cold by the work between cycles cost. Extra: how full the memory was.
+pub fn along_clutter_sweep(runs: usize, strategy: Strategy) -> Figure {
+    let sweep =
+        SweepConfig::parse(CLUTTER_SWEEP, "scenarios/sweeps/clutter.toml").expect("the shipped sweep parses");
+    let mut daemon = DaemonConfig::default();
+    daemon.avoidance.strategy = strategy;
+    let controller = daemon.controller().expect("default configuration is valid");
+    let (mut in_loop, mut repeated, mut remembered) = (Vec::new(), Vec::new(), Vec::new());
+    for index in 0..runs {
+        let scenario = sweep.scenario(sweep.run_seed(index));
+        let mut sim = Simulation::new(&scenario, daemon.robot).expect("validated geometry");
+        let ticks_per_cycle =
+            (scenario.physics.rate_hz / daemon.control_loop.rate_hz).round().max(1.0) as usize;
+        let dt = 1.0 / scenario.physics.rate_hz;
+        let goal = sim.goal();
+        let mut state = ControllerState::default();
+        'run: loop {
+            let (raw, pose) = (sim.read_ir(), sim.measured_pose());
+            let cycle = || step(&controller, &state, &raw, &pose, Some(&goal));
+            let (out, first) = timed(cycle);
+            let (_, again) = timed(cycle);
+            in_loop.push(first);
+            repeated.push(again);
+            state = out.state;
+            remembered.push(state.memory.points().len() as f64);
+            for _ in 0..ticks_per_cycle {
+                if sim.advance(&out.wheels, dt).is_some() {
+                    break 'run;
+                }
+            }
+        }
+    }
+    Figure::new(
+        "compute",
+        format!("step along {runs} clutter-sweep runs, {}", strategy.name()),
+        "every cycle of the runs, one call timed by two CLOCK_MONOTONIC reads, the simulation run between calls",
+        Distribution::from_samples(in_loop),
+    )
+    .with_baseline("the same call repeated at once (warm caches)", Distribution::from_samples(repeated), Ratio::ValueOverBaseline)
+    .with_extra(json!({
+        "runs": runs,
+        "remembered_points": percentiles(remembered),
+    }))
 }

@@ -25,6 +25,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use detour_core::avoidance::Strategy;
 use serde::Serialize;
 use serde_json::json;
 
@@ -154,6 +155,8 @@ pub struct Plan {
     /// The stages to run (all by default).
     pub stages: Vec<Stage>,
     pub compute_samples: usize,
+    /// Runs of the clutter sweep that `step` is timed along, for each strategy.
+    pub compute_sweep_runs: usize,
     pub ipc_samples: usize,
     pub loop_seconds: f64,
     pub e2e_seconds: f64,
@@ -170,6 +173,7 @@ impl Plan {
                 short,
                 stages,
                 compute_samples: 20_000,
+                compute_sweep_runs: 3,
                 ipc_samples: 2_000,
                 loop_seconds: 0.5,
                 e2e_seconds: 1.0,
@@ -181,6 +185,7 @@ impl Plan {
                 short,
                 stages,
                 compute_samples: 1_000_000,
+                compute_sweep_runs: 100,
                 ipc_samples: 50_000,
                 loop_seconds: 30.0,
                 e2e_seconds: 20.0,
@@ -213,6 +218,9 @@ pub fn run(plan: Plan, stop: &AtomicBool) -> Option<Results> {
     if runs(Stage::Compute) {
         eprintln!("bench: 1/5 compute time of step");
         figures.extend(compute::measure(plan.compute_samples));
+        for strategy in [Strategy::Guarded, Strategy::Handout] {
+            figures.push(compute::along_clutter_sweep(plan.compute_sweep_runs, strategy));
+        }
     }
     if runs(Stage::Ipc) {
         eprintln!("bench: 2/5 IPC latency");
