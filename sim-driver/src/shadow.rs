@@ -36,7 +36,7 @@ impl ShadowController {
 
     /// One cycle on the readings and pose just sent.
     pub fn observe(&mut self, raw: &[u16; SENSOR_COUNT], pose: &Pose) {
-        self.state = step(&self.controller, &self.state, raw, pose, Some(&self.goal)).state;
+        step(&self.controller, &mut self.state, raw, pose, Some(&self.goal));
     }
 
     /// The remembered points now, with their ages.

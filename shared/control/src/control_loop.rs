@@ -183,9 +183,10 @@ pub struct ControlLoop {
     monitor: DeadlineMonitor,
     mode: Mode,
     mode_throttle: Throttle,
-    /// The core's last step, which holds the state the next one starts from. The state is a
-    /// few KiB (the guarded strategy's obstacle memory), so it lives here alone and is never
-    /// copied out: each cycle's step is moved in, and read in place.
+    /// What the core carries from cycle to cycle, advanced in place by each step: a few KiB
+    /// (the guarded strategy's obstacle memory), never copied.
+    state: ControllerState,
+    /// The core's last step (command and diagnostics).
     step: Step,
     /// Whether the last cycle ran a step (else `step` is an earlier cycle's, or the initial).
     stepped: bool,
@@ -214,7 +215,8 @@ impl ControlLoop {
             monitor: DeadlineMonitor::new(settings.deadline_ns, settings.overrun),
             mode: Mode::Waiting,
             mode_throttle: Throttle::default(),
-            step: Step::hold(Mode::Waiting, ControllerState::default(), &Pose::default()),
+            state: ControllerState::default(),
+            step: Step::hold(Mode::Waiting, &Pose::default()),
             stepped: false,
             wheels: [0.0; 3],
             stale_events: 0,
@@ -244,7 +246,7 @@ impl ControlLoop {
     /// What the core carries from cycle to cycle (the guarded strategy's obstacle memory
     /// among it), as of the last step.
     pub fn state(&self) -> &ControllerState {
-        &self.step.state
+        &self.state
     }
 
     /// The goal being pursued, if any.
@@ -458,9 +460,7 @@ impl ControlLoop {
             tracing::info!("inputs are fresh again: resuming");
         }
         let pose_now = Pose::new(pose.x, pose.y, pose.theta);
-        // The step reads the state in place and its result is moved into place: one move of
-        // the state per cycle (`Step` is `Copy`, but nothing here copies it).
-        self.step = step(&self.controller, &self.step.state, &ir.raw, &pose_now, self.goal.as_ref());
+        self.step = step(&self.controller, &mut self.state, &ir.raw, &pose_now, self.goal.as_ref());
         self.stepped = true;
         self.step.diagnostics.mode
     }

@@ -28,10 +28,12 @@ fn controller(strategy: Strategy) -> Controller {
     Controller::new(config).unwrap()
 }
 
+/// Each call advances a fresh copy of `state` (made outside the timed region), so that every
+/// sample starts from the same state.
 fn bench(bencher: divan::Bencher, controller: &Controller, state: &ControllerState, raw: [u16; 6]) {
     let goal = Point2::new(0.7, 1.0);
     let pose = Pose::new(0.2, 0.3, 0.4);
-    bencher.bench_local(|| {
+    bencher.with_inputs(|| *state).bench_local_refs(|state| {
         step(black_box(controller), black_box(state), black_box(&raw), black_box(&pose), Some(&goal))
     });
 }

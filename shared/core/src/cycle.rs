@@ -1,6 +1,11 @@
-//! The whole control cycle as one pure function: raw IR readings, pose and goal in; wheel
-//! angular velocities, the next state and diagnostics out. The daemon calls it once a period,
-//! the in-process simulation calls the very same function.
+//! The whole control cycle as one function of plain data: the state, raw IR readings, pose and
+//! goal in; the state advanced in place, wheel angular velocities and diagnostics out. No I/O,
+//! no clock, no allocation: the result depends on the arguments alone. The daemon calls it once
+//! a period, the in-process simulation calls the very same function.
+//!
+//! The state is advanced in place rather than returned: it holds the obstacle memory (8 KiB),
+//! and a new state by value cost three copies of it a cycle (a tenth of `step` with a full
+//! memory, a fifth along the clutter sweep: docs/benchmarks.md).
 //!
 //! ```
 //! use detour_core::config::CoreConfig;
@@ -8,7 +13,8 @@
 //! use detour_core::frames::Pose;
 //! use nalgebra::Point2;
 //! let controller = Controller::new(CoreConfig::default()).unwrap();
-//! let out = step(&controller, &ControllerState::default(), &[0; 6], &Pose::default(), Some(&Point2::new(0.7, 1.0)));
+//! let mut state = ControllerState::default();
+//! let out = step(&controller, &mut state, &[0; 6], &Pose::default(), Some(&Point2::new(0.7, 1.0)));
 //! // A cold start with the default (guarded) strategy: it first turns in place to look around.
 //! assert_eq!(out.diagnostics.mode, Mode::Scan);
 //! assert!(out.wheels.iter().any(|w| *w != 0.0));
@@ -151,21 +157,19 @@ pub struct Diagnostics {
     pub speed_scale: f64,
 }
 
-/// One cycle's result.
+/// One cycle's result (the state it advanced is the caller's).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Step {
     /// Wheel angular velocities to execute, rad/s, already saturated.
     pub wheels: WheelSpeeds,
-    pub state: ControllerState,
     pub diagnostics: Diagnostics,
 }
 
 impl Step {
-    /// A zero command in `mode`, with the state carried over unchanged.
-    pub fn hold(mode: Mode, state: ControllerState, pose: &Pose) -> Step {
+    /// A zero command in `mode`.
+    pub fn hold(mode: Mode, pose: &Pose) -> Step {
         Step {
             wheels: [0.0; 3],
-            state,
             diagnostics: Diagnostics {
                 mode,
                 distances: [0.0; SENSOR_COUNT],
@@ -245,13 +249,13 @@ impl Controller {
     }
 }
 
-/// One control cycle: readings, pose and goal in; wheel speeds, the next state and diagnostics
-/// out. Invalid input, a missing goal or a reached goal give a zero command. The configured
-/// [`Strategy`] decides the rest: the handout's Section 4.1 or the guarded strategy
-/// ([`crate::guarded::step`]).
+/// One control cycle: `state` advanced by the readings, pose and goal; wheel speeds and
+/// diagnostics out. Invalid input or a missing goal give a zero command and leave the state as
+/// it was; a reached goal gives a zero command. The configured [`Strategy`] decides the rest:
+/// the handout's Section 4.1 or the guarded strategy ([`crate::guarded::step`]).
 pub fn step(
     controller: &Controller,
-    state: &ControllerState,
+    state: &mut ControllerState,
     raw_ir: &[u16; SENSOR_COUNT],
     pose: &Pose,
     goal: Option<&Point2<f64>>,
@@ -261,13 +265,13 @@ pub fn step(
     for (d, &raw) in distances.iter_mut().zip(raw_ir) {
         match cfg.ir.distance(raw) {
             Ok(value) => *d = value,
-            Err(_) => return Step::hold(Mode::InvalidInput, *state, pose),
+            Err(_) => return Step::hold(Mode::InvalidInput, pose),
         }
     }
     let goal = match goal {
         Some(g) if g.coords.iter().all(|c| c.is_finite()) && pose.is_finite() => g,
-        Some(_) => return Step::hold(Mode::InvalidInput, *state, pose),
-        None => return Step::hold(Mode::Waiting, *state, pose),
+        Some(_) => return Step::hold(Mode::InvalidInput, pose),
+        None => return Step::hold(Mode::Waiting, pose),
     };
     let min_distance_m = distances.iter().copied().fold(f64::INFINITY, f64::min);
     let goal_error = PolarError::toward(pose, goal);
@@ -288,7 +292,12 @@ pub fn step(
         Strategy::Handout => handout_step(controller, state, &distances, diagnostics, pose),
         Strategy::Guarded => crate::guarded::step(controller, state, &distances, diagnostics, pose, goal),
     };
-    finite_or_hold(step, controller, state, pose)
+    if is_finite_and_saturated(&step, state, controller) {
+        step
+    } else {
+        *state = ControllerState::default();
+        Step::hold(Mode::InvalidInput, pose)
+    }
 }
 
 /// The algorithm of Section 4.1, from valid distances, pose and goal.
@@ -299,7 +308,7 @@ pub fn step(
 /// 4. wheel speeds by inverse kinematics of ṗ = [v cos θ, v sin θ, ω]^T, saturated.
 fn handout_step(
     controller: &Controller,
-    state: &ControllerState,
+    state: &mut ControllerState,
     distances: &Distances,
     mut diagnostics: Diagnostics,
     pose: &Pose,
@@ -312,45 +321,47 @@ fn handout_step(
     let release =
         if state.goal_reached { cfg.controller.goal_release_m } else { cfg.controller.goal_tolerance_m };
     let goal_reached = goal_error.rho <= release;
-    let mut next = ControllerState { risk, goal_reached, ..*state };
+    (state.risk, state.goal_reached) = (risk, goal_reached);
     if goal_reached {
         diagnostics.mode = Mode::GoalReached;
-        next.direction = Direction::Forward;
-        return Step { wheels: [0.0; 3], state: next, diagnostics };
+        state.direction = Direction::Forward;
+        return Step { wheels: [0.0; 3], diagnostics };
     }
 
-    next.temporary_goal = avoidance_target(controller, state, risk, distances, min_distance_m, pose);
-    let (v, omega) = match (next.temporary_goal, risk) {
+    state.temporary_goal =
+        avoidance_target(controller, state.temporary_goal, risk, distances, min_distance_m, pose);
+    let (v, omega) = match (state.temporary_goal, risk) {
         (Some(target), _) => {
             let error = PolarError::toward(pose, &target);
-            next.direction = state.direction.update(&error);
+            state.direction = state.direction.update(&error);
             diagnostics.mode = Mode::Avoid;
             diagnostics.error = error;
             diagnostics.target = target;
-            cfg.controller.gains().control(&error, next.direction)
+            cfg.controller.gains().control(&error, state.direction)
         }
         (None, Risk::AtRisk) => {
             diagnostics.mode = Mode::Escape;
             (0.0, cfg.controller.k_alpha * widest_gap_angle(distances))
         }
         (None, Risk::Clear) => {
-            next.direction = state.direction.update(&goal_error);
-            cfg.controller.gains().control(&goal_error, next.direction)
+            state.direction = state.direction.update(&goal_error);
+            cfg.controller.gains().control(&goal_error, state.direction)
         }
     };
     let v = if travel_is_blocked(distances, v, cfg.avoidance.d_min_m) { 0.0 } else { v };
     diagnostics.v = v;
     diagnostics.omega = omega;
     let wheels = controller.kinematics.saturate(controller.kinematics.unicycle_wheels(v, omega));
-    Step { wheels, state: next, diagnostics }
+    Step { wheels, diagnostics }
 }
 
-/// The last line of defence: a step whose command or diagnostics are not finite, or whose
-/// wheels exceed the limit, becomes a zero command in mode `invalid-input` with the state
-/// unchanged. Validation bounds every input so this never fires in the daemon; it makes "the
+/// The last line of defence: whether a step's command and diagnostics (and the temporary goal it
+/// left) are finite and its wheels within the limit. A step that is not becomes a zero command
+/// in mode `invalid-input`, and the state it advanced is not trusted: it returns to a cold
+/// start. Validation bounds every input so this never fires in the daemon; it makes "the
 /// cycle emits only finite, saturated commands" true for any input at all (1e300 goals,
 /// poses or gains, whose ρ or ρ·k overflow to infinity).
-fn finite_or_hold(step: Step, controller: &Controller, state: &ControllerState, pose: &Pose) -> Step {
+fn is_finite_and_saturated(step: &Step, state: &ControllerState, controller: &Controller) -> bool {
     let limit = controller.kinematics.geometry().max_wheel_speed_rad_s;
     let d = &step.diagnostics;
     let finite = [
@@ -366,16 +377,12 @@ fn finite_or_hold(step: Step, controller: &Controller, state: &ControllerState, 
     .iter()
     .chain(d.clearance_m.iter())
     .chain(d.target.coords.iter())
-    .chain(step.state.temporary_goal.iter().flat_map(|t| t.coords.iter()))
+    .chain(state.temporary_goal.iter().flat_map(|t| t.coords.iter()))
     .all(|x| x.is_finite());
-    if finite && step.wheels.iter().all(|w| w.abs() <= limit) {
-        step
-    } else {
-        Step::hold(Mode::InvalidInput, *state, pose)
-    }
+    finite && step.wheels.iter().all(|w| w.abs() <= limit)
 }
 
-/// The temporary goal (x̄, ȳ) to pursue this cycle, if any.
+/// The temporary goal (x̄, ȳ) to pursue this cycle, if any, given the one pursued so far.
 ///
 /// The handout changes the goal "temporarily until the obstacle is cleared". Recomputed every
 /// cycle in the robot frame, the temporary goal turns with the robot and is never reached; and
@@ -385,7 +392,7 @@ fn finite_or_hold(step: Step, controller: &Controller, state: &ControllerState, 
 /// without one), and pursued until reached: only then is the obstacle taken as cleared.
 fn avoidance_target(
     controller: &Controller,
-    state: &ControllerState,
+    latched: Option<Point2<f64>>,
     risk: Risk,
     distances: &Distances,
     min_distance_m: f64,
@@ -393,7 +400,7 @@ fn avoidance_target(
 ) -> Option<Point2<f64>> {
     let cfg = &controller.config.avoidance;
     let reached = |t: &Point2<f64>| (t - pose.position()).norm() <= cfg.temporary_goal_reached_m;
-    let latched = state.temporary_goal.filter(|t| !reached(t));
+    let latched = latched.filter(|t| !reached(t));
     let fresh_needed = min_distance_m <= cfg.d_min_m || (risk == Risk::AtRisk && latched.is_none());
     if fresh_needed {
         temporary_goal(distances, &controller.frames, pose, cfg).map(|t| t.base_frame).or(latched)

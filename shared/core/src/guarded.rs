@@ -317,7 +317,7 @@ struct Intent {
 /// One cycle of the guarded strategy from valid distances, pose and goal.
 pub fn step(
     controller: &Controller,
-    state: &ControllerState,
+    state: &mut ControllerState,
     distances: &Distances,
     diagnostics: Diagnostics,
     pose: &Pose,
@@ -326,9 +326,8 @@ pub fn step(
     let cfg = controller.config();
     let g = &cfg.avoidance.guarded;
     let body = cfg.robot.body_radius_m;
-    let mut next = *state;
     let dt = g.cycle_period_s;
-    let s = &mut next.guarded;
+    let s = &mut state.guarded;
 
     let measured = pose.position();
     let position = match s.position_estimate {
@@ -345,13 +344,13 @@ pub fn step(
     };
     s.position_estimate = Some(position);
     let here = Pose::new(position.x, position.y, pose.theta);
-    next.memory.advance(s.velocity_estimate.norm() * dt);
-    next.memory.observe(distances, controller.beams(), &here, cfg.ir.min_distance_m, dt);
+    state.memory.advance(s.velocity_estimate.norm() * dt);
+    state.memory.observe(distances, controller.beams(), &here, cfg.ir.min_distance_m, dt);
     let radius =
         body + g.look_ahead_m.max(cfg.avoidance.safety.reach_m(g.max_speed_m_s)) + g.follow_clearance_m;
-    let near = Neighbourhood::around(&next.memory, &position, radius);
+    let near = Neighbourhood::around(&state.memory, &position, radius);
 
-    let sway = Sway::at(g, next.memory.cycle() as f64 * dt);
+    let sway = Sway::at(g, state.memory.cycle() as f64 * dt);
     let at = Situation { near: near.offsets(), nearest: near.nearest(), distances, sway, pose: &here, goal };
     let intent = plan(controller, s, &at);
     s.last_theta = Some(pose.theta);
@@ -376,7 +375,7 @@ pub fn step(
         speed_scale: guard.scale,
         ..diagnostics
     };
-    Step { wheels, state: next, diagnostics }
+    Step { wheels, diagnostics }
 }
 
 /// The phase machine: what to do this cycle, and the next phase.

@@ -1,9 +1,10 @@
 //! Whatever the input — any f64 at all, huge finite values included — the cycle emits a finite
-//! command within the wheel-speed limit and finite diagnostics.
+//! command within the wheel-speed limit and finite diagnostics, and leaves a state from which an
+//! ordinary cycle does the same.
 
 use detour_core::config::CoreConfig;
 use detour_core::controller::ControllerConfig;
-use detour_core::cycle::{Controller, ControllerState, step};
+use detour_core::cycle::{Controller, ControllerState, Step, step};
 use detour_core::frames::Pose;
 use nalgebra::Point2;
 use proptest::prelude::*;
@@ -39,14 +40,19 @@ proptest! {
         raw in prop::array::uniform6(0u16..=4095),
         (x, y, theta) in (any_f64(), any_f64(), any_f64()),
         (gx, gy) in (any_f64(), any_f64()),
-        state in any_state(),
+        mut state in any_state(),
     ) {
         let controller = Controller::new(CoreConfig::default()).unwrap();
-        let out = step(&controller, &state, &raw, &Pose::new(x, y, theta), Some(&Point2::new(gx, gy)));
-        let d = out.diagnostics;
-        prop_assert!(out.wheels.iter().all(|w| w.is_finite() && w.abs() <= 15.0), "{:?}", out.wheels);
-        let diagnostics = [d.min_distance_m, d.error.rho, d.error.alpha, d.error.beta, d.goal_distance_m, d.v, d.omega, d.target.x, d.target.y];
-        prop_assert!(diagnostics.iter().all(|v| v.is_finite()), "{:?}", d);
+        let finite = |out: &Step| {
+            let d = out.diagnostics;
+            let diagnostics = [d.min_distance_m, d.error.rho, d.error.alpha, d.error.beta, d.goal_distance_m, d.v, d.omega, d.target.x, d.target.y];
+            out.wheels.iter().all(|w| w.is_finite() && w.abs() <= 15.0) && diagnostics.iter().all(|v| v.is_finite())
+        };
+        let out = step(&controller, &mut state, &raw, &Pose::new(x, y, theta), Some(&Point2::new(gx, gy)));
+        prop_assert!(finite(&out), "{out:?}");
+        // Whatever that cycle left in the state, an ordinary cycle from it is finite too.
+        let next = step(&controller, &mut state, &[76; 6], &Pose::new(0.1, 0.2, 0.3), Some(&Point2::new(0.7, 1.0)));
+        prop_assert!(finite(&next), "{next:?}");
     }
 
     #[test]
@@ -60,7 +66,7 @@ proptest! {
         let Ok(controller) = Controller::new(CoreConfig { controller: gains, ..Default::default() }) else {
             return Ok(());
         };
-        let out = step(&controller, &ControllerState::default(), &[0; 6], &Pose::new(x, y, theta), Some(&Point2::new(gx, gy)));
+        let out = step(&controller, &mut ControllerState::default(), &[0; 6], &Pose::new(x, y, theta), Some(&Point2::new(gx, gy)));
         prop_assert!(out.wheels.iter().all(|w| w.is_finite() && w.abs() <= 15.0), "{:?}", out.wheels);
     }
 }

@@ -25,10 +25,9 @@ fn drive(start: Pose, goal: Point2<f64>, seconds: f64) -> (Pose, Step) {
     let c = controller();
     let dt = 0.01;
     let (mut pose, mut state) = (start, ControllerState::default());
-    let mut last = step(&c, &state, &NOTHING_IN_RANGE, &pose, Some(&goal));
+    let mut last = Step::hold(Mode::Waiting, &start);
     for _ in 0..(seconds / dt) as usize {
-        last = step(&c, &state, &NOTHING_IN_RANGE, &pose, Some(&goal));
-        state = last.state;
+        last = step(&c, &mut state, &NOTHING_IN_RANGE, &pose, Some(&goal));
         if last.diagnostics.mode == Mode::GoalReached {
             break;
         }
@@ -58,7 +57,7 @@ fn a_goal_behind_the_robot_is_still_reached() {
 
 #[test]
 fn no_goal_means_a_zero_command() {
-    let out = step(&controller(), &ControllerState::default(), &NOTHING_IN_RANGE, &Pose::default(), None);
+    let out = step(&controller(), &mut ControllerState::default(), &NOTHING_IN_RANGE, &Pose::default(), None);
     assert_eq!(out.diagnostics.mode, Mode::Waiting);
     assert_eq!(out.wheels, [0.0; 3]);
 }
@@ -68,7 +67,7 @@ fn a_raw_value_beyond_12_bits_stops_the_robot() {
     let raw = [0, 0, 0, 4096, 0, 0];
     let out = step(
         &controller(),
-        &ControllerState::default(),
+        &mut ControllerState::default(),
         &raw,
         &Pose::default(),
         Some(&Point2::new(1.0, 0.0)),
@@ -81,18 +80,20 @@ fn a_raw_value_beyond_12_bits_stops_the_robot() {
 fn goal_reached_holds_until_the_error_clearly_grows() {
     let c = controller();
     let goal = Point2::new(1.0, 0.0);
+    // Each call starts from a copy of `state`, which it leaves as it was.
     let at = |x: f64, state: &ControllerState| {
-        step(&c, state, &NOTHING_IN_RANGE, &Pose::new(x, 0.0, 0.0), Some(&goal))
+        step(&c, &mut state.clone(), &NOTHING_IN_RANGE, &Pose::new(x, 0.0, 0.0), Some(&goal))
     };
-    let reached = at(0.999, &ControllerState::default());
-    assert_eq!(reached.diagnostics.mode, Mode::GoalReached);
-    assert_eq!(reached.wheels, [0.0; 3]);
+    let mut reached = ControllerState::default();
+    let out = step(&c, &mut reached, &NOTHING_IN_RANGE, &Pose::new(0.999, 0.0, 0.0), Some(&goal));
+    assert_eq!(out.diagnostics.mode, Mode::GoalReached);
+    assert_eq!(out.wheels, [0.0; 3]);
     // 4 mm away: inside the 5 mm release distance, so it stays stopped…
-    assert_eq!(at(0.996, &reached.state).diagnostics.mode, Mode::GoalReached);
+    assert_eq!(at(0.996, &reached).diagnostics.mode, Mode::GoalReached);
     // …but a fresh approach at 4 mm keeps driving (tolerance 2 mm).
     assert_eq!(at(0.996, &ControllerState::default()).diagnostics.mode, Mode::GoToGoal);
     // 6 mm away after being pushed: it drives back.
-    assert_eq!(at(0.994, &reached.state).diagnostics.mode, Mode::GoToGoal);
+    assert_eq!(at(0.994, &reached).diagnostics.mode, Mode::GoToGoal);
 }
 
 #[test]
@@ -100,7 +101,7 @@ fn an_obstacle_ahead_switches_to_avoidance_and_never_drives_into_it() {
     let c = controller();
     // S_4 (30°) and S_5 (−30°) see something 4 cm ahead; the goal is straight ahead.
     let raw = [0, 0, 0, 0, BLOCKED, BLOCKED];
-    let out = step(&c, &ControllerState::default(), &raw, &Pose::default(), Some(&Point2::new(1.0, 0.0)));
+    let out = step(&c, &mut ControllerState::default(), &raw, &Pose::default(), Some(&Point2::new(1.0, 0.0)));
     assert_eq!(out.diagnostics.mode, Mode::Avoid);
     assert!(out.diagnostics.v <= 0.0, "must not move forward into the obstacle: v = {}", out.diagnostics.v);
     let rate = c.kinematics().forward(&out.wheels, 0.0);
@@ -112,7 +113,7 @@ fn surrounded_on_all_sides_the_robot_rotates_in_place_toward_the_widest_gap() {
     let c = controller();
     let mut raw = [BLOCKED; 6];
     raw[1] = 2000; // S_1 (150°) is the farthest, still under d_free
-    let out = step(&c, &ControllerState::default(), &raw, &Pose::default(), Some(&Point2::new(1.0, 0.0)));
+    let out = step(&c, &mut ControllerState::default(), &raw, &Pose::default(), Some(&Point2::new(1.0, 0.0)));
     assert_eq!(out.diagnostics.mode, Mode::Escape);
     let rate = c.kinematics().forward(&out.wheels, 0.0);
     assert!(rate.x.abs() < 1e-12 && rate.y.abs() < 1e-12, "no translation: {rate}");
@@ -123,24 +124,24 @@ fn surrounded_on_all_sides_the_robot_rotates_in_place_toward_the_widest_gap() {
 fn avoidance_holds_its_temporary_goal_until_reached_and_clear() {
     let c = controller();
     let goal = Point2::new(1.0, 0.0);
-    let at_risk =
-        step(&c, &ControllerState::default(), &[0, 0, 0, 0, BLOCKED, 0], &Pose::default(), Some(&goal));
+    let mut state = ControllerState::default();
+    let at_risk = step(&c, &mut state, &[0, 0, 0, 0, BLOCKED, 0], &Pose::default(), Some(&goal));
     assert_eq!(at_risk.diagnostics.mode, Mode::Avoid);
-    let target = at_risk.state.temporary_goal.expect("a temporary goal while avoiding");
+    let target = state.temporary_goal.expect("a temporary goal while avoiding");
     // 9 cm (between d_min and d_free), robot turned: the temporary goal stays put in F^0.
     let raw_9cm = (f64::ln(0.09 / c.config().ir.c1) / -c.config().ir.c2).powi(2).round() as u16;
     let turned = Pose::new(0.0, 0.0, 0.4);
-    let between = step(&c, &at_risk.state, &[0, 0, 0, 0, raw_9cm, 0], &turned, Some(&goal));
+    let between = step(&c, &mut state, &[0, 0, 0, 0, raw_9cm, 0], &turned, Some(&goal));
     assert_eq!(between.diagnostics.mode, Mode::Avoid, "d = {}", between.diagnostics.min_distance_m);
-    assert_eq!(between.state.temporary_goal, Some(target));
+    assert_eq!(state.temporary_goal, Some(target));
     // Clear of the obstacle (Eq. 4.5) but not yet at the temporary goal: still avoiding.
-    let clear = step(&c, &between.state, &NOTHING_IN_RANGE, &turned, Some(&goal));
+    let clear = step(&c, &mut state, &NOTHING_IN_RANGE, &turned, Some(&goal));
     assert_eq!(clear.diagnostics.mode, Mode::Avoid);
     // At the temporary goal and clear: the final goal is restored.
     let there = Pose::new(target.x, target.y, 0.0);
-    let restored = step(&c, &clear.state, &NOTHING_IN_RANGE, &there, Some(&goal));
+    let restored = step(&c, &mut state, &NOTHING_IN_RANGE, &there, Some(&goal));
     assert_eq!(restored.diagnostics.mode, Mode::GoToGoal);
-    assert_eq!(restored.state.temporary_goal, None);
+    assert_eq!(state.temporary_goal, None);
 }
 
 fn finite_step(out: &Step) -> bool {
@@ -161,14 +162,14 @@ proptest! {
         reached in any::<bool>(), at_risk in any::<bool>(), reverse in any::<bool>(),
     ) {
         let c = controller();
-        let state = ControllerState {
+        let mut state = ControllerState {
             risk: if at_risk { detour_core::avoidance::Risk::AtRisk } else { Default::default() },
             direction: if reverse { detour_core::controller::Direction::Reverse } else { Default::default() },
             goal_reached: reached,
             temporary_goal: at_risk.then(|| Point2::new(gx * 0.5, gy * 0.5)),
             ..Default::default()
         };
-        let out = step(&c, &state, &raw, &Pose::new(x, y, theta), Some(&Point2::new(gx, gy)));
+        let out = step(&c, &mut state, &raw, &Pose::new(x, y, theta), Some(&Point2::new(gx, gy)));
         prop_assert!(finite_step(&out), "{out:?}");
         let limit = c.config().robot.max_wheel_speed_rad_s;
         prop_assert!(out.wheels.iter().all(|w| w.abs() <= limit + 1e-9));

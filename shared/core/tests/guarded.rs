@@ -24,8 +24,8 @@ fn run(points: &[Point2<f64>], start: Pose, goal: Point2<f64>, seconds: f64) -> 
     for tick in 0..(seconds / PHYSICS_DT_S) as usize {
         if tick % STEPS_PER_CYCLE == 0 {
             let raw = readings(points, &pose, controller.frames(), &controller.config().ir);
-            let out = step(&controller, &state, &raw, &pose, Some(&goal));
-            (state, commanded) = (out.state, out.wheels);
+            let out = step(&controller, &mut state, &raw, &pose, Some(&goal));
+            commanded = out.wheels;
             trace.push((pose, out.diagnostics.mode));
         }
         advance(&controller, &mut pose, &mut wheels, &commanded);
@@ -47,7 +47,7 @@ fn a_cold_start_turns_in_place_before_it_translates() {
     let controller = Controller::new(CoreConfig::default()).unwrap();
     let out = step(
         &controller,
-        &ControllerState::default(),
+        &mut ControllerState::default(),
         &[76; 6],
         &Pose::default(),
         Some(&Point2::new(1.0, 0.0)),

@@ -32,9 +32,8 @@ struct Fnv {
 }
 
 impl Fnv {
-    fn step(&mut self, out: &Step) {
+    fn step(&mut self, out: &Step, s: &ControllerState) {
         self.text.clear();
-        let s = &out.state;
         write!(
             self.text,
             "{:?}{:?}{:?}{:?}{:?}{:?}{:?}{}{:?}",
@@ -144,13 +143,12 @@ fn pinned_hash(runs: usize, cycles: usize) -> (u64, Vec<Mode>, usize) {
                     .for_each(|p| state.memory.insert(*p)),
                 _ => {}
             }
-            let out = step(&controller, &state, &raw, &pose, Some(&goal));
-            hash.step(&out);
+            let out = step(&controller, &mut state, &raw, &pose, Some(&goal));
+            hash.step(&out, &state);
             if !modes.contains(&out.diagnostics.mode) {
                 modes.push(out.diagnostics.mode);
             }
-            fullest = fullest.max(out.state.memory.points().len());
-            state = out.state;
+            fullest = fullest.max(state.memory.points().len());
             for _ in 0..STEPS_PER_CYCLE {
                 advance(&controller, &mut pose, &mut wheels, &out.wheels);
             }

@@ -34,9 +34,8 @@ impl Fnv {
     fn f64(&mut self, value: f64) {
         self.bytes(&value.to_bits().to_le_bytes());
     }
-    fn step(&mut self, out: &Step) {
+    fn step(&mut self, out: &Step, s: &ControllerState) {
         out.wheels.iter().for_each(|&w| self.f64(w));
-        let s = &out.state;
         self.bytes(&[
             matches!(s.risk, Risk::AtRisk) as u8,
             matches!(s.direction, Direction::Reverse) as u8,
@@ -94,12 +93,11 @@ fn pinned_hash(config: CoreConfig) -> (u64, Vec<Mode>) {
         }
         let raw = if quiet { [76; 6] } else { std::array::from_fn(|_| raw_reading(&mut rng)) };
         let goal_in = if i % 1000 < 5 { None } else { Some(&goal) };
-        let out = step(&controller, &state, &raw, &pose, goal_in);
-        hash.step(&out);
+        let out = step(&controller, &mut state, &raw, &pose, goal_in);
+        hash.step(&out, &state);
         if !modes.contains(&out.diagnostics.mode) {
             modes.push(out.diagnostics.mode);
         }
-        state = out.state;
         let rate = controller.kinematics().forward(&out.wheels, pose.theta);
         pose = Pose::new(pose.x + rate.x * dt, pose.y + rate.y * dt, pose.theta + rate.z * dt);
     }

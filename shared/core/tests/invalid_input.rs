@@ -15,7 +15,7 @@ proptest! {
     #[test]
     fn the_cycle_never_moves_on_invalid_input(raw in prop::array::uniform6(4096u16..), x in any_f64(), gx in any_f64()) {
         let controller = Controller::new(CoreConfig::default()).unwrap();
-        let out = step(&controller, &ControllerState::default(), &raw, &Pose::new(x, 0.0, 0.0), Some(&Point2::new(gx, 0.0)));
+        let out = step(&controller, &mut ControllerState::default(), &raw, &Pose::new(x, 0.0, 0.0), Some(&Point2::new(gx, 0.0)));
         prop_assert_eq!(out.wheels, [0.0; 3]);
         prop_assert_eq!(out.diagnostics.mode, Mode::InvalidInput);
     }

@@ -25,7 +25,7 @@ fn count_allocations(controller: &Controller, mut state: ControllerState) -> usi
         for i in 0..10_000 {
             let (raw, goal) = &inputs[i % inputs.len()];
             let pose = Pose::new(0.001 * i as f64, 0.0, 0.01 * i as f64);
-            state = std::hint::black_box(step(controller, &state, raw, &pose, *goal)).state;
+            std::hint::black_box(step(controller, &mut state, raw, &pose, *goal));
         }
     })
     .allocations

@@ -63,8 +63,7 @@ proptest! {
                     *seen |= (0..SENSOR_COUNT).any(|i| in_beam(p, i, &pose, frames).is_some_and(|d| d < stored_range));
                 }
                 let raw = readings(&points, &pose, frames, &controller.config().ir);
-                let out = step(&controller, &state, &raw, &pose, Some(&goal));
-                (state, commanded) = (out.state, out.wheels);
+                commanded = step(&controller, &mut state, &raw, &pose, Some(&goal)).wheels;
             }
             advance(&controller, &mut pose, &mut wheels, &commanded);
             let c = clearance(points.iter().zip(&seen).filter(|(_, s)| **s).map(|(p, _)| p), &pose, body);

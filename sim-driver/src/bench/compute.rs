@@ -28,7 +28,7 @@ fn timed<T>(f: impl FnOnce() -> T) -> (T, f64) {
 }
 
 /// Times `samples` calls of `f`, one by one.
-fn time_each(samples: usize, mut f: impl FnMut(usize)) -> Distribution {
+fn time_each<T>(samples: usize, mut f: impl FnMut(usize) -> T) -> Distribution {
     Distribution::from_samples((0..samples).map(|i| timed(|| f(i)).1).collect())
 }
 
@@ -43,7 +43,7 @@ pub fn measure(samples: usize) -> Vec<Figure> {
             let mut state = ControllerState::default();
             let value = time_each(samples, |i| {
                 let pose = Pose::new(1e-5 * i as f64, 0.0, 0.3);
-                state = std::hint::black_box(step(&controller, &state, &raw, &pose, Some(&goal))).state;
+                step(&controller, &mut state, &raw, &pose, Some(&goal))
             });
             Figure::new(
                 "compute",
@@ -63,7 +63,8 @@ pub fn measure(samples: usize) -> Vec<Figure> {
 /// `step` in each cycle of the first `runs` runs of the clutter sweep, with `strategy`: the
 /// states, readings and poses a robot meets among 2–6 obstacles, the simulated physics and
 /// sensors running between calls as the rest of a loop's work does. The baseline is the same
-/// call repeated at once (same inputs, so the same result, on warm caches): the ratio is what
+/// call repeated at once (on a copy of the same state, with the same inputs, so the same result,
+/// on warm caches): the ratio is what
 /// the caches left cold by the work between cycles cost. Extra: how full the memory was.
 pub fn along_clutter_sweep(runs: usize, strategy: Strategy) -> Figure {
     let sweep =
@@ -82,12 +83,11 @@ pub fn along_clutter_sweep(runs: usize, strategy: Strategy) -> Figure {
         let mut state = ControllerState::default();
         'run: loop {
             let (raw, pose) = (sim.read_ir(), sim.measured_pose());
-            let cycle = || step(&controller, &state, &raw, &pose, Some(&goal));
-            let (out, first) = timed(cycle);
-            let (_, again) = timed(cycle);
+            let mut repeat = state;
+            let (out, first) = timed(|| step(&controller, &mut state, &raw, &pose, Some(&goal)));
+            let (_, again) = timed(|| step(&controller, &mut repeat, &raw, &pose, Some(&goal)));
             in_loop.push(first);
             repeated.push(again);
-            state = out.state;
             remembered.push(state.memory.points().len() as f64);
             for _ in 0..ticks_per_cycle {
                 if sim.advance(&out.wheels, dt).is_some() {
