@@ -4,8 +4,8 @@
 //! a period, the in-process simulation calls the very same function.
 //!
 //! The state is advanced in place rather than returned: it holds the obstacle memory (8 KiB),
-//! and a new state by value cost three copies of it a cycle (a tenth of `step` with a full
-//! memory, a fifth along the clutter sweep: docs/benchmarks.md).
+//! and a new state by value cost three copies of it a cycle, a tenth to a fifth of `step`
+//! (docs/benchmarks.md §1).
 //!
 //! ```
 //! use detour_core::config::CoreConfig;
