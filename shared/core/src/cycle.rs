@@ -252,7 +252,9 @@ impl Controller {
 /// One control cycle: `state` advanced by the readings, pose and goal; wheel speeds and
 /// diagnostics out. Invalid input or a missing goal give a zero command and leave the state as
 /// it was; a reached goal gives a zero command. The configured [`Strategy`] decides the rest:
-/// the handout's Section 4.1 or the guarded strategy ([`crate::guarded::step`]).
+/// the handout's Section 4.1 or the guarded strategy ([`crate::guarded::step`]). A result that
+/// would not be finite becomes a zero command in mode `invalid-input` and leaves a cold start:
+/// the state it advanced is not trusted.
 pub fn step(
     controller: &Controller,
     state: &mut ControllerState,
@@ -356,10 +358,10 @@ fn handout_step(
 }
 
 /// The last line of defence: whether a step's command and diagnostics (and the temporary goal it
-/// left) are finite and its wheels within the limit. A step that is not becomes a zero command
-/// in mode `invalid-input`, and the state it advanced is not trusted: it returns to a cold
-/// start. Validation bounds every input so this never fires in the daemon; it makes "the
-/// cycle emits only finite, saturated commands" true for any input at all (1e300 goals,
+/// left) are finite and its wheels within the limit. [`step`] turns a step that is not into a
+/// zero command in mode `invalid-input`, and resets the state it advanced, which is not trusted,
+/// to a cold start. Validation bounds every input so this never fires in the daemon; it makes
+/// "the cycle emits only finite, saturated commands" true for any input at all (1e300 goals,
 /// poses or gains, whose ρ or ρ·k overflow to infinity).
 fn is_finite_and_saturated(step: &Step, state: &ControllerState, controller: &Controller) -> bool {
     let limit = controller.kinematics.geometry().max_wheel_speed_rad_s;

@@ -1,6 +1,6 @@
-//! Detour's control core: the obstacle-avoidance controller of the lab handout as pure
-//! functions over plain data. No I/O, no clock, no allocation in the cycle; the daemon and the
-//! simulator both call [`cycle::step`].
+//! Detour's control core: the obstacle-avoidance controller of the lab handout as functions of
+//! plain data alone. No I/O, no clock, no allocation in the cycle; the daemon and the simulator
+//! both call [`cycle::step`], which advances the caller's state in place.
 //!
 //! # Layout
 //! - [`frames`]: the H-matrix (Eq. 4.14), H_R^0 (Eq. 4.9), the sensor frames (Table 4.1).

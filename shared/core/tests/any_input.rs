@@ -1,10 +1,10 @@
 //! Whatever the input — any f64 at all, huge finite values included — the cycle emits a finite
 //! command within the wheel-speed limit and finite diagnostics, and leaves a state from which an
-//! ordinary cycle does the same.
+//! ordinary cycle runs normally.
 
 use detour_core::config::CoreConfig;
 use detour_core::controller::ControllerConfig;
-use detour_core::cycle::{Controller, ControllerState, Step, step};
+use detour_core::cycle::{Controller, ControllerState, Mode, Step, step};
 use detour_core::frames::Pose;
 use nalgebra::Point2;
 use proptest::prelude::*;
@@ -50,9 +50,10 @@ proptest! {
         };
         let out = step(&controller, &mut state, &raw, &Pose::new(x, y, theta), Some(&Point2::new(gx, gy)));
         prop_assert!(finite(&out), "{out:?}");
-        // Whatever that cycle left in the state, an ordinary cycle from it is finite too.
+        // Whatever that cycle left in the state, an ordinary cycle from it runs (the fall-back
+        // to a zero command would make it finite whatever the state) and is finite.
         let next = step(&controller, &mut state, &[76; 6], &Pose::new(0.1, 0.2, 0.3), Some(&Point2::new(0.7, 1.0)));
-        prop_assert!(finite(&next), "{next:?}");
+        prop_assert!(finite(&next) && next.diagnostics.mode != Mode::InvalidInput, "{next:?}");
     }
 
     #[test]

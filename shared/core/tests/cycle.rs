@@ -80,20 +80,20 @@ fn a_raw_value_beyond_12_bits_stops_the_robot() {
 fn goal_reached_holds_until_the_error_clearly_grows() {
     let c = controller();
     let goal = Point2::new(1.0, 0.0);
-    // Each call starts from a copy of `state`, which it leaves as it was.
-    let at = |x: f64, state: &ControllerState| {
-        step(&c, &mut state.clone(), &NOTHING_IN_RANGE, &Pose::new(x, 0.0, 0.0), Some(&goal))
+    // Each probe advances its own copy of the state it is given.
+    let at = |x: f64, mut state: ControllerState| {
+        step(&c, &mut state, &NOTHING_IN_RANGE, &Pose::new(x, 0.0, 0.0), Some(&goal))
     };
     let mut reached = ControllerState::default();
     let out = step(&c, &mut reached, &NOTHING_IN_RANGE, &Pose::new(0.999, 0.0, 0.0), Some(&goal));
     assert_eq!(out.diagnostics.mode, Mode::GoalReached);
     assert_eq!(out.wheels, [0.0; 3]);
     // 4 mm away: inside the 5 mm release distance, so it stays stopped…
-    assert_eq!(at(0.996, &reached).diagnostics.mode, Mode::GoalReached);
+    assert_eq!(at(0.996, reached).diagnostics.mode, Mode::GoalReached);
     // …but a fresh approach at 4 mm keeps driving (tolerance 2 mm).
-    assert_eq!(at(0.996, &ControllerState::default()).diagnostics.mode, Mode::GoToGoal);
+    assert_eq!(at(0.996, ControllerState::default()).diagnostics.mode, Mode::GoToGoal);
     // 6 mm away after being pushed: it drives back.
-    assert_eq!(at(0.994, &reached).diagnostics.mode, Mode::GoToGoal);
+    assert_eq!(at(0.994, reached).diagnostics.mode, Mode::GoToGoal);
 }
 
 #[test]

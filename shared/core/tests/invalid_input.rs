@@ -1,4 +1,6 @@
-//! Whatever reaches the cycle, a raw reading outside the 12-bit range stops the robot.
+//! Whatever reaches the cycle, a raw reading outside the 12-bit range stops the robot; input the
+//! cycle cannot use leaves its state as it was, and a cycle whose result would not be finite
+//! leaves a cold start.
 
 use detour_core::config::CoreConfig;
 use detour_core::cycle::{Controller, ControllerState, Mode, step};
@@ -19,4 +21,43 @@ proptest! {
         prop_assert_eq!(out.wheels, [0.0; 3]);
         prop_assert_eq!(out.diagnostics.mode, Mode::InvalidInput);
     }
+}
+
+/// A state with something in it: a remembered point, a temporary goal, the goal reached.
+fn seasoned() -> ControllerState {
+    let mut state = ControllerState {
+        temporary_goal: Some(Point2::new(0.5, 0.5)),
+        goal_reached: true,
+        ..Default::default()
+    };
+    state.memory.insert(Point2::new(0.3, 0.1));
+    state
+}
+
+#[test]
+fn input_the_cycle_cannot_use_leaves_the_state_as_it_was() {
+    let controller = Controller::new(CoreConfig::default()).unwrap();
+    let goal = Point2::new(0.7, 1.0);
+    let unusable: [(&[u16; 6], Pose, Option<&Point2<f64>>, Mode); 3] = [
+        (&[4096, 0, 0, 0, 0, 0], Pose::default(), Some(&goal), Mode::InvalidInput),
+        (&[0; 6], Pose::new(f64::NAN, 0.0, 0.0), Some(&goal), Mode::InvalidInput),
+        (&[0; 6], Pose::default(), None, Mode::Waiting),
+    ];
+    for (raw, pose, goal, mode) in unusable {
+        let mut state = seasoned();
+        let out = step(&controller, &mut state, raw, &pose, goal);
+        assert_eq!((out.diagnostics.mode, out.wheels), (mode, [0.0; 3]));
+        assert_eq!(state, seasoned(), "{mode:?}");
+    }
+}
+
+#[test]
+fn a_cycle_whose_result_would_not_be_finite_leaves_a_cold_start() {
+    // Finite inputs whose distance overflows: ρ = ∞.
+    let controller = Controller::new(CoreConfig::default()).unwrap();
+    let mut state = seasoned();
+    let out =
+        step(&controller, &mut state, &[0; 6], &Pose::new(1e308, 0.0, 0.0), Some(&Point2::new(-1e308, 0.0)));
+    assert_eq!((out.diagnostics.mode, out.wheels), (Mode::InvalidInput, [0.0; 3]));
+    assert_eq!(state, ControllerState::default());
 }

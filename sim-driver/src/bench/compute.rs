@@ -24,7 +24,8 @@ fn timed<T>(f: impl FnOnce() -> T) -> (T, f64) {
     let start = monotonic_now_ns();
     let value = f();
     std::hint::black_box(&value);
-    (value, (monotonic_now_ns() - start) as f64)
+    let end = monotonic_now_ns();
+    (value, (end - start) as f64)
 }
 
 /// Times `samples` calls of `f`, one by one.
@@ -62,10 +63,11 @@ pub fn measure(samples: usize) -> Vec<Figure> {
 
 /// `step` in each cycle of the first `runs` runs of the clutter sweep, with `strategy`: the
 /// states, readings and poses a robot meets among 2–6 obstacles, the simulated physics and
-/// sensors running between calls as the rest of a loop's work does. The baseline is the same
-/// call repeated at once (on a copy of the same state, with the same inputs, so the same result,
-/// on warm caches): the ratio is what
-/// the caches left cold by the work between cycles cost. Extra: how full the memory was.
+/// sensors running between calls as the rest of a loop's work does (the sweep's sensors report
+/// at the loop's rate, so each cycle reads fresh ones). The baseline is the same call repeated
+/// at once, on a fresh copy of the state it started from (the same inputs, so the same result,
+/// on warm caches): the ratio is what the caches left cold by the work between cycles cost.
+/// Extra: how full the memory was.
 pub fn along_clutter_sweep(runs: usize, strategy: Strategy) -> Figure {
     let sweep =
         SweepConfig::parse(CLUTTER_SWEEP, "scenarios/sweeps/clutter.toml").expect("the shipped sweep parses");
@@ -81,14 +83,19 @@ pub fn along_clutter_sweep(runs: usize, strategy: Strategy) -> Figure {
         let dt = 1.0 / scenario.physics.rate_hz;
         let goal = sim.goal();
         let mut state = ControllerState::default();
+        // The state a cycle starts from, for its repeat: copied after the previous cycle's step,
+        // so that the simulation runs between the copy and the timed call.
+        let mut before = state;
         'run: loop {
             let (raw, pose) = (sim.read_ir(), sim.measured_pose());
-            let mut repeat = state;
             let (out, first) = timed(|| step(&controller, &mut state, &raw, &pose, Some(&goal)));
-            let (_, again) = timed(|| step(&controller, &mut repeat, &raw, &pose, Some(&goal)));
+            let mut warm = before;
+            let (_, again) = timed(|| step(&controller, &mut warm, &raw, &pose, Some(&goal)));
+            std::hint::black_box(&warm);
             in_loop.push(first);
             repeated.push(again);
             remembered.push(state.memory.points().len() as f64);
+            before = state;
             for _ in 0..ticks_per_cycle {
                 if sim.advance(&out.wheels, dt).is_some() {
                     break 'run;
@@ -96,15 +103,14 @@ pub fn along_clutter_sweep(runs: usize, strategy: Strategy) -> Figure {
             }
         }
     }
-    Figure::new(
-        "compute",
-        format!("step along {runs} clutter-sweep runs, {}", strategy.name()),
-        "every cycle of the runs, one call timed by two CLOCK_MONOTONIC reads, the simulation run between calls",
-        Distribution::from_samples(in_loop),
-    )
-    .with_baseline("the same call repeated at once (warm caches)", Distribution::from_samples(repeated), Ratio::ValueOverBaseline)
-    .with_extra(json!({
-        "runs": runs,
-        "remembered_points": percentiles(remembered),
-    }))
+    let settings = "every cycle of the runs, one call timed by two CLOCK_MONOTONIC reads, \
+                    the simulation run between calls";
+    let name = format!("step along {runs} clutter-sweep runs, {}", strategy.name());
+    Figure::new("compute", name, settings, Distribution::from_samples(in_loop))
+        .with_baseline(
+            "the same call repeated at once (warm caches)",
+            Distribution::from_samples(repeated),
+            Ratio::ValueOverBaseline,
+        )
+        .with_extra(json!({"runs": runs, "remembered_points": percentiles(remembered)}))
 }
