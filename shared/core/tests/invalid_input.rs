@@ -38,8 +38,8 @@ fn seasoned() -> ControllerState {
 fn input_the_cycle_cannot_use_leaves_the_state_as_it_was() {
     let controller = Controller::new(CoreConfig::default()).unwrap();
     let goal = Point2::new(0.7, 1.0);
-    let unusable: [(&[u16; 6], Pose, Option<&Point2<f64>>, Mode); 3] = [
-        (&[4096, 0, 0, 0, 0, 0], Pose::default(), Some(&goal), Mode::InvalidInput),
+    let unusable = [
+        (&[4096u16, 0, 0, 0, 0, 0], Pose::default(), Some(&goal), Mode::InvalidInput),
         (&[0; 6], Pose::new(f64::NAN, 0.0, 0.0), Some(&goal), Mode::InvalidInput),
         (&[0; 6], Pose::default(), None, Mode::Waiting),
     ];
