@@ -462,8 +462,10 @@ fn plan(controller: &Controller, s: &mut GuardedState, at: &Situation<'_>) -> In
 
     if let Phase::FollowBoundary { side, hit_distance_m } = s.phase {
         let progressed = rho < hit_distance_m - g.progress_margin_m;
-        let open = towards_goal().filter(|d| d.0.1 <= g.max_deflection_rad - LEAVE_HYSTERESIS_RAD);
-        if near.is_empty() || (progressed && open.is_some()) {
+        // The way toward the goal matters only once the progress condition holds: searched only
+        // then (the searches are pure, so skipping them changes nothing but the cost).
+        let open = || towards_goal().is_some_and(|d| d.0.1 <= g.max_deflection_rad - LEAVE_HYSTERESIS_RAD);
+        if near.is_empty() || (progressed && open()) {
             s.phase = Phase::GoToGoal;
         } else {
             let follow = body_half_width(controller, g.follow_clearance_m);
