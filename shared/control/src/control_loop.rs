@@ -186,10 +186,8 @@ pub struct ControlLoop {
     /// What the core carries from cycle to cycle, advanced in place by each step: a few KiB
     /// (the guarded strategy's obstacle memory), never copied.
     state: ControllerState,
-    /// The core's last step (command and diagnostics).
-    step: Step,
-    /// Whether the last cycle ran a step (else `step` is an earlier cycle's, or the initial).
-    stepped: bool,
+    /// The core's step of the last cycle (command and diagnostics), if the inputs allowed one.
+    step: Option<Step>,
     /// The wheel speeds of the last command sent, rad/s.
     wheels: [f64; 3],
     stale_events: u64,
@@ -216,8 +214,7 @@ impl ControlLoop {
             mode: Mode::Waiting,
             mode_throttle: Throttle::default(),
             state: ControllerState::default(),
-            step: Step::hold(Mode::Waiting, &Pose::default()),
-            stepped: false,
+            step: None,
             wheels: [0.0; 3],
             stale_events: 0,
             io_errors: 0,
@@ -240,7 +237,7 @@ impl ControlLoop {
 
     /// The core's step of the last cycle, if the inputs allowed one.
     pub fn last_step(&self) -> Option<&Step> {
-        self.stepped.then_some(&self.step)
+        self.step.as_ref()
     }
 
     /// What the core carries from cycle to cycle (the guarded strategy's obstacle memory
@@ -380,7 +377,7 @@ impl ControlLoop {
     pub fn cycle(&mut self, now_ns: u64, ports: &mut impl Ports) -> WheelCommand {
         self.receive(now_ns, ports);
         let mut mode = self.decide(now_ns);
-        let mut wheels = if self.stepped { self.step.wheels } else { [0.0; 3] };
+        let mut wheels = self.step.map_or([0.0; 3], |s| s.wheels);
         if self.monitor.decision() == Decision::Hold && mode != Mode::Stale {
             (mode, wheels) = (Mode::Overrun, [0.0; 3]);
         }
@@ -438,7 +435,7 @@ impl ControlLoop {
 
     /// The mode of this cycle; when the inputs allow it, runs the core's step into `self.step`.
     fn decide(&mut self, now: u64) -> Mode {
-        self.stepped = false;
+        self.step = None;
         let (Some(ir), Some(pose)) = (self.ir.latest, self.pose.latest) else {
             return Mode::Waiting;
         };
@@ -460,9 +457,9 @@ impl ControlLoop {
             tracing::info!("inputs are fresh again: resuming");
         }
         let pose_now = Pose::new(pose.x, pose.y, pose.theta);
-        self.step = step(&self.controller, &mut self.state, &ir.raw, &pose_now, self.goal.as_ref());
-        self.stepped = true;
-        self.step.diagnostics.mode
+        let step = step(&self.controller, &mut self.state, &ir.raw, &pose_now, self.goal.as_ref());
+        self.step = Some(step);
+        step.diagnostics.mode
     }
 
     fn command(&mut self, now: u64, wheels: [f64; 3], mode: Mode) -> WheelCommand {

@@ -460,12 +460,18 @@ fn plan(controller: &Controller, s: &mut GuardedState, at: &Situation<'_>) -> In
             .or(way.map(|p| (p, false)))
     };
 
+    // The way toward the goal, once searched this cycle (the searches are pure: when they run
+    // changes nothing but the cost).
+    let mut way_to_goal = None;
     if let Phase::FollowBoundary { side, hit_distance_m } = s.phase {
-        let progressed = rho < hit_distance_m - g.progress_margin_m;
-        // The way toward the goal matters only once the progress condition holds: searched only
-        // then (the searches are pure, so skipping them changes nothing but the cost).
-        let open = || towards_goal().is_some_and(|d| d.0.1 <= g.max_deflection_rad - LEAVE_HYSTERESIS_RAD);
-        if near.is_empty() || (progressed && open()) {
+        // The way matters only once the progress condition holds: searched only then, and kept
+        // for going to the goal below.
+        if rho < hit_distance_m - g.progress_margin_m {
+            way_to_goal = Some(towards_goal());
+        }
+        let open =
+            way_to_goal.flatten().is_some_and(|d| d.0.1 <= g.max_deflection_rad - LEAVE_HYSTERESIS_RAD);
+        if near.is_empty() || open {
             s.phase = Phase::GoToGoal;
         } else {
             let follow = body_half_width(controller, g.follow_clearance_m);
@@ -490,7 +496,7 @@ fn plan(controller: &Controller, s: &mut GuardedState, at: &Situation<'_>) -> In
         }
     }
 
-    match towards_goal() {
+    match way_to_goal.unwrap_or_else(towards_goal) {
         Some(((side, deviation, angle), squeezed)) if deviation <= g.max_deflection_rad => {
             if deviation > 0.0 {
                 s.deflection_side = side;
