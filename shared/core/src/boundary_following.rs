@@ -76,6 +76,24 @@ pub fn free_distance(
     free
 }
 
+/// Whether a disc of radius `half_width_m` can move at all from the origin along the unit
+/// `direction`: `free_distance(..) > 0`, told from `nearest` (the nearest of `offsets`) alone
+/// whenever that point lies outside the disc, which it does unless the body already overlaps a
+/// remembered point.
+///
+/// Only a point inside the disc can stop it at once (along ≤ √(w² − lateral²) means
+/// along² + lateral² ≤ w²); the relative margin of 1e-9 is far above the rounding of the
+/// squares, so the answer is the same as the pass's, bit for bit.
+pub fn moves_at_all(
+    offsets: &[Vector2<f64>],
+    nearest: Option<Vector2<f64>>,
+    direction: &Vector2<f64>,
+    half_width_m: f64,
+) -> bool {
+    let outside = |q: Vector2<f64>| q.norm_squared() > half_width_m * half_width_m * (1.0 + 1e-9);
+    nearest.is_none_or(outside) || free_distance(offsets, direction, half_width_m, f64::INFINITY) > 0.0
+}
+
 /// The index of a point that keeps the disc from moving `needed_m` along `direction`, looking
 /// from point `first` on (and then at those before it); `None` if the way is free, i.e. if
 /// `free_distance(..) >= needed_m`, found without the minimum over every point.
@@ -192,6 +210,26 @@ mod tests {
             free_distance(&[Vector2::new(-0.3, 0.0), Vector2::new(0.3, 0.11)], &Vector2::x(), 0.1, 1.0),
             1.0
         );
+    }
+
+    #[test]
+    fn a_disc_moves_at_all_exactly_when_its_free_distance_is_positive() {
+        // Points on rings just inside, on and just outside a disc of 0.11 m, and farther out;
+        // each ring alone, so that its points are the nearest.
+        for radius in [0.0, 0.05, 0.11 * (1.0 - 1e-12), 0.11, 0.11 * (1.0 + 1e-12), 0.111, 0.2] {
+            let ring: Vec<_> = (0..48).map(|i| unit(i as f64 * PI / 24.0 + 0.01) * radius).collect();
+            let nearest = ring.iter().copied().min_by(|a, b| a.norm_squared().total_cmp(&b.norm_squared()));
+            for k in 0..720 {
+                let direction = unit(k as f64 * PI / 360.0);
+                let moves = free_distance(&ring, &direction, 0.11, 0.12) > 0.0;
+                assert_eq!(
+                    moves_at_all(&ring, nearest, &direction, 0.11),
+                    moves,
+                    "ring {radius}, direction {k}"
+                );
+            }
+        }
+        assert!(moves_at_all(&[], None, &Vector2::x(), 0.11));
     }
 
     #[test]

@@ -34,7 +34,7 @@ use nalgebra::{Point2, Rotation2, Vector2};
 use serde::{Deserialize, Serialize};
 
 use crate::avoidance::Distances;
-use crate::boundary_following::{SWEEP_STEP_RAD, Side, first_free_direction, free_distance};
+use crate::boundary_following::{SWEEP_STEP_RAD, Side, first_free_direction, moves_at_all};
 use crate::config::{ConfigError, require_positive_at_most};
 use crate::controller::PolarError;
 use crate::cycle::{Controller, ControllerState, Diagnostics, Mode, Step};
@@ -345,18 +345,18 @@ pub fn step(
     s.position_estimate = Some(position);
     let here = Pose::new(position.x, position.y, pose.theta);
     state.memory.advance(s.velocity_estimate.norm() * dt);
-    state.memory.observe(distances, controller.beams(), &here, cfg.ir.min_distance_m, dt);
     let radius =
         body + g.look_ahead_m.max(cfg.avoidance.safety.reach_m(g.max_speed_m_s)) + g.follow_clearance_m;
-    let near = Neighbourhood::around(&state.memory, &position, radius);
+    let mut near = Neighbourhood::new(radius);
+    state.memory.observe(distances, controller.beams(), &here, cfg.ir.min_distance_m, dt, &mut near);
 
     let sway = Sway::at(g, state.memory.cycle() as f64 * dt);
     let at = Situation { near: near.offsets(), nearest: near.nearest(), distances, sway, pose: &here, goal };
     let intent = plan(controller, s, &at);
     s.last_theta = Some(pose.theta);
 
-    let guard = limit(near.offsets(), &intent.velocity, body, &cfg.avoidance.safety);
-    let velocity = intent.velocity * guard.scale;
+    let speed_scale = limit(near.offsets(), &intent.velocity, body, &cfg.avoidance.safety);
+    let velocity = intent.velocity * speed_scale;
     let robot_frame = Rotation2::new(-pose.theta) * velocity;
     let kinematics = controller.kinematics();
     let wheels = kinematics.saturate(kinematics.robot_wheels(robot_frame.x, robot_frame.y, intent.omega));
@@ -371,8 +371,8 @@ pub fn step(
         target: intent.target,
         v: velocity.norm(),
         omega: intent.omega,
-        clearance_m: guard.clearance_m,
-        speed_scale: guard.scale,
+        clearance_m: near.nearest_distance_m().map(|r| r - body),
+        speed_scale,
         ..diagnostics
     };
     Step { wheels, diagnostics }
@@ -597,7 +597,7 @@ const SIDE_ZONE_MIN_RAD: f64 = PI / 18.0;
 fn escape(controller: &Controller, at: &Situation<'_>) -> Intent {
     let g = &controller.config().avoidance.guarded;
     let away = at.nearest.map_or(Vector2::zeros(), |q| -q.normalize());
-    let probe = free_distance(at.near, &away, controller.config().robot.body_radius_m, g.follow_look_ahead_m);
-    let velocity = if probe > 0.0 { away * (0.25 * g.max_speed_m_s) } else { Vector2::zeros() };
+    let free = moves_at_all(at.near, at.nearest, &away, controller.config().robot.body_radius_m);
+    let velocity = if free { away * (0.25 * g.max_speed_m_s) } else { Vector2::zeros() };
     Intent { mode: Mode::Escape, velocity, omega: g.max_turn_rate_rad_s, target: *at.goal }
 }

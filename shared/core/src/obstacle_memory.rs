@@ -14,14 +14,17 @@
 //!
 //! ```
 //! use detour_core::frames::{Pose, SensorFrames};
-//! use detour_core::obstacle_memory::{BeamModel, MemoryConfig, ObstacleMemory};
+//! use detour_core::obstacle_memory::{ARC_POINTS, BeamModel, MemoryConfig, Neighbourhood, ObstacleMemory};
 //! let mut memory = ObstacleMemory::default();
 //! let beams = BeamModel::new(&SensorFrames::new(0.1), &MemoryConfig::default());
 //! // S_3 sees something 0.2 m away, the others see nothing.
-//! memory.observe(&[0.4, 0.4, 0.4, 0.2, 0.4, 0.4], &beams, &Pose::default(), 0.03, 0.01);
-//! assert_eq!(memory.points().len(), detour_core::obstacle_memory::ARC_POINTS);
+//! let mut near = Neighbourhood::new(0.5);
+//! memory.observe(&[0.4, 0.4, 0.4, 0.2, 0.4, 0.4], &beams, &Pose::default(), 0.03, 0.01, &mut near);
+//! assert_eq!(memory.points().len(), ARC_POINTS);
+//! assert_eq!(near.offsets().len(), ARC_POINTS, "all within 0.5 m of the robot");
 //! ```
 
+use arrayvec::ArrayVec;
 use nalgebra::{Point2, Rotation2, Vector2};
 use serde::{Deserialize, Serialize};
 
@@ -197,8 +200,10 @@ impl ObstacleMemory {
     }
 
     /// One cycle of readings seen from `pose`: forgets old points, clears the ones the beams
-    /// pass through, refreshes or adds the hits. `nearest_reading_m` is the sensor's shortest
-    /// range (`ir.min_distance_m`), `cycle_period_s` turns the age limit into cycles.
+    /// pass through, refreshes or adds the hits, and lists in `near` the points it then holds
+    /// within `near`'s radius of the robot's centre (in the same pass: the strategy and the
+    /// safety layer need them every cycle). `nearest_reading_m` is the sensor's shortest range
+    /// (`ir.min_distance_m`), `cycle_period_s` turns the age limit into cycles.
     pub fn observe(
         &mut self,
         distances: &Distances,
@@ -206,9 +211,12 @@ impl ObstacleMemory {
         pose: &Pose,
         nearest_reading_m: f64,
         cycle_period_s: f64,
+        near: &mut Neighbourhood,
     ) {
         let BeamModel { cfg, origins, tan_half, spread, clearing_window, hit_window } = model;
-        let max_age_cycles = (cfg.max_age_s / cycle_period_s).ceil() as u64;
+        // A point is too old once more than the age limit's cycles have passed since it was seen:
+        // seen before this cycle.
+        let seen_by = self.cycle.saturating_sub((cfg.max_age_s / cycle_period_s).ceil() as u64);
         let iso = pose.isometry();
         let centre = pose.position();
         let tan_half = *tan_half;
@@ -272,19 +280,23 @@ impl ObstacleMemory {
                 along > 0.0 && along < *end && lateral <= along * tan_half - CLEAR_LATERAL_MARGIN_M
             })
         };
+        near.clear();
         let mut merged = [false; SENSOR_COUNT * ARC_POINTS];
         let merge = cfg.merge_radius_m * cfg.merge_radius_m;
         let mut i = 0;
         while i < self.len {
             let p = self.points[i];
-            let stale = self.cycle.saturating_sub(p.seen_cycle) > max_age_cycles
-                || self.odometer_m - p.seen_odometer_m > cfg.max_travel_m;
-            let bearing = sector(&(p.position - centre));
+            let stale = p.seen_cycle < seen_by || self.odometer_m - p.seen_odometer_m > cfg.max_travel_m;
+            let offset = p.position - centre;
+            let bearing = sector(&offset);
             if stale || cleared(&p.position, clearing_sectors.items_in(bearing)) {
                 self.len -= 1;
                 self.points[i] = self.points[self.len];
                 continue;
             }
+            // A point kept stays in this slot for the rest of the cycle: the slots are listed in
+            // ascending order.
+            near.push(i, offset);
             let near_hits = hit_sectors.items_in(bearing);
             if near_hits == 0 || far_from_hits(&p.position) {
                 i += 1;
@@ -309,10 +321,12 @@ impl ObstacleMemory {
                 .all(|p| (h - p.position).norm_squared() > merge)
             {
                 if self.len < MEMORY_CAPACITY {
+                    near.push(self.len, h - centre);
                     self.insert(*h);
                 } else {
                     let slot = evictions.next(self);
                     self.points[slot] = self.stamp(*h);
+                    near.replace(slot, h - centre);
                 }
             }
         }
@@ -391,43 +405,128 @@ impl EvictionOrder {
     }
 }
 
-/// The remembered points near the robot, as offsets from its centre: computed once a cycle,
-/// then used by the strategy and the safety layer.
-/// The nearest point is found in the same pass, so the strategy's several questions about it
-/// (which side it is on, how close, which way is away) cost nothing more.
-#[derive(Debug, Clone, Copy)]
+/// The remembered points near the robot, as offsets from its centre, in the memory's order:
+/// listed by [`ObstacleMemory::observe`] as it passes over the points, then used by the strategy
+/// and the safety layer.
+///
+/// The nearest point (the first in the memory's order of those as near) is kept up to date as
+/// points are listed, so the strategy's several questions about it (which side it is on, how
+/// close, which way is away) cost nothing more.
+#[derive(Debug, Clone)]
 pub struct Neighbourhood {
-    offsets: [Vector2<f64>; MEMORY_CAPACITY],
-    len: usize,
-    /// Index of the nearest offset and its squared distance.
-    nearest: Option<(usize, f64)>,
+    radius_squared: f64,
+    /// Fixed capacity without initialisation: filling it is the whole cost.
+    offsets: ArrayVec<Vector2<f64>, MEMORY_CAPACITY>,
+    /// The memory slot of each offset, ascending: a full memory's new hits replace points in
+    /// place, and their offsets must take the same place here.
+    slots: ArrayVec<u16, MEMORY_CAPACITY>,
+    /// Index of the nearest offset and its squared distance (infinite while there is none).
+    nearest: (usize, f64),
 }
 
+const _: () = assert!(MEMORY_CAPACITY <= u16::MAX as usize, "a slot must fit in a u16");
+
+/// No nearest point.
+const NONE_NEAR: (usize, f64) = (0, f64::INFINITY);
+
 impl Neighbourhood {
+    /// An empty neighbourhood of radius `radius_m`.
+    pub fn new(radius_m: f64) -> Self {
+        Self {
+            radius_squared: radius_m * radius_m,
+            offsets: ArrayVec::new(),
+            slots: ArrayVec::new(),
+            nearest: NONE_NEAR,
+        }
+    }
+
     /// The points of `memory` within `radius_m` of `centre`.
     pub fn around(memory: &ObstacleMemory, centre: &Point2<f64>, radius_m: f64) -> Self {
-        let mut near = Self { offsets: [Vector2::zeros(); MEMORY_CAPACITY], len: 0, nearest: None };
-        for p in memory.points() {
-            let q = p.position - centre;
-            let r2 = q.norm_squared();
-            if r2 <= radius_m * radius_m {
-                if near.nearest.is_none_or(|(_, best)| r2 < best) {
-                    near.nearest = Some((near.len, r2));
-                }
-                near.offsets[near.len] = q;
-                near.len += 1;
-            }
+        let mut near = Self::new(radius_m);
+        for (slot, p) in memory.points().iter().enumerate() {
+            near.push(slot, p.position - centre);
         }
         near
     }
 
     pub fn offsets(&self) -> &[Vector2<f64>] {
-        &self.offsets[..self.len]
+        &self.offsets
     }
 
     /// The offset of the nearest point, if any.
     pub fn nearest(&self) -> Option<Vector2<f64>> {
-        self.nearest.map(|(i, _)| self.offsets[i])
+        (!self.offsets.is_empty()).then(|| self.offsets[self.nearest.0])
+    }
+
+    /// The distance from the centre to the nearest point, if any, metres.
+    pub fn nearest_distance_m(&self) -> Option<f64> {
+        (!self.offsets.is_empty()).then(|| self.nearest.1.sqrt())
+    }
+
+    /// Empties the list, to be filled again.
+    fn clear(&mut self) {
+        self.offsets.clear();
+        self.slots.clear();
+        self.nearest = NONE_NEAR;
+    }
+
+    /// Lists the point in `slot`, at `offset` from the centre, if it is within the radius:
+    /// `slot` comes after every slot listed so far.
+    fn push(&mut self, slot: usize, offset: Vector2<f64>) {
+        let r2 = offset.norm_squared();
+        if r2 <= self.radius_squared {
+            if r2 < self.nearest.1 {
+                self.nearest = (self.offsets.len(), r2);
+            }
+            self.offsets.push(offset);
+            self.slots.push(slot as u16);
+        }
+    }
+
+    /// The point in `slot` was replaced by one at `offset`: its entry is updated, dropped or
+    /// added, in slot order, and the nearest point found again only if it was the one replaced
+    /// and the new one is farther.
+    fn replace(&mut self, slot: usize, offset: Vector2<f64>) {
+        let r2 = offset.norm_squared();
+        let within = r2 <= self.radius_squared;
+        let at = self.slots.partition_point(|&s| usize::from(s) < slot);
+        let listed = self.slots.get(at).is_some_and(|&s| usize::from(s) == slot);
+        let (mut index, best) = self.nearest;
+        let mut lost = false;
+        match (listed, within) {
+            (false, false) => return,
+            (true, true) => {
+                self.offsets[at] = offset;
+                lost = index == at && r2 > best;
+            }
+            (true, false) => {
+                self.offsets.remove(at);
+                self.slots.remove(at);
+                lost = index == at;
+                index -= usize::from(index > at);
+            }
+            (false, true) => {
+                self.offsets.insert(at, offset);
+                self.slots.insert(at, slot as u16);
+                index += usize::from(index >= at && best.is_finite());
+            }
+        }
+        self.nearest = if lost {
+            self.find_nearest()
+        } else if within && (r2 < best || (r2 == best && at < index)) {
+            (at, r2)
+        } else {
+            (index, best)
+        };
+    }
+
+    /// The first of the nearest offsets, by a pass over them all.
+    fn find_nearest(&self) -> (usize, f64) {
+        self.offsets
+            .iter()
+            .map(|q| q.norm_squared())
+            .enumerate()
+            .fold(NONE_NEAR, |nearest, (i, r2)| if r2 < nearest.1 { (i, r2) } else { nearest })
     }
 }
 
@@ -440,7 +539,7 @@ mod tests {
 
     fn seen(memory: &mut ObstacleMemory, distances: Distances, pose: &Pose) {
         let beams = BeamModel::new(&SensorFrames::new(0.1), &MemoryConfig::default());
-        memory.observe(&distances, &beams, pose, 0.03, 0.01);
+        memory.observe(&distances, &beams, pose, 0.03, 0.01, &mut Neighbourhood::new(0.5));
     }
 
     #[test]
@@ -523,6 +622,72 @@ mod tests {
         let kept = origin + axis * 0.15;
         assert!(memory.points().iter().any(|p| (p.position - kept).norm() < 1e-12), "refreshed where it was");
         assert_eq!(memory.points().len(), ARC_POINTS);
+    }
+
+    #[test]
+    fn observe_lists_the_neighbourhood_of_the_memory_it_leaves() {
+        // Memories up to full, of points near and far, several at exactly the same distance
+        // (ties for the nearest) and some on the radius, seen from poses whose readings clear
+        // some points, refresh some and add hits: with a full memory the hits replace points in
+        // place. What observe lists must be what a pass over the memory it leaves would list.
+        let (frames, cfg) = (SensorFrames::new(0.1), MemoryConfig::default());
+        let model = BeamModel::new(&frames, &cfg);
+        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let radius = 0.35;
+        let mut evicted = 0;
+        for run in 0..300 {
+            let centre = Point2::new(next() - 0.5, next() - 0.5);
+            let pose = Pose::new(centre.x, centre.y, 6.3 * next());
+            let mut memory = ObstacleMemory::default();
+            let count =
+                if run % 3 == 0 { MEMORY_CAPACITY } else { (next() * MEMORY_CAPACITY as f64) as usize };
+            for k in 0..count {
+                memory.cycle = (next() * 400.0) as u64;
+                let offset = match k % 4 {
+                    // Mirror images: the same squared distance, to the bit.
+                    0 | 1 => Vector2::new(if k % 4 == 0 { 0.2 } else { -0.2 }, 0.15 + 0.01 * (k % 8) as f64),
+                    2 => Vector2::new(radius, 0.0),
+                    _ => Vector2::new(next() - 0.5, next() - 0.5) * 1.2,
+                };
+                memory.insert(centre + offset);
+            }
+            memory.cycle = 450;
+            let distances = std::array::from_fn(|_| [0.04, 0.12, 0.25, FAR][(next() * 4.0) as usize]);
+            let mut near = Neighbourhood::new(radius);
+            let before = memory.points().len();
+            memory.observe(&distances, &model, &pose, 0.03, 0.01, &mut near);
+            evicted += usize::from(before == MEMORY_CAPACITY && memory.points().len() == MEMORY_CAPACITY);
+            let pass = Neighbourhood::around(&memory, &pose.position(), radius);
+            assert_eq!(near.offsets(), pass.offsets(), "run {run}");
+            assert_eq!(near.nearest(), pass.nearest(), "run {run}");
+            assert_eq!(near.nearest_distance_m(), pass.nearest_distance_m(), "run {run}");
+        }
+        assert!(evicted > 20, "hits replaced points in {evicted} runs");
+    }
+
+    #[test]
+    fn a_replaced_point_as_near_as_the_nearest_is_the_nearest_only_if_it_comes_first() {
+        let listed = || {
+            let mut near = Neighbourhood::new(1.0);
+            near.push(3, Vector2::new(0.2, 0.0));
+            near.push(5, Vector2::new(0.5, 0.0));
+            near
+        };
+        let mut near = listed();
+        near.replace(1, Vector2::new(0.0, -0.2));
+        assert_eq!(near.nearest(), Some(Vector2::new(0.0, -0.2)), "slot 1 comes before slot 3");
+        let mut near = listed();
+        near.replace(5, Vector2::new(0.0, 0.2));
+        assert_eq!(near.nearest(), Some(Vector2::new(0.2, 0.0)), "slot 5 comes after slot 3");
+        near.replace(3, Vector2::new(2.0, 0.0));
+        assert_eq!(near.nearest(), Some(Vector2::new(0.0, 0.2)), "the nearest left: found again");
+        assert_eq!(near.offsets(), [Vector2::new(0.0, 0.2)], "slot 3 left the radius");
     }
 
     #[test]
@@ -613,7 +778,7 @@ mod tests {
                 let mut memory = ObstacleMemory::default();
                 memory.insert(*p);
                 memory.advance(0.0);
-                memory.observe(&distances, &model, &pose, 0.03, 0.01);
+                memory.observe(&distances, &model, &pose, 0.03, 0.01, &mut Neighbourhood::new(0.5));
                 let kept = memory.points().iter().find(|q| q.position == *p);
                 assert_eq!(kept.is_none(), cleared(p), "{p} at heading {heading} with {distances:?}");
                 if let Some(kept) = kept {

@@ -25,11 +25,11 @@
 //! let cfg = SafetyConfig::default();
 //! // A point 0.15 m ahead of the centre: 5 cm of clearance for a 10 cm body.
 //! let points = [Vector2::new(0.15, 0.0)];
-//! let guard = limit(&points, &Vector2::new(0.3, 0.0), 0.10, &cfg);
+//! let scale = limit(&points, &Vector2::new(0.3, 0.0), 0.10, &cfg);
 //! let allowed = cfg.approach_gain_per_s() * (0.05 - cfg.stop_margin_m);
-//! assert!((guard.scale * 0.3 - allowed).abs() < 1e-12);
+//! assert!((scale * 0.3 - allowed).abs() < 1e-12);
 //! // Moving away is never limited.
-//! assert_eq!(limit(&points, &Vector2::new(-0.3, 0.0), 0.10, &cfg).scale, 1.0);
+//! assert_eq!(limit(&points, &Vector2::new(-0.3, 0.0), 0.10, &cfg), 1.0);
 //! ```
 
 use nalgebra::Vector2;
@@ -84,29 +84,20 @@ impl SafetyConfig {
     }
 }
 
-/// What the safety layer decided.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Guard {
-    /// The factor in [0, 1] applied to the requested velocity.
-    pub scale: f64,
-    /// The body's clearance to the nearest point, metres (`None` without points).
-    pub clearance_m: Option<f64>,
-}
-
 /// Scales `velocity` so that its closing speed toward every point of `offsets` (obstacle points
-/// relative to the robot's centre) is at most k·(clearance − stop margin).
+/// relative to the robot's centre) is at most k·(clearance − stop margin): returns the factor in
+/// [0, 1] to apply to it.
 ///
 /// Most points cannot limit the speed: the robot moves away from them, or they are so far that
-/// the whole requested speed toward them would be allowed. Both are told from the squared
-/// distance and the dot product, so only the few points that can limit cost a square root and a
-/// division; the nearest clearance is the square root of the least squared distance, the same
-/// number as the least of the clearances (the square root is monotone).
+/// the whole requested speed toward them would be allowed. Both are told from the dot product
+/// and the squared distance, so only the few points that can limit cost a square root and a
+/// division.
 pub fn limit(
     offsets: &[Vector2<f64>],
     velocity: &Vector2<f64>,
     body_radius_m: f64,
     cfg: &SafetyConfig,
-) -> Guard {
+) -> f64 {
     let k = cfg.approach_gain_per_s();
     // Beyond `reach` a point allows at least |v| toward it, and its closing speed is at most
     // |v|: it cannot lower the scale. The relative margin is far above any rounding of the
@@ -114,14 +105,13 @@ pub fn limit(
     let reach = (body_radius_m + cfg.reach_m(velocity.norm())) * (1.0 + 1e-9) + 1e-12;
     let reach_squared = reach * reach;
     let mut scale = 1.0f64;
-    let mut nearest_squared = f64::INFINITY;
     for q in offsets {
-        let r_squared = q.norm_squared();
-        if r_squared < nearest_squared {
-            nearest_squared = r_squared;
-        }
         let toward = velocity.dot(q);
-        if toward <= 0.0 || r_squared > reach_squared {
+        if toward <= 0.0 {
+            continue;
+        }
+        let r_squared = q.norm_squared();
+        if r_squared > reach_squared {
             continue;
         }
         let r = r_squared.sqrt();
@@ -134,8 +124,7 @@ pub fn limit(
             scale = scale.min((allowed / closing).max(0.0));
         }
     }
-    let nearest = nearest_squared.sqrt() - body_radius_m;
-    Guard { scale, clearance_m: nearest.is_finite().then_some(nearest) }
+    scale
 }
 
 #[cfg(test)]
@@ -153,19 +142,18 @@ mod tests {
     fn inside_the_stop_zone_nothing_moves_toward_the_point() {
         let cfg = SafetyConfig::default();
         let points = [Vector2::new(0.105, 0.0)];
-        assert_eq!(limit(&points, &Vector2::new(0.2, 0.05), 0.1, &cfg).scale, 0.0);
+        assert_eq!(limit(&points, &Vector2::new(0.2, 0.05), 0.1, &cfg), 0.0);
         // Sliding past it, perpendicular to the point, is allowed.
-        assert_eq!(limit(&points, &Vector2::new(0.0, 0.2), 0.1, &cfg).scale, 1.0);
+        assert_eq!(limit(&points, &Vector2::new(0.0, 0.2), 0.1, &cfg), 1.0);
     }
 
     #[test]
     fn far_points_do_not_slow_the_robot() {
         let cfg = SafetyConfig::default();
-        let points = [Vector2::new(0.1 + cfg.reach_m(0.3) + 1e-6, 0.0)];
-        let guard = limit(&points, &Vector2::new(0.3, 0.0), 0.1, &cfg);
-        assert_eq!(guard.scale, 1.0);
-        assert!((guard.clearance_m.unwrap() - cfg.reach_m(0.3) - 1e-6).abs() < 1e-12);
-        assert_eq!(limit(&[], &Vector2::new(0.3, 0.0), 0.1, &cfg).clearance_m, None);
+        let at = |r: f64| limit(&[Vector2::new(r, 0.0)], &Vector2::new(0.3, 0.0), 0.1, &cfg);
+        assert_eq!(at(0.1 + cfg.reach_m(0.3) + 1e-6), 1.0);
+        assert!(at(0.1 + cfg.reach_m(0.3) - 1e-6) < 1.0, "just inside the slow-down zone");
+        assert_eq!(limit(&[], &Vector2::new(0.3, 0.0), 0.1, &cfg), 1.0);
     }
 
     #[test]
