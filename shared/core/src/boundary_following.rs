@@ -214,9 +214,12 @@ mod tests {
 
     #[test]
     fn a_disc_moves_at_all_exactly_when_its_free_distance_is_positive() {
-        // Points on rings just inside, on and just outside a disc of 0.11 m, and farther out;
-        // each ring alone, so that its points are the nearest.
-        for radius in [0.0, 0.05, 0.11 * (1.0 - 1e-12), 0.11, 0.11 * (1.0 + 1e-12), 0.111, 0.2] {
+        // Points on rings just inside, on and just outside a disc of 0.11 m (within the margin,
+        // where the pass decides, and just beyond it, where the nearest point does), and farther
+        // out; each ring alone, so that its points are the nearest.
+        let rings =
+            [0.0, 0.05, 0.11 * (1.0 - 1e-12), 0.11, 0.11 * (1.0 + 1e-12), 0.11 * (1.0 + 1e-8), 0.111, 0.2];
+        for radius in rings {
             let ring: Vec<_> = (0..48).map(|i| unit(i as f64 * PI / 24.0 + 0.01) * radius).collect();
             let nearest = ring.iter().copied().min_by(|a, b| a.norm_squared().total_cmp(&b.norm_squared()));
             for k in 0..720 {

@@ -214,8 +214,8 @@ impl ObstacleMemory {
         near: &mut Neighbourhood,
     ) {
         let BeamModel { cfg, origins, tan_half, spread, clearing_window, hit_window } = model;
-        // A point is too old once more than the age limit's cycles have passed since it was seen:
-        // seen before this cycle.
+        // A point is too old once more than the age limit's cycles have passed since it was seen,
+        // that is, if it was last seen before cycle `seen_by`.
         let seen_by = self.cycle.saturating_sub((cfg.max_age_s / cycle_period_s).ceil() as u64);
         let iso = pose.isometry();
         let centre = pose.position();
@@ -626,10 +626,15 @@ mod tests {
 
     #[test]
     fn observe_lists_the_neighbourhood_of_the_memory_it_leaves() {
-        // Memories up to full, of points near and far, several at exactly the same distance
-        // (ties for the nearest) and some on the radius, seen from poses whose readings clear
-        // some points, refresh some and add hits: with a full memory the hits replace points in
-        // place. What observe lists must be what a pass over the memory it leaves would list.
+        // Memories from empty to full, and full but for a few slots (so that it fills in the
+        // middle of a cycle's hits), of points stale and fresh, some stamped this very cycle,
+        // some on the radius, and nearest of all pairs of mirror images at the same squared
+        // distance to the bit (the centre and their offsets are binary fractions): ties, decided
+        // by the order the swap-removals leave. Readings clear points, refresh them and add hits;
+        // at a full memory, readings too short to clear anything make every hit replace a point
+        // in place, the hits at 0.25 m beyond the radius and the others within it. What observe
+        // lists must be the memory it leaves, in order, within the radius, and the first of the
+        // nearest.
         let (frames, cfg) = (SensorFrames::new(0.1), MemoryConfig::default());
         let model = BeamModel::new(&frames, &cfg);
         let mut seed = 0x2545_f491_4f6c_dd1d_u64;
@@ -639,55 +644,91 @@ mod tests {
             seed ^= seed << 17;
             (seed >> 11) as f64 / (1u64 << 53) as f64
         };
-        let radius = 0.35;
-        let mut evicted = 0;
-        for run in 0..300 {
-            let centre = Point2::new(next() - 0.5, next() - 0.5);
+        let (radius, now) = (0.3, 700);
+        let mut replacing = 0;
+        for run in 0..400 {
+            let mut at_64th = || (next() * 64.0).floor() / 64.0 - 0.5;
+            let centre = Point2::new(at_64th(), at_64th());
             let pose = Pose::new(centre.x, centre.y, 6.3 * next());
             let mut memory = ObstacleMemory::default();
-            let count =
-                if run % 3 == 0 { MEMORY_CAPACITY } else { (next() * MEMORY_CAPACITY as f64) as usize };
+            let count = match run % 4 {
+                0 => MEMORY_CAPACITY,
+                1 => MEMORY_CAPACITY - (next() * 18.0) as usize,
+                _ => (next() * MEMORY_CAPACITY as f64) as usize,
+            };
+            // With the age limit of 500 cycles, stamps before 200 are stale.
+            let oldest = if run % 2 == 0 { 300.0 } else { 0.0 };
             for k in 0..count {
-                memory.cycle = (next() * 400.0) as u64;
+                memory.cycle = (oldest + next() * (now as f64 + 1.0 - oldest)) as u64;
                 let offset = match k % 4 {
-                    // Mirror images: the same squared distance, to the bit.
-                    0 | 1 => Vector2::new(if k % 4 == 0 { 0.2 } else { -0.2 }, 0.15 + 0.01 * (k % 8) as f64),
+                    0 | 1 => Vector2::new(
+                        if k % 4 == 0 { 0.1875 } else { -0.1875 },
+                        0.125 + (k / 4 % 8) as f64 / 64.0,
+                    ),
                     2 => Vector2::new(radius, 0.0),
-                    _ => Vector2::new(next() - 0.5, next() - 0.5) * 1.2,
+                    _ => {
+                        let (r, a) = (0.23 + 0.5 * next(), 6.3 * next());
+                        Vector2::new(a.cos(), a.sin()) * r
+                    }
                 };
                 memory.insert(centre + offset);
             }
-            memory.cycle = 450;
-            let distances = std::array::from_fn(|_| [0.04, 0.12, 0.25, FAR][(next() * 4.0) as usize]);
+            memory.cycle = now;
+            let short = run % 8 == 0;
+            let distances = std::array::from_fn(|_| {
+                if short { 0.04 } else { [0.04, 0.12, 0.25, FAR][(next() * 4.0) as usize] }
+            });
+            let before: Vec<_> = memory.points().iter().map(|p| p.position).collect();
             let mut near = Neighbourhood::new(radius);
-            let before = memory.points().len();
             memory.observe(&distances, &model, &pose, 0.03, 0.01, &mut near);
-            evicted += usize::from(before == MEMORY_CAPACITY && memory.points().len() == MEMORY_CAPACITY);
-            let pass = Neighbourhood::around(&memory, &pose.position(), radius);
-            assert_eq!(near.offsets(), pass.offsets(), "run {run}");
-            assert_eq!(near.nearest(), pass.nearest(), "run {run}");
-            assert_eq!(near.nearest_distance_m(), pass.nearest_distance_m(), "run {run}");
+            if short {
+                assert_eq!(memory.points().len(), MEMORY_CAPACITY);
+                replacing += usize::from(memory.points().iter().any(|p| !before.contains(&p.position)));
+            }
+            let listed: Vec<_> = memory
+                .points()
+                .iter()
+                .map(|p| p.position - pose.position())
+                .filter(|q| q.norm_squared() <= radius * radius)
+                .collect();
+            let nearest =
+                listed.iter().copied().reduce(|a, b| if b.norm_squared() < a.norm_squared() { b } else { a });
+            assert_eq!(near.offsets(), listed, "run {run}");
+            assert_eq!(near.nearest(), nearest, "run {run}");
+            assert_eq!(near.nearest_distance_m(), nearest.map(|q| q.norm_squared().sqrt()), "run {run}");
         }
-        assert!(evicted > 20, "hits replaced points in {evicted} runs");
+        assert_eq!(replacing, 50, "every short-reading run at a full memory replaced points");
     }
 
     #[test]
-    fn a_replaced_point_as_near_as_the_nearest_is_the_nearest_only_if_it_comes_first() {
+    fn a_replaced_point_leaves_the_nearest_exactly_as_a_new_pass_would() {
         let listed = || {
             let mut near = Neighbourhood::new(1.0);
             near.push(3, Vector2::new(0.2, 0.0));
             near.push(5, Vector2::new(0.5, 0.0));
             near
         };
+        let replaced = |slot: usize, offset: Vector2<f64>| {
+            let mut near = listed();
+            near.replace(slot, offset);
+            (near.nearest(), near.nearest_distance_m())
+        };
+        let d = |x: f64, y: f64| (Some(Vector2::new(x, y)), Some(Vector2::new(x, y).norm_squared().sqrt()));
+        assert_eq!(replaced(1, Vector2::new(0.0, -0.2)), d(0.0, -0.2), "as near, and slot 1 comes before 3");
+        assert_eq!(replaced(5, Vector2::new(0.0, 0.2)), d(0.2, 0.0), "as near, but slot 5 comes after 3");
+        assert_eq!(replaced(7, Vector2::new(0.0, 0.1)), d(0.0, 0.1), "nearer");
+        assert_eq!(replaced(3, Vector2::new(0.9, 0.0)), d(0.5, 0.0), "the nearest moved away: found again");
+        assert_eq!(replaced(3, Vector2::new(2.0, 0.0)), d(0.5, 0.0), "the nearest left the radius");
+        assert_eq!(replaced(5, Vector2::new(2.0, 0.0)), d(0.2, 0.0), "another left the radius");
         let mut near = listed();
-        near.replace(1, Vector2::new(0.0, -0.2));
-        assert_eq!(near.nearest(), Some(Vector2::new(0.0, -0.2)), "slot 1 comes before slot 3");
-        let mut near = listed();
-        near.replace(5, Vector2::new(0.0, 0.2));
-        assert_eq!(near.nearest(), Some(Vector2::new(0.2, 0.0)), "slot 5 comes after slot 3");
         near.replace(3, Vector2::new(2.0, 0.0));
-        assert_eq!(near.nearest(), Some(Vector2::new(0.0, 0.2)), "the nearest left: found again");
-        assert_eq!(near.offsets(), [Vector2::new(0.0, 0.2)], "slot 3 left the radius");
+        near.replace(5, Vector2::new(2.0, 0.0));
+        assert_eq!((near.nearest(), near.nearest_distance_m()), (None, None), "none left");
+        let mut near = Neighbourhood::new(1.0);
+        near.push(2, Vector2::new(0.5, 0.0));
+        near.push(4, Vector2::new(0.2, 0.0));
+        near.replace(2, Vector2::new(2.0, 0.0));
+        assert_eq!(near.nearest(), Some(Vector2::new(0.2, 0.0)), "one before the nearest left");
     }
 
     #[test]
