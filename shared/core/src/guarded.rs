@@ -445,7 +445,10 @@ fn plan(controller: &Controller, s: &mut GuardedState, at: &Situation<'_>) -> In
     let towards_goal = || {
         let way = comfortable();
         let deviation = way.map_or(PI, |p| p.1);
-        if deviation <= SQUEEZE_GAIN_RAD {
+        // A narrow way is taken only while a beam sees through it (`seen_open`): with no beam
+        // reading that far, whatever the search found would be refused, so it does not run.
+        let open = cfg.avoidance.memory.max_hit_distance_m;
+        if deviation <= SQUEEZE_GAIN_RAD || !at.distances.iter().any(|&d| d >= open) {
             return way.map(|p| (p, false));
         }
         let sweep = (deviation - SQUEEZE_GAIN_RAD).min(SQUEEZE_MAX_DEFLECTION_RAD);
@@ -455,7 +458,7 @@ fn plan(controller: &Controller, s: &mut GuardedState, at: &Situation<'_>) -> In
             .chain(tight(preferred_side.other()))
             .min_by(|a, b| a.1.total_cmp(&b.1));
         tight
-            .filter(|p| seen_open(at, p.2, cfg.avoidance.memory.max_hit_distance_m))
+            .filter(|p| seen_open(at, p.2, open))
             .map(|p| (p, true))
             .or(way.map(|p| (p, false)))
     };
