@@ -457,10 +457,7 @@ fn plan(controller: &Controller, s: &mut GuardedState, at: &Situation<'_>) -> In
             .into_iter()
             .chain(tight(preferred_side.other()))
             .min_by(|a, b| a.1.total_cmp(&b.1));
-        tight
-            .filter(|p| seen_open(at, p.2, open))
-            .map(|p| (p, true))
-            .or(way.map(|p| (p, false)))
+        tight.filter(|p| seen_open(at, p.2, open)).map(|p| (p, true)).or(way.map(|p| (p, false)))
     };
 
     // The way toward the goal, once searched this cycle (the searches are pure: when they run
