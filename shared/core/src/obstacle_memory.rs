@@ -440,15 +440,6 @@ impl Neighbourhood {
         }
     }
 
-    /// The points of `memory` within `radius_m` of `centre`.
-    pub fn around(memory: &ObstacleMemory, centre: &Point2<f64>, radius_m: f64) -> Self {
-        let mut near = Self::new(radius_m);
-        for (slot, p) in memory.points().iter().enumerate() {
-            near.push(slot, p.position - centre);
-        }
-        near
-    }
-
     pub fn offsets(&self) -> &[Vector2<f64>] {
         &self.offsets
     }
@@ -536,6 +527,15 @@ mod tests {
     use std::f64::consts::PI;
 
     const FAR: f64 = 0.4;
+
+    /// The points of `memory` within `radius_m` of `centre`, by a pass of their own.
+    fn around(memory: &ObstacleMemory, centre: &Point2<f64>, radius_m: f64) -> Neighbourhood {
+        let mut near = Neighbourhood::new(radius_m);
+        for (slot, p) in memory.points().iter().enumerate() {
+            near.push(slot, p.position - centre);
+        }
+        near
+    }
 
     fn seen(memory: &mut ObstacleMemory, distances: Distances, pose: &Pose) {
         let beams = BeamModel::new(&SensorFrames::new(0.1), &MemoryConfig::default());
@@ -736,14 +736,14 @@ mod tests {
         let mut memory = ObstacleMemory::default();
         memory.insert(Point2::new(1.2, 1.0));
         memory.insert(Point2::new(2.0, 1.0));
-        let near = Neighbourhood::around(&memory, &Point2::new(1.0, 1.0), 0.5);
+        let near = around(&memory, &Point2::new(1.0, 1.0), 0.5);
         assert_eq!(near.offsets().len(), 1);
         assert!((near.offsets()[0] - Vector2::new(0.2, 0.0)).norm() < 1e-12);
         assert_eq!(near.nearest(), Some(near.offsets()[0]));
         memory.insert(Point2::new(0.9, 1.1));
-        let near = Neighbourhood::around(&memory, &Point2::new(1.0, 1.0), 0.5);
+        let near = around(&memory, &Point2::new(1.0, 1.0), 0.5);
         assert!((near.nearest().unwrap() - Vector2::new(-0.1, 0.1)).norm() < 1e-12, "the nearest of two");
-        assert_eq!(Neighbourhood::around(&ObstacleMemory::default(), &Point2::origin(), 0.5).nearest(), None);
+        assert_eq!(around(&ObstacleMemory::default(), &Point2::origin(), 0.5).nearest(), None);
     }
 
     #[test]
