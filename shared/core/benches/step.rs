@@ -1,8 +1,8 @@
 //! Micro-benchmark of the control cycle: `cargo bench -p detour-core`.
 //!
-//! The handout's strategy, and the guarded one with its obstacle memory empty and full (every
-//! point near enough to be checked by the direction search and the safety layer), its points in
-//! the order generated or sorted by bearing.
+//! The handout's strategy, and the guarded one with its obstacle memory empty and full: every
+//! point near enough to be checked by the direction search and the safety layer, in the order
+//! generated or sorted by bearing; or along two walls, as a robot driving between them fills it.
 
 use detour_core::avoidance::Strategy;
 use detour_core::config::CoreConfig;
@@ -50,21 +50,38 @@ fn guarded_empty_memory(bencher: divan::Bencher, (_, raw): (&str, [u16; 6])) {
 
 #[divan::bench(args = READINGS)]
 fn guarded_full_memory(bencher: divan::Bencher, (_, raw): (&str, [u16; 6])) {
-    bench(bencher, &controller(Strategy::Guarded), &full_memory(false), raw);
+    bench(bencher, &controller(Strategy::Guarded), &full_memory(around(false)), raw);
 }
 
 /// The same points stored in order of bearing, as a robot passing along surfaces stores them:
 /// a direction's blockers then sit together, far down the array for most directions.
 #[divan::bench(args = READINGS)]
 fn guarded_full_memory_by_bearing(bencher: divan::Bencher, (_, raw): (&str, [u16; 6])) {
-    bench(bencher, &controller(Strategy::Guarded), &full_memory(true), raw);
+    bench(bencher, &controller(Strategy::Guarded), &full_memory(around(true)), raw);
 }
 
-/// Past the cold-start scan, with a full memory of points 12 to 30 cm from the robot, all around
-/// it, in the order they are generated or sorted by bearing.
-fn full_memory(by_bearing: bool) -> ControllerState {
+/// The memory as a robot leaves it after driving between two walls 0.5 m apart: points along
+/// 1.5 m of each (the distance after which points are forgotten), from 1.2 m behind the robot
+/// to 0.3 m ahead, about half of them within the beams' reach. The clutter sweep's fullest
+/// memories are like this one: of 200 points or more, half within 0.5 m of the robot.
+#[divan::bench(args = READINGS)]
+fn guarded_full_memory_along_walls(bencher: divan::Bencher, (_, raw): (&str, [u16; 6])) {
+    bench(bencher, &controller(Strategy::Guarded), &full_memory(along_walls()), raw);
+}
+
+/// Past the cold-start scan, with a full memory of `points`.
+fn full_memory(points: Vec<Point2<f64>>) -> ControllerState {
     let mut state = ControllerState::default();
     state.guarded.phase = detour_core::guarded::Phase::GoToGoal;
+    for point in points {
+        state.memory.insert(point);
+    }
+    state
+}
+
+/// Points 12 to 30 cm from the robot, all around it, in the order they are generated or sorted
+/// by bearing.
+fn around(by_bearing: bool) -> Vec<Point2<f64>> {
     let mut points: Vec<(f64, f64)> =
         (0..MEMORY_CAPACITY).map(|k| (k as f64 * 0.37, 0.12 + 0.18 * (k % 7) as f64 / 6.0)).collect();
     if by_bearing {
@@ -72,8 +89,22 @@ fn full_memory(by_bearing: bool) -> ControllerState {
             a.0.rem_euclid(std::f64::consts::TAU).total_cmp(&b.0.rem_euclid(std::f64::consts::TAU))
         });
     }
-    for (angle, range) in points {
-        state.memory.insert(Point2::new(0.2 + range * angle.cos(), 0.3 + range * angle.sin()));
-    }
-    state
+    points
+        .into_iter()
+        .map(|(angle, range)| Point2::new(0.2 + range * angle.cos(), 0.3 + range * angle.sin()))
+        .collect()
+}
+
+/// Points on the walls either side of the robot's heading, 0.25 m away, stored as it passed
+/// them: the two walls' points alternate, from the farthest behind.
+fn along_walls() -> Vec<Point2<f64>> {
+    let pose = Pose::new(0.2, 0.3, 0.4);
+    let per_wall = MEMORY_CAPACITY / 2;
+    (0..MEMORY_CAPACITY)
+        .map(|k| {
+            let along = -1.2 + 1.5 * (k / 2) as f64 / per_wall as f64;
+            let lateral = if k % 2 == 0 { 0.25 } else { -0.25 };
+            pose.isometry() * Point2::new(along, lateral)
+        })
+        .collect()
 }

@@ -105,13 +105,19 @@ impl MemoryConfig {
 /// Seen from the robot's centre, a beam's cone lies within its half-angle of its axis (the
 /// sensors sit on the ring and look outward along its radius, Table 4.1), and its hits are at
 /// least the ring's radius away: a point within the merge radius of a hit is within the
-/// half-angle plus the angle that radius subtends there.
+/// half-angle plus the angle that radius subtends there. And a cone's points lie within its
+/// length over cos(half-angle) of its origin, which is at most the ring's outer radius from the
+/// centre: what no beam reaches is told by its distance alone.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BeamModel {
     cfg: MemoryConfig,
     /// o_{S_i}, robot frame.
     origins: [Point2<f64>; SENSOR_COUNT],
+    /// The largest |o_{S_i}|, metres.
+    outer_ring_m: f64,
     tan_half: f64,
+    /// 1 / cos(half-angle): a cone of length l holds points up to l times this from its origin.
+    secant_half: f64,
     /// The arc's spread across a beam, the same for every beam: one rotation per arc point.
     spread: [Rotation2<f64>; ARC_POINTS],
     /// The directions a beam's cone can reach.
@@ -124,11 +130,14 @@ impl BeamModel {
     pub fn new(frames: &SensorFrames, cfg: &MemoryConfig) -> Self {
         let half = cfg.beam_half_angle_deg.to_radians();
         let origins = std::array::from_fn(|i| frames.origin(i));
-        let ring = origins.iter().map(|o: &Point2<f64>| o.coords.norm()).fold(f64::INFINITY, f64::min);
+        let radii = origins.map(|o: Point2<f64>| o.coords.norm());
+        let ring = radii.iter().copied().fold(f64::INFINITY, f64::min);
         Self {
             cfg: *cfg,
             origins,
+            outer_ring_m: radii.iter().copied().fold(0.0, f64::max),
             tan_half: half.tan(),
+            secant_half: 1.0 / half.cos(),
             spread: std::array::from_fn(|k| {
                 let across =
                     if ARC_POINTS > 1 { 2.0 * k as f64 / (ARC_POINTS - 1) as f64 - 1.0 } else { 0.0 };
@@ -213,7 +222,16 @@ impl ObstacleMemory {
         cycle_period_s: f64,
         near: &mut Neighbourhood,
     ) {
-        let BeamModel { cfg, origins, tan_half, spread, clearing_window, hit_window } = model;
+        let BeamModel {
+            cfg,
+            origins,
+            outer_ring_m,
+            tan_half,
+            secant_half,
+            spread,
+            clearing_window,
+            hit_window,
+        } = model;
         // A point is too old once more than the age limit's cycles have passed since it was seen,
         // that is, if it was last seen before cycle `seen_by`.
         let seen_by = self.cycle.saturating_sub((cfg.max_age_s / cycle_period_s).ceil() as u64);
@@ -248,13 +266,16 @@ impl ObstacleMemory {
         // A point farther than the merge radius (and a margin far above rounding) outside the
         // hits' bounding box is farther than that from every hit, in the same floating-point
         // differences the merge test takes (rounding is monotone): it skips the test.
-        let reach = cfg.merge_radius_m * (1.0 + 1e-9) + 1e-12;
+        let merge_reach = cfg.merge_radius_m * (1.0 + 1e-9) + 1e-12;
         let (low, high) = hits.iter().fold(
             (Point2::new(f64::INFINITY, f64::INFINITY), Point2::new(f64::NEG_INFINITY, f64::NEG_INFINITY)),
             |(low, high), h| (low.inf(h), high.sup(h)),
         );
         let far_from_hits = |p: &Point2<f64>| {
-            low.x - p.x > reach || p.x - high.x > reach || low.y - p.y > reach || p.y - high.y > reach
+            low.x - p.x > merge_reach
+                || p.x - high.x > merge_reach
+                || low.y - p.y > merge_reach
+                || p.y - high.y > merge_reach
         };
         // A beam clears points up to `end` along it, and only those whose lateral offset is at
         // most along·tan(half) − CLEAR_LATERAL_MARGIN_M: a beam whose end·tan(half) is below the
@@ -263,14 +284,23 @@ impl ObstacleMemory {
         let mut clearing = [(Point2::origin(), Vector2::zeros(), 0.0); SENSOR_COUNT];
         let mut clearing_count = 0;
         let mut clearing_sectors = SectorIndex::default();
+        let mut longest_clearing = 0.0f64;
         for (&(origin, axis), &d) in beams.iter().zip(distances) {
             let end = d - cfg.clear_tolerance_m;
             if end * tan_half >= CLEAR_LATERAL_MARGIN_M {
                 clearing[clearing_count] = (origin, axis, end);
                 clearing_sectors.add(1 << clearing_count, clearing_window.around(&axis));
                 clearing_count += 1;
+                longest_clearing = longest_clearing.max(end);
             }
         }
+        // Beyond `reach` of the robot's centre a point is in no clearing cone, farther than the
+        // merge radius from every hit (hits are stored short of `max_hit_distance_m` from the
+        // ring) and outside the neighbourhood: only its age and the distance travelled concern
+        // it. The relative margin is far above the rounding of the tests it spares.
+        let hits_reach = if hit_count > 0 { cfg.max_hit_distance_m + cfg.merge_radius_m } else { 0.0 };
+        let reach = (outer_ring_m + (longest_clearing * secant_half).max(hits_reach)) * (1.0 + 1e-9) + 1e-12;
+        let reach_squared = (reach * reach).max(near.radius_squared);
         let cleared = |p: &Point2<f64>, candidates: u32| {
             items(candidates).any(|j| {
                 let (origin, axis, end) = &clearing[j];
@@ -288,6 +318,11 @@ impl ObstacleMemory {
             let p = self.points[i];
             let stale = p.seen_cycle < seen_by || self.odometer_m - p.seen_odometer_m > cfg.max_travel_m;
             let offset = p.position - centre;
+            if !stale && offset.norm_squared() > reach_squared {
+                // Beyond every beam, hit and the neighbourhood: kept as it is.
+                i += 1;
+                continue;
+            }
             let bearing = sector(&offset);
             if stale || cleared(&p.position, clearing_sectors.items_in(bearing)) {
                 self.len -= 1;
@@ -632,9 +667,9 @@ mod tests {
         // distance to the bit (the centre and their offsets are binary fractions): ties, decided
         // by the order the swap-removals leave. Readings clear points, refresh them and add hits;
         // at a full memory, readings too short to clear anything make every hit replace a point
-        // in place, the hits at 0.25 m beyond the radius and the others within it. What observe
-        // lists must be the memory it leaves, in order, within the radius, and the first of the
-        // nearest.
+        // in place, the hits at 0.25 m beyond the radius and the others within it. A third of the
+        // runs list a neighbourhood wider than any beam reaches. What observe lists must be the
+        // memory it leaves, in order, within the radius, and the first of the nearest.
         let (frames, cfg) = (SensorFrames::new(0.1), MemoryConfig::default());
         let model = BeamModel::new(&frames, &cfg);
         let mut seed = 0x2545_f491_4f6c_dd1d_u64;
@@ -644,9 +679,10 @@ mod tests {
             seed ^= seed << 17;
             (seed >> 11) as f64 / (1u64 << 53) as f64
         };
-        let (radius, now) = (0.3, 700);
+        let now = 700;
         let mut replacing = 0;
         for run in 0..400 {
+            let radius = if run % 3 == 2 { 0.6 } else { 0.3 };
             let mut at_64th = || (next() * 64.0).floor() / 64.0 - 0.5;
             let centre = Point2::new(at_64th(), at_64th());
             let pose = Pose::new(centre.x, centre.y, 6.3 * next());
@@ -768,17 +804,19 @@ mod tests {
     }
 
     #[test]
-    fn the_bearing_filter_spares_no_point_a_beam_clears_or_a_hit_refreshes() {
-        // Points on a fine polar grid around a robot, at headings that put the sectors' edges at
-        // ever other places across the beams (0.1 rad does not divide 22.5°), against readings
-        // that clear (far), hit (near) or both. Each point is alone in its memory, so its fate
+    fn the_filters_spare_no_point_a_beam_clears_or_a_hit_refreshes() {
+        // Points on a fine polar grid around a robot, out beyond every beam's reach, at headings
+        // that put the sectors' edges at ever other places across the beams (0.1 rad does not
+        // divide 22.5°), against readings that clear (far), hit (near) or both; and the points
+        // that lie farthest from the robot's centre for what they are: each cone's far corners,
+        // and each hit's merge disc's far edge. Each point is alone in its memory, so its fate
         // is decided by the beams and hits alone: cleared exactly when a beam's exact test
         // clears it, refreshed exactly when a hit lies within the merge radius.
         let (frames, cfg) = (SensorFrames::new(0.1), MemoryConfig::default());
         let model = BeamModel::new(&frames, &cfg);
         let half = cfg.beam_half_angle_deg.to_radians();
         let centre = Point2::new(0.3, -0.2);
-        let grid: Vec<Point2<f64>> = (0..30)
+        let grid: Vec<Point2<f64>> = (0..45)
             .flat_map(|r| (0..240).map(move |a| (0.09 + 0.011 * r as f64, a as f64 * PI / 120.0 + 0.3)))
             .map(|(r, a)| centre + Vector2::new(a.cos(), a.sin()) * r)
             .collect();
@@ -802,24 +840,37 @@ mod tests {
                         && w.perp(axis).abs() <= along * tan_half - CLEAR_LATERAL_MARGIN_M
                 })
             };
+            let hits: Vec<Point2<f64>> = beams
+                .iter()
+                .zip(distances)
+                .filter(|(_, d)| *d < cfg.max_hit_distance_m)
+                .flat_map(|(&(origin, axis), d)| {
+                    let d = if d <= 0.03 { 0.0 } else { d };
+                    (0..ARC_POINTS).map(move |k| {
+                        let across = 2.0 * k as f64 / (ARC_POINTS - 1) as f64 - 1.0;
+                        origin + (Rotation2::new(across * half) * axis) * d
+                    })
+                })
+                .collect();
             let hit = |p: &Point2<f64>| {
-                beams.iter().zip(distances).filter(|(_, d)| *d < cfg.max_hit_distance_m).any(
-                    |((origin, axis), d)| {
-                        let d = if d <= 0.03 { 0.0 } else { d };
-                        (0..ARC_POINTS).any(|k| {
-                            let across = 2.0 * k as f64 / (ARC_POINTS - 1) as f64 - 1.0;
-                            let h = origin + (Rotation2::new(across * half) * axis) * d;
-                            (h - p).norm_squared() <= cfg.merge_radius_m * cfg.merge_radius_m
-                        })
-                    },
-                )
+                hits.iter().any(|h| (h - p).norm_squared() <= cfg.merge_radius_m * cfg.merge_radius_m)
             };
+            let far_corners = beams.iter().zip(distances).flat_map(|(&(origin, axis), d)| {
+                let along = (d - cfg.clear_tolerance_m) * (1.0 - 1e-6);
+                let lateral = along * half.tan() - CLEAR_LATERAL_MARGIN_M * (1.0 + 1e-6);
+                [-1.0, 1.0]
+                    .map(|side| origin + axis * along + Vector2::new(-axis.y, axis.x) * (side * lateral))
+            });
+            let merge_edges =
+                hits.iter().map(|h| h + (h - centre).normalize() * (cfg.merge_radius_m * (1.0 - 1e-6)));
+            let targeted: Vec<Point2<f64>> = far_corners.chain(merge_edges).collect();
             let (mut gone, mut refreshed) = (0, 0);
-            for p in &grid {
+            for p in grid.iter().chain(&targeted) {
                 let mut memory = ObstacleMemory::default();
                 memory.insert(*p);
                 memory.advance(0.0);
-                memory.observe(&distances, &model, &pose, 0.03, 0.01, &mut Neighbourhood::new(0.5));
+                // No neighbourhood to list: the beams' and hits' reach alone decide what is tested.
+                memory.observe(&distances, &model, &pose, 0.03, 0.01, &mut Neighbourhood::new(0.0));
                 let kept = memory.points().iter().find(|q| q.position == *p);
                 assert_eq!(kept.is_none(), cleared(p), "{p} at heading {heading} with {distances:?}");
                 if let Some(kept) = kept {
