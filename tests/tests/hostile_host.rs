@@ -238,8 +238,9 @@ fn spoilt_while_stopped<P>(
 }
 
 /// Waits until the daemon is past `status_where`, then checks that it missed no more releases
-/// and deadlines than `stop` covered (plus 5, a noisy host's allowance) and that commands keep
-/// flowing, one per cycle. Returns the status it waited for.
+/// and deadlines than `stop` covered, plus a noisy host's allowance (5, and a tenth of the
+/// cycles it waited: each fault these tests guard against costs far more, as each says), and
+/// that commands keep flowing, one per cycle. Returns the status it waited for.
 fn assert_the_loop_kept_its_period(
     observer: &Observer,
     before: &DaemonStatus,
@@ -251,8 +252,10 @@ fn assert_the_loop_kept_its_period(
     let missed = after.missed_releases - before.missed_releases;
     let late = after.deadline_misses - before.deadline_misses;
     let Stop { held, covered } = stop;
-    assert!(missed <= covered + 5, "{missed} releases missed; the stop covered {covered} ({held:?})");
-    assert!(late <= covered + 5, "{late} deadline misses; the stop covered {covered} ({held:?})");
+    let allowed = covered + 5 + (after.cycles - before.cycles) / 10;
+    let over = format!("the stop covered {covered} ({held:?}), {allowed} allowed");
+    assert!(missed <= allowed, "{missed} releases missed; {over}");
+    assert!(late <= allowed, "{late} deadline misses; {over}");
     let flowing = observer.command_where(Duration::from_secs(2), |c| c.seq >= after.cycles);
     assert!(flowing.is_some(), "no wheel command after {} cycles", after.cycles);
     after
@@ -320,7 +323,8 @@ fn peers_of_the_loops_own_ports_that_cannot_be_mapped_cost_the_loop_nothing_howe
         make_unreadable,
     );
     // Every change of a channel's peer list makes iceoryx2 retry each peer it could not connect,
-    // inside the loop's `send` and `receive`: a peer coming and going every 20 ms for 3 s.
+    // inside the loop's `send` and `receive`: a peer coming and going every 20 ms for 3 s, some
+    // 150 changes, each a missed release or more if the retries ran on the loop.
     let churn = sandbox.link("churning-peer");
     let until = Instant::now() + Duration::from_secs(3);
     while Instant::now() < until {

@@ -1,13 +1,14 @@
 //! A private iceoryx2 world: its own root path and shared-memory prefix, removed when dropped.
 //! Tests and benchmarks run every process they start inside one, so parallel runs never meet
-//! and nothing is left in `/dev/shm` afterwards.
+//! and nothing is left in `/dev/shm` afterwards. A process killed before it could drop its
+//! sandboxes leaves them behind: the next sandbox of the same kind removes them.
 
-use std::os::unix::fs::DirBuilderExt;
+use std::os::unix::fs::{DirBuilderExt, MetadataExt};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use crate::ipc::{IpcConfig, PREFIX_ENV, ROOT_ENV};
+use crate::ipc::{IpcConfig, PREFIX_ENV, ROOT_ENV, current_uid};
 
 pub struct Sandbox {
     pub root: PathBuf,
@@ -15,8 +16,10 @@ pub struct Sandbox {
 }
 
 impl Sandbox {
-    /// A fresh sandbox; `tag` (a few letters) makes its names recognisable.
+    /// A fresh sandbox; `tag` (a few letters) makes its names recognisable. First removes what
+    /// sandboxes of the same tag left behind when their process died.
     pub fn new(tag: &str) -> Self {
+        remove_left_behind(tag);
         static COUNTER: AtomicUsize = AtomicUsize::new(0);
         let id = format!("{tag}{}x{}", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed));
         let sandbox = Self { root: PathBuf::from(format!("/tmp/{id}/")), prefix: format!("{id}_") };
@@ -74,6 +77,33 @@ impl Sandbox {
     }
 }
 
+/// The process that made the sandbox whose root directory or shared-memory object is `name`
+/// (`<tag><pid>x<counter>` then `/` or `_…`), if it is one of `tag`'s.
+fn maker(tag: &str, name: &str) -> Option<u32> {
+    let (pid, rest) = name.strip_prefix(tag)?.split_once('x')?;
+    let counter = rest.split('_').next()?;
+    let digits = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
+    (digits(pid) && digits(counter)).then(|| pid.parse().ok())?
+}
+
+/// Removes the root directories in /tmp and the /dev/shm objects of `tag`'s sandboxes whose
+/// process is gone, and only ours: another user's are not ours to judge.
+fn remove_left_behind(tag: &str) {
+    let uid = current_uid();
+    for dir in ["/tmp", "/dev/shm"] {
+        for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+            let name = entry.file_name().to_string_lossy().into_owned();
+            let Some(pid) = maker(tag, &name) else { continue };
+            let ours = entry.metadata().is_ok_and(|m| m.uid() == uid);
+            if ours && !Path::new(&format!("/proc/{pid}")).exists() {
+                let path = entry.path();
+                let _ =
+                    if path.is_dir() { std::fs::remove_dir_all(&path) } else { std::fs::remove_file(&path) };
+            }
+        }
+    }
+}
+
 impl Drop for Sandbox {
     fn drop(&mut self) {
         let names: Vec<String> = self.shm_entries().collect();
@@ -81,5 +111,43 @@ impl Drop for Sandbox {
             let _ = std::fs::remove_file(Path::new("/dev/shm").join(name));
         }
         let _ = std::fs::remove_dir_all(&self.root);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_sandbox_names_its_maker() {
+        assert_eq!(maker("dt", "dt1234x7"), Some(1234));
+        assert_eq!(maker("dt", "dt1234x7_9204dd18_node.0_10_0.global_mgmt"), Some(1234));
+        for other in ["dt1234x", "dtx7", "dt12a4x7_", "dtbench1234x7", "xdt1234x7", "detour0_92"] {
+            assert_eq!(maker("dt", other), None, "{other}");
+        }
+    }
+
+    #[test]
+    fn what_a_dead_process_left_behind_goes_and_what_a_live_one_holds_stays() {
+        let mut child = std::process::Command::new("true").spawn().expect("true runs");
+        let dead = child.id();
+        child.wait().expect("reaped");
+        let live = std::process::id();
+        let names =
+            |pid: u32| (format!("/tmp/lbtest{pid}x99999"), format!("/dev/shm/lbtest{pid}x99999_segment"));
+        for pid in [dead, live] {
+            let (root, object) = names(pid);
+            std::fs::create_dir_all(Path::new(&root).join("nested")).unwrap();
+            std::fs::write(&object, b"left").unwrap();
+        }
+        let sandbox = Sandbox::new("lbtest");
+        let (root, object) = names(dead);
+        assert!(!Path::new(&root).exists() && !Path::new(&object).exists(), "the dead process's are removed");
+        let (root, object) = names(live);
+        assert!(Path::new(&root).is_dir() && Path::new(&object).is_file(), "this process's stay");
+        drop(sandbox);
+        assert!(Path::new(&object).exists(), "a sandbox removes only its own objects");
+        std::fs::remove_dir_all(&root).unwrap();
+        std::fs::remove_file(&object).unwrap();
     }
 }
