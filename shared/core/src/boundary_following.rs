@@ -8,16 +8,20 @@
 //! handout's reference \[1\]) keeps a boundary on one side.
 //!
 //! ```
-//! use detour_core::boundary_following::{SWEEP_STEP_RAD, Side, first_free_direction, free_distance};
+//! use detour_core::boundary_following::{SWEEP_STEP_RAD, Side, Surroundings, SweepStep, free_distance};
 //! use nalgebra::Vector2;
 //! // A wall 0.2 m ahead, across the way.
 //! let wall: Vec<_> = (-10..=10).map(|i| Vector2::new(0.2, 0.02 * i as f64)).collect();
 //! assert!((free_distance(&wall, &Vector2::x(), 0.1, 1.0) - 0.1).abs() < 1e-3);
 //! // Sweeping left from straight ahead, the first direction free for 0.15 m.
-//! let angle = first_free_direction(&wall, 0.0, Side::Right, std::f64::consts::PI, 0.1, 0.15, SWEEP_STEP_RAD).unwrap();
+//! let step = SweepStep::new(SWEEP_STEP_RAD);
+//! let angle = Surroundings::new(&wall)
+//!     .first_free_direction(0.0, Side::Right, std::f64::consts::PI, 0.1, 0.15, &step)
+//!     .unwrap();
 //! assert!(angle > 0.5 && angle < 1.6, "{angle}");
 //! ```
 
+use std::cell::Cell;
 use std::f64::consts::PI;
 
 use nalgebra::{Rotation2, Vector2};
@@ -54,6 +58,34 @@ impl Side {
 pub const SWEEP_STEP_RAD: f64 = PI / 12.0;
 /// Bisections of the step that crossed from blocked to free.
 pub const REFINEMENTS: usize = 3;
+
+/// A direction search's step, with its rotations either way computed once: a sine and cosine
+/// cost ten times a rotation's products, and the searches turn by the same few steps every
+/// cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SweepStep {
+    angle_rad: f64,
+    /// By +angle, for a boundary on the right, and by −angle.
+    turns: [Rotation2<f64>; 2],
+}
+
+impl SweepStep {
+    pub fn new(angle_rad: f64) -> Self {
+        Self { angle_rad, turns: [Rotation2::new(angle_rad), Rotation2::new(-angle_rad)] }
+    }
+
+    pub fn angle_rad(&self) -> f64 {
+        self.angle_rad
+    }
+
+    /// The turn away from the boundary on `side`.
+    fn turn(&self, side: Side) -> &Rotation2<f64> {
+        match side {
+            Side::Right => &self.turns[0],
+            Side::Left => &self.turns[1],
+        }
+    }
+}
 
 /// How far a disc of radius `half_width_m` can move from the origin along the unit `direction`
 /// before it touches one of `offsets` (points relative to its centre), capped at `horizon_m`.
@@ -128,72 +160,121 @@ fn unit(angle: f64) -> Vector2<f64> {
     Vector2::new(angle.cos(), angle.sin())
 }
 
-/// Sweeps from `start_rad` away from the boundary on `side` (counter-clockwise for a boundary on
-/// the right) through at most `max_sweep_rad` in steps of `step_rad`, and returns the first
-/// direction along which the body, widened to `half_width_m`, can travel `needed_m`. `None` if
-/// every direction swept is blocked. [`SWEEP_STEP_RAD`] (15°) suits a boundary; a way barely
-/// wider than the body is free over a few degrees only, which needs finer steps.
-pub fn first_free_direction(
-    offsets: &[Vector2<f64>],
-    start_rad: f64,
-    side: Side,
-    max_sweep_rad: f64,
-    half_width_m: f64,
-    needed_m: f64,
-    step_rad: f64,
-) -> Option<f64> {
-    let sign = side.sweep_sign();
-    let mut last_blocker = 0;
-    let mut free_along =
-        |direction: &Vector2<f64>| match blocker(offsets, direction, half_width_m, needed_m, last_blocker) {
+/// The remembered points a cycle's direction searches look among (offsets from the robot's
+/// centre), and what the searches share: most of them start from the same direction (the
+/// goal's), blocked by the same point, so each search starts from where the previous one found
+/// its start blocked, with the unit vector it computed for it. Neither changes what a search
+/// finds, only what it costs.
+#[derive(Debug)]
+pub struct Surroundings<'a> {
+    offsets: &'a [Vector2<f64>],
+    /// The index of the point that blocked the last search's start direction.
+    start_blocker: Cell<usize>,
+    /// The last search's start direction, radians, and its unit vector.
+    start: Cell<Option<(f64, Vector2<f64>)>>,
+}
+
+impl<'a> Surroundings<'a> {
+    pub fn new(offsets: &'a [Vector2<f64>]) -> Self {
+        Self { offsets, start_blocker: Cell::new(0), start: Cell::new(None) }
+    }
+
+    /// Sweeps from `start_rad` away from the boundary on `side` (counter-clockwise for a
+    /// boundary on the right) through at most `max_sweep_rad` in steps of `step`, and returns
+    /// the first direction along which the body, widened to `half_width_m`, can travel
+    /// `needed_m`. `None` if every direction swept is blocked. [`SWEEP_STEP_RAD`] (15°) suits a
+    /// boundary; a way barely wider than the body is free over a few degrees only, which needs
+    /// finer steps.
+    pub fn first_free_direction(
+        &self,
+        start_rad: f64,
+        side: Side,
+        max_sweep_rad: f64,
+        half_width_m: f64,
+        needed_m: f64,
+        step: &SweepStep,
+    ) -> Option<f64> {
+        let start = match self.start.get() {
+            Some((rad, unit)) if rad.to_bits() == start_rad.to_bits() => unit,
+            _ => {
+                let start = unit(start_rad);
+                self.start.set(Some((start_rad, start)));
+                start
+            }
+        };
+        let blocker_of =
+            |direction: &Vector2<f64>, from| blocker(self.offsets, direction, half_width_m, needed_m, from);
+        let Some(start_blocker) = blocker_of(&start, self.start_blocker.get()) else {
+            return Some(start_rad);
+        };
+        self.start_blocker.set(start_blocker);
+        let (sign, step_rad) = (side.sweep_sign(), step.angle_rad);
+        let mut last_blocker = start_blocker;
+        let mut free_along = |direction: &Vector2<f64>| match blocker_of(direction, last_blocker) {
             Some(index) => {
                 last_blocker = index;
                 false
             }
             None => true,
         };
-    let start = unit(start_rad);
-    if free_along(&start) {
-        return Some(start_rad);
-    }
-    let steps = (max_sweep_rad / step_rad).ceil() as usize;
-    let (mut blocked, mut free) = (0.0, None);
-    // The coarse directions are the start turned by one step after another: a few floating-point
-    // products each, where a sine and cosine of each angle cost ten times as much (the search
-    // tries up to 64 directions a cycle when surrounded). The last, clamped to the sweep's end,
-    // is taken at its angle.
-    let turn = Rotation2::new(sign * step_rad);
-    let mut turned = start;
-    for k in 1..=steps {
-        turned = turn * turned;
-        let sweep = k as f64 * step_rad;
-        let (sweep, direction) = if sweep < max_sweep_rad {
-            (sweep, turned)
-        } else {
-            (max_sweep_rad, unit(start_rad + sign * max_sweep_rad))
-        };
-        if free_along(&direction) {
-            free = Some(sweep);
-            break;
+        let steps = (max_sweep_rad / step_rad).ceil() as usize;
+        let (mut blocked, mut free) = (0.0, None);
+        // The coarse directions are the start turned by one step after another: a few floating-point
+        // products each, where a sine and cosine of each angle cost ten times as much (the search
+        // tries up to 64 directions a cycle when surrounded). The last, clamped to the sweep's end,
+        // is taken at its angle.
+        let turn = step.turn(side);
+        let mut turned = start;
+        for k in 1..=steps {
+            turned = turn * turned;
+            let sweep = k as f64 * step_rad;
+            let (sweep, direction) = if sweep < max_sweep_rad {
+                (sweep, turned)
+            } else {
+                (max_sweep_rad, unit(start_rad + sign * max_sweep_rad))
+            };
+            if free_along(&direction) {
+                free = Some(sweep);
+                break;
+            }
+            blocked = sweep;
         }
-        blocked = sweep;
-    }
-    let mut free = free?;
-    for _ in 0..REFINEMENTS {
-        let mid = 0.5 * (blocked + free);
-        if free_along(&unit(start_rad + sign * mid)) {
-            free = mid;
-        } else {
-            blocked = mid;
+        let mut free = free?;
+        for _ in 0..REFINEMENTS {
+            let mid = 0.5 * (blocked + free);
+            if free_along(&unit(start_rad + sign * mid)) {
+                free = mid;
+            } else {
+                blocked = mid;
+            }
         }
+        Some(start_rad + sign * free)
     }
-    Some(start_rad + sign * free)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use std::f64::consts::FRAC_PI_2;
+
+    /// One search among `offsets`, in steps of [`SWEEP_STEP_RAD`].
+    fn search(
+        offsets: &[Vector2<f64>],
+        start: f64,
+        side: Side,
+        sweep: f64,
+        w: f64,
+        needed: f64,
+    ) -> Option<f64> {
+        Surroundings::new(offsets).first_free_direction(
+            start,
+            side,
+            sweep,
+            w,
+            needed,
+            &SweepStep::new(SWEEP_STEP_RAD),
+        )
+    }
 
     fn wall_ahead(distance: f64) -> Vec<Vector2<f64>> {
         (-20..=20).map(|i| Vector2::new(distance, 0.01 * i as f64)).collect()
@@ -256,24 +337,71 @@ mod tests {
 
     #[test]
     fn an_open_start_direction_is_taken_as_it_is() {
-        assert_eq!(
-            first_free_direction(&wall_ahead(0.5), 0.0, Side::Right, PI, 0.1, 0.2, SWEEP_STEP_RAD),
-            Some(0.0)
-        );
+        assert_eq!(search(&wall_ahead(0.5), 0.0, Side::Right, PI, 0.1, 0.2), Some(0.0));
     }
 
     #[test]
     fn the_sweep_turns_away_from_the_boundary_side() {
         let wall = wall_ahead(0.15);
-        let left = first_free_direction(&wall, 0.0, Side::Right, PI, 0.1, 0.2, SWEEP_STEP_RAD).unwrap();
-        let right = first_free_direction(&wall, 0.0, Side::Left, PI, 0.1, 0.2, SWEEP_STEP_RAD).unwrap();
+        let left = search(&wall, 0.0, Side::Right, PI, 0.1, 0.2).unwrap();
+        let right = search(&wall, 0.0, Side::Left, PI, 0.1, 0.2).unwrap();
         assert!(left > 0.0 && left <= FRAC_PI_2 + 1e-9, "{left}");
         assert!((left + right).abs() < 1e-9, "a symmetric wall gives mirrored answers: {left} {right}");
     }
 
     #[test]
+    fn searches_sharing_their_surroundings_find_what_each_would_find_alone() {
+        // Random clutter and walls with gaps, each searched twenty times in a row from the same
+        // or other starts (which the shared start vector must tell apart), either side, at other
+        // widths, lengths and steps: what the shared start blocker and start vector change is
+        // the cost alone.
+        let mut seed = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let steps = [SweepStep::new(SWEEP_STEP_RAD), SweepStep::new(PI / 72.0)];
+        let (mut free, mut blocked) = (0, 0);
+        for layout in 0..60 {
+            let count = 20 + (next() * 120.0) as usize;
+            let points: Vec<_> = (0..count)
+                .map(|i| {
+                    if layout % 2 == 0 {
+                        unit(next() * 2.0 * PI) * (0.11 + 0.3 * next())
+                    } else {
+                        let gap = if i % 10 < 2 { 0.5 } else { 0.0 };
+                        Vector2::new(
+                            0.15 + 0.1 * (layout % 3) as f64,
+                            -0.6 + 1.2 * i as f64 / count as f64 + gap,
+                        )
+                    }
+                })
+                .collect();
+            let shared = Surroundings::new(&points);
+            for k in 0..20 {
+                let start = match k % 4 {
+                    0 | 1 => 0.7,
+                    2 => [0.0, -0.0][k / 4 % 2],
+                    _ => next() * 2.0 * PI - PI,
+                };
+                let side = if next() < 0.5 { Side::Right } else { Side::Left };
+                let (sweep, w, needed) = (0.3 + 6.0 * next(), 0.1 + 0.05 * next(), 0.02 + 0.4 * next());
+                let step = &steps[k % 2];
+                let alone =
+                    Surroundings::new(&points).first_free_direction(start, side, sweep, w, needed, step);
+                let found = shared.first_free_direction(start, side, sweep, w, needed, step);
+                assert_eq!(found.map(f64::to_bits), alone.map(f64::to_bits), "layout {layout}, search {k}");
+                if found.is_some() { free += 1 } else { blocked += 1 }
+            }
+        }
+        assert!(free > 100 && blocked > 100, "{free} found, {blocked} not");
+    }
+
+    #[test]
     fn surrounded_no_direction_is_free() {
         let ring: Vec<_> = (0..36).map(|i| unit(i as f64 * PI / 18.0) * 0.12).collect();
-        assert_eq!(first_free_direction(&ring, 0.0, Side::Right, 2.0 * PI, 0.1, 0.05, SWEEP_STEP_RAD), None);
+        assert_eq!(search(&ring, 0.0, Side::Right, 2.0 * PI, 0.1, 0.05), None);
     }
 }

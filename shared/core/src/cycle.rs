@@ -28,7 +28,7 @@ use crate::avoidance::{Distances, Risk, Strategy, temporary_goal};
 use crate::config::{ConfigError, CoreConfig};
 use crate::controller::{Direction, PolarError};
 use crate::frames::{Pose, SENSOR_ANGLES_RAD, SENSOR_COUNT, SensorFrames, wrap_angle};
-use crate::guarded::GuardedState;
+use crate::guarded::{GuardedState, SearchSteps};
 use crate::kinematics::{Kinematics, WheelSpeeds};
 use crate::obstacle_memory::{BeamModel, ObstacleMemory};
 
@@ -188,12 +188,14 @@ impl Step {
 }
 
 /// A validated [`CoreConfig`] with everything derived from it computed once: the sensor frames
-/// H_{S_i}^R, the beams as the obstacle memory sees them and the wheel matrices.
+/// H_{S_i}^R, the beams as the obstacle memory sees them, the direction searches' steps and the
+/// wheel matrices.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Controller {
     config: CoreConfig,
     frames: SensorFrames,
     beams: BeamModel,
+    search_steps: SearchSteps,
     kinematics: Kinematics,
 }
 
@@ -225,6 +227,7 @@ impl Controller {
         let frames = SensorFrames::new(config.robot.sensor_ring_radius_m);
         Ok(Self {
             beams: BeamModel::new(&frames, &config.avoidance.memory),
+            search_steps: SearchSteps::default(),
             frames,
             kinematics: Kinematics::new(config.robot)?,
             config,
@@ -242,6 +245,11 @@ impl Controller {
     /// The beams as the obstacle memory sees them.
     pub fn beams(&self) -> &BeamModel {
         &self.beams
+    }
+
+    /// The guarded strategy's direction-search steps.
+    pub fn search_steps(&self) -> &SearchSteps {
+        &self.search_steps
     }
 
     pub fn kinematics(&self) -> &Kinematics {

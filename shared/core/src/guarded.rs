@@ -34,7 +34,7 @@ use nalgebra::{Point2, Rotation2, Vector2};
 use serde::{Deserialize, Serialize};
 
 use crate::avoidance::Distances;
-use crate::boundary_following::{SWEEP_STEP_RAD, Side, first_free_direction, moves_at_all};
+use crate::boundary_following::{SWEEP_STEP_RAD, Side, Surroundings, SweepStep, moves_at_all};
 use crate::config::{ConfigError, require_positive_at_most};
 use crate::controller::PolarError;
 use crate::cycle::{Controller, ControllerState, Diagnostics, Mode, Step};
@@ -92,6 +92,21 @@ pub const SQUEEZE_GAIN_RAD: f64 = FRAC_PI_6;
 /// A narrow way is looked for in steps of 2.5°, up to 45° either side of the goal.
 pub const SQUEEZE_STEP_RAD: f64 = PI / 72.0;
 pub const SQUEEZE_MAX_DEFLECTION_RAD: f64 = PI / 4.0;
+/// The direction searches' steps, their rotations computed once (the controller holds them).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SearchSteps {
+    /// [`SWEEP_STEP_RAD`], around an obstacle or along a boundary.
+    pub boundary: SweepStep,
+    /// [`SQUEEZE_STEP_RAD`], for a narrow way.
+    pub squeeze: SweepStep,
+}
+
+impl Default for SearchSteps {
+    fn default() -> Self {
+        Self { boundary: SweepStep::new(SWEEP_STEP_RAD), squeeze: SweepStep::new(SQUEEZE_STEP_RAD) }
+    }
+}
+
 /// A beam this close to a narrow way's direction must see through it, radians (20°).
 pub const SQUEEZE_SEEN_RAD: f64 = PI / 9.0;
 /// A narrow way must be free for this many body diameters beyond the look-ahead (or to the
@@ -424,12 +439,15 @@ fn plan(controller: &Controller, s: &mut GuardedState, at: &Situation<'_>) -> In
     let pass =
         body_half_width(controller, stop + (g.pass_margin_m - stop).max(0.0) * horizon / g.look_ahead_m);
     let preferred_side = s.deflection_side;
-    let deflection = |half_width_m: f64, needed_m: f64, side: Side, max_sweep_rad: f64, step_rad: f64| {
-        first_free_direction(near, goal_rad, side, max_sweep_rad, half_width_m, needed_m, step_rad)
+    let around = Surroundings::new(near);
+    let steps = controller.search_steps();
+    let deflection = |half_width_m: f64, needed_m: f64, side: Side, max_sweep_rad: f64, step: &SweepStep| {
+        around
+            .first_free_direction(goal_rad, side, max_sweep_rad, half_width_m, needed_m, step)
             .map(|a| (side, wrap_angle(a - goal_rad).abs(), a))
     };
     // The other side wins only by SIDE_HYSTERESIS_RAD, so it is searched no further than that.
-    let comfortable = |side: Side, sweep: f64| deflection(pass, horizon, side, sweep, SWEEP_STEP_RAD);
+    let comfortable = |side: Side, sweep: f64| deflection(pass, horizon, side, sweep, &steps.boundary);
     let comfortable = || match comfortable(preferred_side, PI) {
         Some(p) if p.1 <= SIDE_HYSTERESIS_RAD => Some(p),
         Some(p) => comfortable(preferred_side.other(), p.1 - SIDE_HYSTERESIS_RAD).or(Some(p)),
@@ -452,7 +470,7 @@ fn plan(controller: &Controller, s: &mut GuardedState, at: &Situation<'_>) -> In
             return way.map(|p| (p, false));
         }
         let sweep = (deviation - SQUEEZE_GAIN_RAD).min(SQUEEZE_MAX_DEFLECTION_RAD);
-        let tight = |side: Side| deflection(squeeze, through, side, sweep, SQUEEZE_STEP_RAD);
+        let tight = |side: Side| deflection(squeeze, through, side, sweep, &steps.squeeze);
         let tight = tight(preferred_side)
             .into_iter()
             .chain(tight(preferred_side.other()))
@@ -477,14 +495,13 @@ fn plan(controller: &Controller, s: &mut GuardedState, at: &Situation<'_>) -> In
             let follow = body_half_width(controller, g.follow_clearance_m);
             let start = s.travel_rad - side.sweep_sign() * FOLLOW_TURN_IN_RAD;
             let along = |half_width_m: f64| {
-                first_free_direction(
-                    near,
+                around.first_free_direction(
                     start,
                     side,
                     1.9 * PI,
                     half_width_m,
                     g.follow_look_ahead_m,
-                    SWEEP_STEP_RAD,
+                    &steps.boundary,
                 )
             };
             // Inside a pocket narrower than the following clearance allows (a U a few centimetres
