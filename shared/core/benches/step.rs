@@ -28,11 +28,16 @@ fn controller(strategy: Strategy) -> Controller {
     Controller::new(config).unwrap()
 }
 
+/// Where the robot is in every case.
+fn robot_pose() -> Pose {
+    Pose::new(0.2, 0.3, 0.4)
+}
+
 /// Each call advances a fresh copy of `state` (made outside the timed region), so that every
 /// sample starts from the same state.
 fn bench(bencher: divan::Bencher, controller: &Controller, state: &ControllerState, raw: [u16; 6]) {
     let goal = Point2::new(0.7, 1.0);
-    let pose = Pose::new(0.2, 0.3, 0.4);
+    let pose = robot_pose();
     bencher.with_inputs(|| *state).bench_local_refs(|state| {
         step(black_box(controller), black_box(state), black_box(&raw), black_box(&pose), Some(&goal))
     });
@@ -98,7 +103,7 @@ fn around(by_bearing: bool) -> Vec<Point2<f64>> {
 /// Points on the walls either side of the robot's heading, 0.25 m away, stored as it passed
 /// them: the two walls' points alternate, from the farthest behind.
 fn along_walls() -> Vec<Point2<f64>> {
-    let pose = Pose::new(0.2, 0.3, 0.4);
+    let pose = robot_pose();
     let per_wall = MEMORY_CAPACITY / 2;
     (0..MEMORY_CAPACITY)
         .map(|k| {

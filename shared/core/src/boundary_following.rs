@@ -74,10 +74,6 @@ impl SweepStep {
         Self { angle_rad, turns: [Rotation2::new(angle_rad), Rotation2::new(-angle_rad)] }
     }
 
-    pub fn angle_rad(&self) -> f64 {
-        self.angle_rad
-    }
-
     /// The turn away from the boundary on `side`.
     fn turn(&self, side: Side) -> &Rotation2<f64> {
         match side {
@@ -355,13 +351,7 @@ mod tests {
         // or other starts (which the shared start vector must tell apart), either side, at other
         // widths, lengths and steps: what the shared start blocker and start vector change is
         // the cost alone.
-        let mut seed = 0x9e37_79b9_7f4a_7c15_u64;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = crate::test_random::uniform(0x9e37_79b9_7f4a_7c15_u64);
         let steps = [SweepStep::new(SWEEP_STEP_RAD), SweepStep::new(PI / 72.0)];
         let (mut free, mut blocked) = (0, 0);
         for layout in 0..60 {

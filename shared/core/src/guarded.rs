@@ -92,6 +92,14 @@ pub const SQUEEZE_GAIN_RAD: f64 = FRAC_PI_6;
 /// A narrow way is looked for in steps of 2.5°, up to 45° either side of the goal.
 pub const SQUEEZE_STEP_RAD: f64 = PI / 72.0;
 pub const SQUEEZE_MAX_DEFLECTION_RAD: f64 = PI / 4.0;
+/// A beam this close to a narrow way's direction must see through it, radians (20°).
+pub const SQUEEZE_SEEN_RAD: f64 = PI / 9.0;
+/// A narrow way must be free for this many body diameters beyond the look-ahead (or to the
+/// goal): through a gap between two walls it is, into a dead end it is not.
+pub const SQUEEZE_THROUGH_BODIES: f64 = 2.0;
+/// A following episode may leave only for a deflection this much smaller than the largest.
+pub const LEAVE_HYSTERESIS_RAD: f64 = PI / 12.0;
+
 /// The direction searches' steps, their rotations computed once (the controller holds them).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SearchSteps {
@@ -106,14 +114,6 @@ impl Default for SearchSteps {
         Self { boundary: SweepStep::new(SWEEP_STEP_RAD), squeeze: SweepStep::new(SQUEEZE_STEP_RAD) }
     }
 }
-
-/// A beam this close to a narrow way's direction must see through it, radians (20°).
-pub const SQUEEZE_SEEN_RAD: f64 = PI / 9.0;
-/// A narrow way must be free for this many body diameters beyond the look-ahead (or to the
-/// goal): through a gap between two walls it is, into a dead end it is not.
-pub const SQUEEZE_THROUGH_BODIES: f64 = 2.0;
-/// A following episode may leave only for a deflection this much smaller than the largest.
-pub const LEAVE_HYSTERESIS_RAD: f64 = PI / 12.0;
 
 /// `[avoidance.guarded]`: the guarded strategy's motion.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

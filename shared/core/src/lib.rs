@@ -34,3 +34,6 @@ pub mod ir_calibration;
 pub mod kinematics;
 pub mod obstacle_memory;
 pub mod safety;
+
+#[cfg(test)]
+mod test_random;

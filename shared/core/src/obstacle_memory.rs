@@ -672,13 +672,7 @@ mod tests {
         // memory it leaves, in order, within the radius, and the first of the nearest.
         let (frames, cfg) = (SensorFrames::new(0.1), MemoryConfig::default());
         let model = BeamModel::new(&frames, &cfg);
-        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = crate::test_random::uniform(0x2545_f491_4f6c_dd1d_u64);
         let now = 700;
         let mut replacing = 0;
         for run in 0..400 {

@@ -1,0 +1,12 @@
+//! Reproducible pseudo-random numbers for the unit tests' generated cases (xorshift64), so that
+//! a failing case is the same case on every run.
+
+/// Uniform numbers in [0, 1) from `seed` (not zero).
+pub(crate) fn uniform(mut seed: u64) -> impl FnMut() -> f64 {
+    move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
