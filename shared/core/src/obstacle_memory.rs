@@ -294,12 +294,16 @@ impl ObstacleMemory {
                 longest_clearing = longest_clearing.max(end);
             }
         }
-        // Beyond `reach` of the robot's centre a point is in no clearing cone, farther than the
-        // merge radius from every hit (hits are stored short of `max_hit_distance_m` from the
-        // ring) and outside the neighbourhood: only its age and the distance travelled concern
-        // it. The relative margin is far above the rounding of the tests it spares.
-        let hits_reach = if hit_count > 0 { cfg.max_hit_distance_m + cfg.merge_radius_m } else { 0.0 };
-        let reach = (outer_ring_m + (longest_clearing * secant_half).max(hits_reach)) * (1.0 + 1e-9) + 1e-12;
+        // Beyond `reach` of the robot's centre a point is in no clearing cone (a cone's points lie
+        // within its length over cos(half-angle) of its origin, on the ring), farther than the
+        // merge radius from every hit, and outside the neighbourhood: only its age and the
+        // distance travelled concern it. The margins, relative and growing with the centre's
+        // coordinates, are far above the rounding of the positions and of the tests they spare.
+        let farthest_hit = hits.iter().map(|h| (h - centre).norm_squared()).reduce(f64::max);
+        let cone_reach = outer_ring_m + longest_clearing * secant_half;
+        let hit_reach = farthest_hit.map_or(0.0, |r2| r2.sqrt() + cfg.merge_radius_m);
+        let slack = 1e-12 * (1.0 + centre.x.abs() + centre.y.abs());
+        let reach = cone_reach.max(hit_reach) * (1.0 + 1e-9) + slack;
         let reach_squared = (reach * reach).max(near.radius_squared);
         let cleared = |p: &Point2<f64>, candidates: u32| {
             items(candidates).any(|j| {
@@ -814,7 +818,7 @@ mod tests {
             .flat_map(|r| (0..240).map(move |a| (0.09 + 0.011 * r as f64, a as f64 * PI / 120.0 + 0.3)))
             .map(|(r, a)| centre + Vector2::new(a.cos(), a.sin()) * r)
             .collect();
-        let readings = [[FAR; 6], [0.2, FAR, 0.05, FAR, 0.25, 0.12], [0.03; 6], [0.29; 6]];
+        let readings = [[FAR; 6], [0.2, FAR, 0.05, FAR, 0.25, 0.12], [0.03; 6], [0.29; 6], [0.2999; 6]];
         for (heading, distances) in (0..16).flat_map(|k| readings.map(|d| (k as f64 * 0.1, d))) {
             let pose = Pose::new(centre.x, centre.y, heading);
             let beams: Vec<(Point2<f64>, Vector2<f64>)> = (0..SENSOR_COUNT)

@@ -3,6 +3,7 @@
 //! and nothing is left in `/dev/shm` afterwards. A process killed before it could drop its
 //! sandboxes leaves them behind: the next sandbox of the same kind removes them.
 
+use std::fs::File;
 use std::os::unix::fs::{DirBuilderExt, MetadataExt};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -13,6 +14,10 @@ use crate::ipc::{IpcConfig, PREFIX_ENV, ROOT_ENV, current_uid};
 pub struct Sandbox {
     pub root: PathBuf,
     pub prefix: String,
+    /// `/tmp/<id>.lock`, locked while the sandbox lives: the kernel drops the lock with the
+    /// process, however it ends and in whatever PID namespace, so a later sandbox can tell a
+    /// live one from one left behind.
+    lock: (PathBuf, File),
 }
 
 impl Sandbox {
@@ -22,7 +27,13 @@ impl Sandbox {
         remove_left_behind(tag);
         static COUNTER: AtomicUsize = AtomicUsize::new(0);
         let id = format!("{tag}{}x{}", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed));
-        let sandbox = Self { root: PathBuf::from(format!("/tmp/{id}/")), prefix: format!("{id}_") };
+        // Locked under another name, then renamed: no one sees the lock file unlocked.
+        let (unlocked, lock) = (format!("/tmp/{id}.lock.new"), PathBuf::from(format!("/tmp/{id}.lock")));
+        let file = File::create(&unlocked).expect("/tmp is writable");
+        file.try_lock().expect("a new file is not locked");
+        std::fs::rename(&unlocked, &lock).expect("/tmp is writable");
+        let sandbox =
+            Self { root: PathBuf::from(format!("/tmp/{id}/")), prefix: format!("{id}_"), lock: (lock, file) };
         let _ = std::fs::remove_dir_all(&sandbox.root);
         // Mode 0750 whatever the umask: a runtime directory others can write is refused.
         std::fs::DirBuilder::new().mode(0o750).create(&sandbox.root).expect("/tmp is writable");
@@ -68,49 +79,58 @@ impl Sandbox {
     }
 
     fn shm_entries(&self) -> impl Iterator<Item = String> + '_ {
-        std::fs::read_dir("/dev/shm")
-            .into_iter()
-            .flatten()
-            .flatten()
-            .map(|e| e.file_name().to_string_lossy().into_owned())
-            .filter(|n| n.starts_with(&self.prefix))
+        shm_objects_of(&self.prefix)
     }
 }
 
-/// The process that made the sandbox whose root directory or shared-memory object is `name`
-/// (`<tag><pid>x<counter>` then `/` or `_…`), if it is one of `tag`'s.
-fn maker(tag: &str, name: &str) -> Option<u32> {
-    let (pid, rest) = name.strip_prefix(tag)?.split_once('x')?;
-    let counter = rest.split('_').next()?;
+/// The sandbox id of a lock file's name, `<tag><pid>x<counter>.lock`, if it is one of `tag`'s.
+fn locked_id<'a>(tag: &str, name: &'a str) -> Option<&'a str> {
+    let id = name.strip_suffix(".lock")?;
+    let (pid, counter) = id.strip_prefix(tag)?.split_once('x')?;
     let digits = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
-    (digits(pid) && digits(counter)).then(|| pid.parse().ok())?
+    (digits(pid) && digits(counter)).then_some(id)
 }
 
-/// Removes the root directories in /tmp and the /dev/shm objects of `tag`'s sandboxes whose
-/// process is gone, and only ours: another user's are not ours to judge.
+/// Removes, with its root directory and /dev/shm objects, each sandbox of `tag` whose lock no
+/// one holds (its process is gone), and only ours: another user's are not ours to judge.
 fn remove_left_behind(tag: &str) {
     let uid = current_uid();
-    for dir in ["/tmp", "/dev/shm"] {
-        for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
-            let name = entry.file_name().to_string_lossy().into_owned();
-            let Some(pid) = maker(tag, &name) else { continue };
-            let ours = entry.metadata().is_ok_and(|m| m.uid() == uid);
-            if ours && !Path::new(&format!("/proc/{pid}")).exists() {
-                let path = entry.path();
-                let _ =
-                    if path.is_dir() { std::fs::remove_dir_all(&path) } else { std::fs::remove_file(&path) };
-            }
+    for entry in std::fs::read_dir("/tmp").into_iter().flatten().flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let Some(id) = locked_id(tag, &name) else { continue };
+        let ours = entry.metadata().is_ok_and(|m| m.is_file() && m.uid() == uid);
+        let Ok(lock) = File::open(entry.path()) else { continue };
+        if ours && lock.try_lock().is_ok() {
+            remove(&format!("{id}_"), Path::new(&format!("/tmp/{id}/")));
+            let _ = std::fs::remove_file(entry.path());
         }
     }
+}
+
+/// The /dev/shm objects of `prefix`.
+fn shm_objects_of(prefix: &str) -> impl Iterator<Item = String> + '_ {
+    std::fs::read_dir("/dev/shm")
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(move |n| n.starts_with(prefix))
+}
+
+/// Removes the /dev/shm objects of `prefix` and the directory `root`.
+fn remove(prefix: &str, root: &Path) {
+    let names: Vec<String> = shm_objects_of(prefix).collect();
+    for name in names {
+        let _ = std::fs::remove_file(Path::new("/dev/shm").join(name));
+    }
+    let _ = std::fs::remove_dir_all(root);
 }
 
 impl Drop for Sandbox {
     fn drop(&mut self) {
-        let names: Vec<String> = self.shm_entries().collect();
-        for name in names {
-            let _ = std::fs::remove_file(Path::new("/dev/shm").join(name));
-        }
-        let _ = std::fs::remove_dir_all(&self.root);
+        remove(&self.prefix, &self.root);
+        // Still locked: no other sandbox removes this one meanwhile.
+        let _ = std::fs::remove_file(&self.lock.0);
     }
 }
 
@@ -119,35 +139,40 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_sandbox_names_its_maker() {
-        assert_eq!(maker("dt", "dt1234x7"), Some(1234));
-        assert_eq!(maker("dt", "dt1234x7_9204dd18_node.0_10_0.global_mgmt"), Some(1234));
-        for other in ["dt1234x", "dtx7", "dt12a4x7_", "dtbench1234x7", "xdt1234x7", "detour0_92"] {
-            assert_eq!(maker("dt", other), None, "{other}");
+    fn a_lock_file_names_its_sandbox() {
+        assert_eq!(locked_id("dt", "dt1234x7.lock"), Some("dt1234x7"));
+        for other in
+            ["dt1234x7", "dt1234x7.lock.new", "dt1234x.lock", "dtx7.lock", "dt12a4x7.lock", "dtbench1x7.lock"]
+        {
+            assert_eq!(locked_id("dt", other), None, "{other}");
         }
     }
 
     #[test]
-    fn what_a_dead_process_left_behind_goes_and_what_a_live_one_holds_stays() {
-        let mut child = std::process::Command::new("true").spawn().expect("true runs");
-        let dead = child.id();
-        child.wait().expect("reaped");
-        let live = std::process::id();
-        let names =
-            |pid: u32| (format!("/tmp/lbtest{pid}x99999"), format!("/dev/shm/lbtest{pid}x99999_segment"));
-        for pid in [dead, live] {
-            let (root, object) = names(pid);
-            std::fs::create_dir_all(Path::new(&root).join("nested")).unwrap();
-            std::fs::write(&object, b"left").unwrap();
-        }
+    fn a_sandbox_no_one_holds_is_removed_and_a_held_one_stays() {
+        // Sandboxes of a tag of their own, with ids no Sandbox of this process takes: one whose
+        // lock file no one holds, as a killed process leaves it, and one this test holds.
+        let make = |id: &str| {
+            std::fs::create_dir_all(format!("/tmp/{id}/nested")).unwrap();
+            std::fs::write(format!("/dev/shm/{id}_segment"), b"left").unwrap();
+            File::create(format!("/tmp/{id}.lock")).unwrap()
+        };
+        let exists = |id: &str| {
+            [format!("/tmp/{id}"), format!("/dev/shm/{id}_segment"), format!("/tmp/{id}.lock")]
+                .map(|p| Path::new(&p).exists())
+        };
+        drop(make("lbtest1x99999"));
+        let held = make("lbtest2x99999");
+        held.try_lock().unwrap();
         let sandbox = Sandbox::new("lbtest");
-        let (root, object) = names(dead);
-        assert!(!Path::new(&root).exists() && !Path::new(&object).exists(), "the dead process's are removed");
-        let (root, object) = names(live);
-        assert!(Path::new(&root).is_dir() && Path::new(&object).is_file(), "this process's stay");
+        assert_eq!(exists("lbtest1x99999"), [false; 3], "left behind: removed");
+        assert_eq!(exists("lbtest2x99999"), [true; 3], "held: kept");
+        let own = sandbox.lock.0.clone();
         drop(sandbox);
-        assert!(Path::new(&object).exists(), "a sandbox removes only its own objects");
-        std::fs::remove_dir_all(&root).unwrap();
-        std::fs::remove_file(&object).unwrap();
+        assert!(!own.exists(), "a sandbox removes its own lock file");
+        assert_eq!(exists("lbtest2x99999"), [true; 3], "and nothing of another's");
+        drop(held);
+        Sandbox::new("lbtest");
+        assert_eq!(exists("lbtest2x99999"), [false; 3], "no longer held: removed");
     }
 }
