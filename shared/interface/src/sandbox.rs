@@ -27,13 +27,13 @@ impl Sandbox {
         remove_left_behind(tag);
         static COUNTER: AtomicUsize = AtomicUsize::new(0);
         let id = format!("{tag}{}x{}", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed));
+        let (root, prefix, lock) = layout(&id);
         // Locked under another name, then renamed: no one sees the lock file unlocked.
-        let (unlocked, lock) = (format!("/tmp/{id}.lock.new"), PathBuf::from(format!("/tmp/{id}.lock")));
+        let unlocked = lock.with_extension("lock.new");
         let file = File::create(&unlocked).expect("/tmp is writable");
         file.try_lock().expect("a new file is not locked");
         std::fs::rename(&unlocked, &lock).expect("/tmp is writable");
-        let sandbox =
-            Self { root: PathBuf::from(format!("/tmp/{id}/")), prefix: format!("{id}_"), lock: (lock, file) };
+        let sandbox = Self { root, prefix, lock: (lock, file) };
         let _ = std::fs::remove_dir_all(&sandbox.root);
         // Mode 0750 whatever the umask: a runtime directory others can write is refused.
         std::fs::DirBuilder::new().mode(0o750).create(&sandbox.root).expect("/tmp is writable");
@@ -57,7 +57,7 @@ impl Sandbox {
     /// Shared-memory objects of this sandbox, apart from iceoryx2's node-counter segment (one
     /// per prefix, kept by design).
     pub fn shm_objects(&self) -> Vec<String> {
-        self.shm_entries().filter(|n| !n.ends_with(".global_mgmt")).collect()
+        shm_objects_of(&self.prefix).filter(|n| !n.ends_with(".global_mgmt")).collect()
     }
 
     /// Files (not directories) under the root path, apart from the daemons' saved goals
@@ -77,10 +77,11 @@ impl Sandbox {
         walk(&self.root, &mut files);
         files
     }
+}
 
-    fn shm_entries(&self) -> impl Iterator<Item = String> + '_ {
-        shm_objects_of(&self.prefix)
-    }
+/// The root directory, shared-memory prefix and lock file of the sandbox `id`.
+fn layout(id: &str) -> (PathBuf, String, PathBuf) {
+    (PathBuf::from(format!("/tmp/{id}/")), format!("{id}_"), PathBuf::from(format!("/tmp/{id}.lock")))
 }
 
 /// The sandbox id of a lock file's name, `<tag><pid>x<counter>.lock`, if it is one of `tag`'s.
@@ -101,8 +102,9 @@ fn remove_left_behind(tag: &str) {
         let ours = entry.metadata().is_ok_and(|m| m.is_file() && m.uid() == uid);
         let Ok(lock) = File::open(entry.path()) else { continue };
         if ours && lock.try_lock().is_ok() {
-            remove(&format!("{id}_"), Path::new(&format!("/tmp/{id}/")));
-            let _ = std::fs::remove_file(entry.path());
+            let (root, prefix, lock_path) = layout(id);
+            remove(&prefix, &root);
+            let _ = std::fs::remove_file(lock_path);
         }
     }
 }
