@@ -114,7 +114,7 @@ pub fn run(config: &DaemonConfig, namespace: &str, shutdown: &AtomicBool) -> Res
         let heartbeat = Arc::new(Heartbeat::default());
         let supervisor = Supervisor::start(Arc::clone(&heartbeat));
         let watch = RuntimeWatch::start(scope, announcement, shutdown);
-        let goal_file = GoalFile::new(&link.runtime_dir().path().to_string_lossy(), namespace);
+        let goal_file = GoalFile::new(link.goal_file_path());
         let saved = goal_file.load();
         let mut goal_saver = GoalSaver::start(goal_file.clone(), saved);
         let end = config.realtime.apply().map_err(RunError::from).map(|()| {

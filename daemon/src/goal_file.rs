@@ -26,9 +26,10 @@ pub struct GoalFile {
 }
 
 impl GoalFile {
-    pub fn new(root: &str, namespace: &str) -> Self {
+    /// The goal file at `path` ([`Link::goal_file_path`](detour_interface::ipc::Link::goal_file_path)).
+    pub fn new(path: PathBuf) -> Self {
         let boot_id = std::fs::read_to_string("/proc/sys/kernel/random/boot_id").unwrap_or_default();
-        Self { path: Path::new(root).join(format!("{namespace}.goal")), boot_id: boot_id.trim().to_owned() }
+        Self { path, boot_id: boot_id.trim().to_owned() }
     }
 
     pub fn path(&self) -> &Path {
@@ -113,7 +114,7 @@ mod tests {
     fn a_saved_goal_loads_back_only_in_the_same_boot() {
         let dir = std::env::temp_dir().join(format!("detourd-goal-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let file = GoalFile::new(dir.to_str().unwrap(), "ns");
+        let file = GoalFile::new(dir.join("ns.goal"));
         assert_eq!(file.load(), None);
         file.save((Point2::new(-0.3, -0.4), 42)).unwrap();
         assert_eq!(file.load(), Some((Point2::new(-0.3, -0.4), 42)));

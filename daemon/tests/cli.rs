@@ -26,6 +26,43 @@ fn print_config_prints_every_section_with_the_defaults() {
     assert!(text.contains("k_rho = 1.0") && text.contains("k_beta = -1.0"), "{text}");
 }
 
+/// The shipped example is the configuration's reference: every key `--print-config` prints
+/// must be there, in its section (commented out where its default is derived or optional).
+#[test]
+fn the_shipped_example_lists_every_key_print_config_prints() {
+    let output = detourd().arg("--print-config").output().unwrap();
+    let printed: toml::Table = toml::from_str(&String::from_utf8(output.stdout).unwrap()).unwrap();
+    let mut keys = Vec::new();
+    collect_keys(&printed, "", &mut keys);
+    assert!(keys.len() > 60, "{keys:?}");
+    let example =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/detourd.example.toml"))
+            .unwrap();
+    let mut section = String::new();
+    let mut listed = Vec::new();
+    for line in example.lines() {
+        let line = line.trim_start_matches(['#', ' ']);
+        if let Some(name) = line.strip_prefix('[').and_then(|rest| rest.split_once(']')) {
+            section = name.0.to_owned();
+        } else if let Some((key, _)) = line.split_once(" =") {
+            listed.push(format!("{section}.{}", key.trim()));
+        }
+    }
+    let missing: Vec<_> = keys.iter().filter(|k| !listed.contains(k)).collect();
+    assert!(missing.is_empty(), "docs/detourd.example.toml lacks {missing:?}");
+}
+
+/// The dotted paths of `table`'s keys, each under `prefix`.
+fn collect_keys(table: &toml::Table, prefix: &str, keys: &mut Vec<String>) {
+    for (name, value) in table {
+        let path = if prefix.is_empty() { name.clone() } else { format!("{prefix}.{name}") };
+        match value {
+            toml::Value::Table(inner) => collect_keys(inner, &path, keys),
+            _ => keys.push(path),
+        }
+    }
+}
+
 #[test]
 fn an_unknown_key_exits_78_and_names_it() {
     let dir = std::env::temp_dir().join(format!("detourd-cli-{}", std::process::id()));

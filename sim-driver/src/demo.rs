@@ -11,6 +11,7 @@ use std::sync::atomic::AtomicBool;
 
 use detour_control::config::DaemonConfig;
 use detour_core::avoidance::Strategy;
+use detour_interface::exit::ExitCode;
 use detour_interface::ipc::Link;
 
 use crate::child::DaemonChild;
@@ -43,6 +44,22 @@ pub enum DemoError {
     Live(#[from] LiveError),
     #[error("the daemon exited with {status} (its log is in {log})")]
     Daemon { status: std::process::ExitStatus, log: String },
+}
+
+impl DemoError {
+    /// The exit code `detour-sim demo` ends with when this error stops it: a configuration the
+    /// demo or its daemon refuses is 78, as for every binary.
+    pub fn exit_code(&self) -> ExitCode {
+        match self {
+            DemoError::Spawn { .. } => ExitCode::Unavailable,
+            DemoError::Config(_) => ExitCode::Config,
+            DemoError::Live(e) => e.exit_code(),
+            DemoError::Daemon { status, .. } if status.code() == Some(ExitCode::Config as i32) => {
+                ExitCode::Config
+            }
+            DemoError::Output { .. } | DemoError::Plot(_) | DemoError::Daemon { .. } => ExitCode::Software,
+        }
+    }
 }
 
 /// One run of the demo: a scenario and the strategy that drives it.
@@ -139,9 +156,15 @@ pub fn run_demo(
         for case in cases.iter().filter(|c| c.strategy == strategy) {
             runs.push(run_case(*case, &config, &mut ports, out_dir, shutdown)?);
         }
+        let goal_file = link.goal_file_path();
         drop(ports);
         drop(link);
         let status = child.stop().map_err(output_error(&log))?;
+        // The namespace was the demo's alone: no restart will resume its goal.
+        match std::fs::remove_file(&goal_file) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(output_error(&goal_file)(e)),
+            _ => {}
+        }
         if !status.success() {
             return Err(DemoError::Daemon { status, log: log.display().to_string() });
         }

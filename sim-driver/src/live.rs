@@ -6,12 +6,13 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use detour_control::config::DaemonConfig;
 use detour_control::schedule::ReleaseSchedule;
 use detour_core::cycle::Mode;
+use detour_interface::exit::ExitCode;
 use detour_interface::ipc::{IpcError, Link, Publisher, Subscriber};
 use detour_interface::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
 use detour_rt::{monotonic_now_ns, sleep_until_ns};
 use detour_viz::ControllerView;
 
-use crate::record::{LoopStats, Recorder};
+use crate::record::{LoopStats, Recorder, Reported};
 use crate::scenario::Scenario;
 use crate::shadow::ShadowController;
 use crate::simulation::{Report, Simulation};
@@ -38,6 +39,19 @@ pub enum LiveError {
     Clock(std::io::Error),
     #[error("invalid robot configuration: {0}")]
     Config(#[from] detour_core::config::ConfigError),
+}
+
+impl LiveError {
+    /// The exit code `detour-sim` ends with when this error stops it.
+    pub fn exit_code(&self) -> ExitCode {
+        match self {
+            LiveError::Ipc(e) => e.exit_code(),
+            LiveError::NoDaemon { .. } => ExitCode::Unavailable,
+            LiveError::Interrupted => ExitCode::Interrupted,
+            LiveError::Clock(_) => ExitCode::Software,
+            LiveError::Config(_) => ExitCode::Config,
+        }
+    }
 }
 
 /// The driver's ports, kept across runs so sequence numbers keep increasing.
@@ -125,7 +139,8 @@ pub fn run_live(
     let (mut attached, mut commanded, mut mode) = (false, [0.0; 3], Mode::Waiting);
     let (mut last_command_s, mut last_command_seq, mut watchdog_tripped) = (0.0, 0, false);
     let mut watchdog_stops_ms = Vec::new();
-    let mut status: Option<DaemonStatus> = None;
+    // The daemon's newest status, and the simulated time it arrived.
+    let mut status: Option<(DaemonStatus, f64)> = None;
     let mut measured = sim.measured_pose();
     // Physics already integrated into the current tick (a command that arrived mid-tick).
     let mut partial_s = 0.0;
@@ -216,16 +231,17 @@ pub fn run_live(
             ports.goal.update_connections();
         }
         if let Some(s) = ports.status.latest()? {
-            status = Some(s);
+            status = Some((s, sim.time_s()));
         }
         if let Some(r) = recorder.as_deref_mut().filter(|_| tick.is_multiple_of(record_every)) {
-            let target = status.map_or(goal, |s| nalgebra::Point2::new(s.target_x, s.target_y));
-            let stats = status.map(|s| LoopStats {
+            let target = status.map_or(goal, |(s, _)| nalgebra::Point2::new(s.target_x, s.target_y));
+            let stats = status.map(|(s, _)| LoopStats {
                 deadline_misses: s.deadline_misses,
                 lateness_p99_ns: s.lateness.p99_ns,
                 execution_p99_ns: s.execution.p99_ns,
             });
-            let controller = status.as_ref().and_then(ControllerView::from_status);
+            let controller =
+                status.and_then(|(s, at_s)| Some(Reported { view: ControllerView::from_status(&s)?, at_s }));
             r.push(sim.row(&commanded, mode, target, stats, controller, ir));
             r.push_memory(shadow.memory(sim.time_s()));
         }

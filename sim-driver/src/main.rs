@@ -189,7 +189,7 @@ fn main() -> ExitCode {
                     }
                     if passed(&runs) { ExitCode::SUCCESS } else { ExitCode::FAILURE }
                 }
-                Err(e) => fail(Exit::Software, &e.to_string()),
+                Err(e) => fail(e.exit_code(), &e.to_string()),
             }
         }
     }
@@ -233,12 +233,7 @@ fn run(
     };
     let report = match result {
         Ok(r) => r,
-        Err(LiveError::NoDaemon { namespace }) => {
-            return fail(Exit::Unavailable, &LiveError::NoDaemon { namespace }.to_string());
-        }
-        Err(LiveError::Interrupted) => return fail(Exit::Interrupted, "interrupted"),
-        Err(LiveError::Ipc(e)) => return fail(e.exit_code(), &e.to_string()),
-        Err(e) => return fail(Exit::Software, &e.to_string()),
+        Err(e) => return fail(e.exit_code(), &e.to_string()),
     };
     if let Some(path) = outputs.record {
         let written =

@@ -106,6 +106,7 @@ fn write_to<W: Write + Seek>(
         writer.write_to_known_channel(&header, message.to_string().as_bytes())
     };
     emit(&mut writer, "/world", 0, world_scene(scenario))?;
+    let mut last_report: Option<f64> = None;
     for (i, row) in rows.iter().enumerate() {
         let t = (row.time_s * 1e9).round() as u64;
         emit(&mut writer, "/tf", t, detour_viz::frame_transform(t, &row.pose))?;
@@ -116,8 +117,14 @@ fn write_to<W: Write + Seek>(
                 detour_viz::loop_stats(stats.deadline_misses, stats.lateness_p99_ns, stats.execution_p99_ns);
             emit(&mut writer, "/loop", t, message)?;
         }
-        if let Some(controller) = &row.controller {
-            emit(&mut writer, "/controller", t, detour_viz::controller(controller))?;
+        // Each report once, at the time it was made: a live run's rows repeat the daemon's
+        // newest status between two.
+        if let Some(reported) = row.controller
+            && last_report.is_none_or(|last| reported.at_s > last)
+        {
+            let at = (reported.at_s * 1e9).round() as u64;
+            emit(&mut writer, "/controller", at, detour_viz::controller(&reported.view))?;
+            last_report = Some(reported.at_s);
         }
         // The scene at 5 Hz with the path at 10 Hz resolution: enough to follow, and the file
         // stays a few MB (each scene carries the whole path so far).

@@ -16,7 +16,7 @@ use plotters::prelude::*;
 
 use crate::record::{Recorder, Row};
 use crate::scenario::Scenario;
-use crate::simulation::{GOAL_BOX_M, Report};
+use crate::simulation::{GOAL_BOX_M, Outcome, Report};
 use crate::world::Obstacle;
 
 /// Colour of the path in each mode.
@@ -33,13 +33,18 @@ fn mode_colour(mode: Mode) -> RGBColor {
     }
 }
 
+const OBSTACLE_COLOUR: RGBColor = RGBColor(90, 90, 90);
+/// Obstacles are translucent so that the grid shows through them.
+const OBSTACLE_OPACITY: f64 = 0.6;
 const START_COLOUR: RGBColor = BLACK;
+const START_DOT_PX: u32 = 5;
 const GOAL_COLOUR: RGBColor = RGBColor(44, 160, 44);
 const BODY_COLOUR: RGBColor = RGBColor(60, 60, 60);
 const RAY_COLOUR: RGBColor = RGBColor(188, 189, 34);
 const MEMORY_COLOUR: RGBColor = RGBColor(204, 25, 153);
 /// [`MEMORY_COLOUR`] at the opacity of a point about to be forgotten, over white.
 const MEMORY_FAINT_COLOUR: RGBColor = RGBColor(240, 186, 224);
+const MEMORY_DOT_PX: u32 = 2;
 /// The body is drawn every this many seconds along the path.
 const BODY_INTERVAL_S: f64 = 1.0;
 
@@ -62,12 +67,16 @@ fn draw(
     robot: &RobotGeometry,
 ) -> Result<(), Box<dyn std::error::Error>> {
     let rows = &recorder.rows;
-    let (x_range, y_range) = bounds(scenario, rows, robot.body_radius_m);
+    let rays = match rows.last() {
+        Some(last) if report.outcome == Outcome::Collision => rays(last, robot.sensor_ring_radius_m),
+        _ => Vec::new(),
+    };
+    let (x_range, y_range) = bounds(scenario, rows, &rays, robot.body_radius_m);
     let root = SVGBackend::new(path, (1100, 800)).into_drawing_area();
     root.fill(&WHITE)?;
     let (map, legend_panel) = root.split_horizontally(800);
     let mut legend = Vec::new();
-    let strategy = rows.iter().find_map(|r| r.controller).map_or("", |c| c.strategy.name());
+    let strategy = rows.iter().find_map(|r| r.controller).map_or("", |c| c.view.strategy.name());
     let caption = format!(
         "{} ({strategy}): {:?}, final error {:.1} mm, {:.1} s",
         scenario.name,
@@ -83,7 +92,9 @@ fn draw(
         .build_cartesian_2d(x_range, y_range)?;
     chart.configure_mesh().x_desc("x (m)").y_desc("y (m)").light_line_style(WHITE.mix(0.0)).draw()?;
 
-    let obstacle_style = ShapeStyle::from(&RGBColor(90, 90, 90).mix(0.6)).filled();
+    // Walls in the colour of the other obstacles, so that one legend entry stands for all.
+    let obstacle_colour = OBSTACLE_COLOUR.mix(OBSTACLE_OPACITY);
+    let obstacle_style = ShapeStyle::from(&obstacle_colour).filled();
     for o in &scenario.obstacles {
         match *o {
             Obstacle::Circle { x, y, radius } => {
@@ -100,13 +111,13 @@ fn draw(
                 chart.draw_series(std::iter::once(Polygon::new(corners, obstacle_style)))?;
             }
             Obstacle::Wall { x0, y0, x1, y1 } => {
-                chart.draw_series(LineSeries::new([(x0, y0), (x1, y1)], BLACK.stroke_width(3)))?;
+                chart.draw_series(LineSeries::new([(x0, y0), (x1, y1)], obstacle_colour.stroke_width(3)))?;
             }
         }
     }
 
     if !scenario.obstacles.is_empty() {
-        legend.push(("obstacle".into(), RGBColor(90, 90, 90)));
+        legend.push(("obstacle".into(), Swatch::Area(obstacle_colour)));
     }
 
     // The path, one segment per pair of rows, coloured by the mode of the earlier row.
@@ -125,7 +136,7 @@ fn draw(
             continue;
         }
         chart.draw_series(segments)?;
-        legend.push((format!("path: {}", mode.name()), mode_colour(mode)));
+        legend.push((format!("path: {}", mode.name()), Swatch::Line(mode_colour(mode))));
     }
 
     // What the strategy remembers at the end: the newest points solid, the oldest faint.
@@ -133,13 +144,16 @@ fn draw(
     if !memory.is_empty() {
         chart.draw_series(memory.iter().map(|p| {
             let opacity = memory_opacity(p.age_s, recorder.memory_max_age_s);
-            Circle::new((p.x, p.y), 2, MEMORY_COLOUR.mix(opacity).filled())
+            Circle::new((p.x, p.y), MEMORY_DOT_PX, MEMORY_COLOUR.mix(opacity).filled())
         }))?;
-        legend.push((format!("{} points remembered at the end", memory.len()), MEMORY_COLOUR));
-        legend.push(("(faint: about to be forgotten)".into(), MEMORY_FAINT_COLOUR));
+        let remembered = format!("{} points remembered at the end", memory.len());
+        legend.push((remembered, Swatch::Dot(MEMORY_COLOUR, MEMORY_DOT_PX)));
+        let faint = Swatch::Dot(MEMORY_FAINT_COLOUR, MEMORY_DOT_PX);
+        legend.push(("(faint: about to be forgotten)".into(), faint));
     }
 
-    // The body every BODY_INTERVAL_S, faint, and at the end, solid: a disc and its heading.
+    // The body every BODY_INTERVAL_S, faint, and at the end, solid: a disc and its heading,
+    // above the path.
     let radius = robot.body_radius_m;
     let mut next_body_s = 0.0;
     for row in rows {
@@ -150,16 +164,16 @@ fn draw(
     }
     if let Some(last) = rows.last() {
         draw_body(&mut chart, last, radius, BODY_COLOUR.mix(0.9))?;
-        legend.push((format!("body, every {BODY_INTERVAL_S} s and at the end"), BODY_COLOUR));
-        if report.outcome == crate::simulation::Outcome::Collision {
-            draw_rays(&mut chart, last, robot.sensor_ring_radius_m)?;
-            legend.push(("IR rays at the collision".into(), RAY_COLOUR));
-        }
+        legend.push((format!("body, every {BODY_INTERVAL_S} s and at the end"), Swatch::Line(BODY_COLOUR)));
+    }
+    if !rays.is_empty() {
+        draw_rays(&mut chart, &rays)?;
+        legend.push(("IR rays at the collision".into(), Swatch::Line(RAY_COLOUR)));
     }
 
     let (sx, sy) = (scenario.start.x, scenario.start.y);
-    chart.draw_series(std::iter::once(Circle::new((sx, sy), 5, START_COLOUR.filled())))?;
-    legend.push(("start".into(), START_COLOUR));
+    chart.draw_series(std::iter::once(Circle::new((sx, sy), START_DOT_PX, START_COLOUR.filled())))?;
+    legend.push(("start".into(), Swatch::Dot(START_COLOUR, START_DOT_PX)));
     let (gx, gy) = (scenario.goal.x, scenario.goal.y);
     chart.draw_series(std::iter::once(Cross::new((gx, gy), 6, GOAL_COLOUR.stroke_width(2))))?;
     let b = GOAL_BOX_M;
@@ -167,7 +181,7 @@ fn draw(
         [(gx - b, gy - b), (gx + b, gy + b)],
         GOAL_COLOUR.stroke_width(1),
     )))?;
-    legend.push(("goal, ±1 cm box".into(), GOAL_COLOUR));
+    legend.push(("goal, ±1 cm box".into(), Swatch::Cross(GOAL_COLOUR)));
     draw_legend(&legend_panel, &legend)?;
     root.present()?;
     Ok(())
@@ -175,7 +189,9 @@ fn draw(
 
 type Chart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
-/// The robot's body at `row`: its outline and a line from the centre along x_R.
+/// The robot's body at `row`: its outline in `colour` and its heading, a line from the centre
+/// along x_R ending in a dot on the rim. The heading is solid whatever `colour`, and thin: it
+/// mostly lies on the path ahead, which must still show beside it.
 fn draw_body(
     chart: &mut Chart,
     row: &Row,
@@ -191,51 +207,85 @@ fn draw_body(
         .collect();
     chart.draw_series(std::iter::once(PathElement::new(outline, colour.stroke_width(1))))?;
     let nose = (x + radius * theta.cos(), y + radius * theta.sin());
-    chart.draw_series(std::iter::once(PathElement::new(vec![(x, y), nose], colour.stroke_width(2))))?;
+    let heading = BODY_COLOUR.mix(0.9);
+    chart.draw_series(std::iter::once(PathElement::new(vec![(x, y), nose], heading.stroke_width(1))))?;
+    chart.draw_series(std::iter::once(Circle::new(nose, 3, heading.filled())))?;
     Ok(())
 }
 
-/// The six IR rays at `row`: from each sensor's origin along its axis, as far as it read.
-fn draw_rays(chart: &mut Chart, row: &Row, ring_radius_m: f64) -> Result<(), Box<dyn std::error::Error>> {
+/// An IR ray on the map: from its sensor's origin to the point it read.
+type Ray = ((f64, f64), (f64, f64));
+
+/// The IR rays at `row`: from each sensor's origin along its axis, as far as it read; a sensor
+/// that read nothing has none.
+fn rays(row: &Row, ring_radius_m: f64) -> Vec<Ray> {
     let frames = SensorFrames::new(ring_radius_m);
     let to_base = row.pose.isometry();
-    for i in 0..SENSOR_COUNT {
-        let d = row.distances[i];
-        if !d.is_finite() {
-            continue;
-        }
-        let (from, to) = (to_base * frames.origin(i), to_base * frames.measurement_point(i, d));
-        chart.draw_series(std::iter::once(PathElement::new(
-            vec![(from.x, from.y), (to.x, to.y)],
-            RAY_COLOUR.stroke_width(2),
-        )))?;
-        chart.draw_series(std::iter::once(Circle::new((to.x, to.y), 3, RAY_COLOUR.filled())))?;
+    (0..SENSOR_COUNT)
+        .filter(|&i| row.distances[i].is_finite())
+        .map(|i| {
+            let from = to_base * frames.origin(i);
+            let to = to_base * frames.measurement_point(i, row.distances[i]);
+            ((from.x, from.y), (to.x, to.y))
+        })
+        .collect()
+}
+
+/// Each ray as a line ending in a dot.
+fn draw_rays(chart: &mut Chart, rays: &[Ray]) -> Result<(), Box<dyn std::error::Error>> {
+    for &(from, to) in rays {
+        chart.draw_series(std::iter::once(PathElement::new(vec![from, to], RAY_COLOUR.stroke_width(2))))?;
+        chart.draw_series(std::iter::once(Circle::new(to, 3, RAY_COLOUR.filled())))?;
     }
     Ok(())
+}
+
+/// A legend entry's swatch: the same kind of mark, in the same colour, as on the map.
+enum Swatch {
+    /// Paths, bodies and rays.
+    Line(RGBColor),
+    /// Obstacles.
+    Area(RGBAColor),
+    /// The start and the remembered points: a dot of this radius, px.
+    Dot(RGBColor, u32),
+    /// The goal.
+    Cross(RGBColor),
 }
 
 /// The legend, in its own panel beside the map: a swatch and a label per entry.
 fn draw_legend(
     panel: &DrawingArea<SVGBackend, Shift>,
-    entries: &[(String, RGBColor)],
+    entries: &[(String, Swatch)],
 ) -> Result<(), Box<dyn std::error::Error>> {
     let font = ("sans-serif", 14).into_font();
-    for (i, (label, colour)) in entries.iter().enumerate() {
+    for (i, (label, swatch)) in entries.iter().enumerate() {
         let y = 70 + 24 * i as i32;
-        panel.draw(&PathElement::new(vec![(8, y), (28, y)], colour.stroke_width(3)))?;
+        match *swatch {
+            Swatch::Line(colour) => {
+                panel.draw(&PathElement::new(vec![(8, y), (28, y)], colour.stroke_width(3)))?
+            }
+            Swatch::Area(colour) => {
+                panel.draw(&Rectangle::new([(8, y - 6), (28, y + 6)], colour.filled()))?
+            }
+            Swatch::Dot(colour, radius) => panel.draw(&Circle::new((18, y), radius, colour.filled()))?,
+            Swatch::Cross(colour) => panel.draw(&Cross::new((18, y), 6, colour.stroke_width(2)))?,
+        }
         panel.draw(&Text::new(label.as_str(), (34, y - 7), font.clone()))?;
     }
     Ok(())
 }
 
-/// A square view around everything drawn, so metres look the same in x and y.
+/// A square view around everything drawn, so metres look the same in x and y, with a margin
+/// beyond the farthest point, ray end included, so that nothing ends on the edge.
 fn bounds(
     scenario: &Scenario,
     rows: &[Row],
+    rays: &[Ray],
     body_radius_m: f64,
 ) -> (std::ops::Range<f64>, std::ops::Range<f64>) {
     let mut points = vec![(scenario.start.x, scenario.start.y), (scenario.goal.x, scenario.goal.y)];
     points.extend(rows.iter().map(|r| (r.pose.x, r.pose.y)));
+    points.extend(rays.iter().map(|&(_, to)| to));
     for o in &scenario.obstacles {
         match *o {
             Obstacle::Circle { x, y, radius } => {
@@ -299,4 +349,36 @@ fn draw_success(
     }))?;
     root.present()?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use detour_core::frames::Pose;
+    use nalgebra::Point2;
+
+    #[test]
+    fn the_view_holds_every_ray_end_with_a_margin() {
+        let text = "name = \"rays\"\n[start]\nx = 0.0\ny = 0.0\n[goal]\nx = 0.1\ny = 0.0\n";
+        let scenario = Scenario::parse(text, "test").unwrap();
+        let mut distances = [0.8; SENSOR_COUNT];
+        distances[3] = f64::INFINITY;
+        let row = Row {
+            time_s: 0.0,
+            pose: Pose::new(0.0, 0.0, 0.3),
+            wheels: [0.0; 3],
+            mode: Mode::Avoid,
+            distances,
+            target: Point2::origin(),
+            loop_stats: None,
+            controller: None,
+        };
+        let rays = rays(&row, 0.1);
+        assert_eq!(rays.len(), SENSOR_COUNT - 1, "a sensor that read nothing has no ray");
+        let (x, y) = bounds(&scenario, &[row], &rays, 0.1);
+        for (_, (ex, ey)) in rays {
+            let inside = x.start + 0.05 < ex && ex < x.end - 0.05 && y.start + 0.05 < ey && ey < y.end - 0.05;
+            assert!(inside, "ray end ({ex}, {ey}) not well inside {x:?} × {y:?}");
+        }
+    }
 }

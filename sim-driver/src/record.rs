@@ -32,7 +32,17 @@ pub struct Row {
     pub loop_stats: Option<LoopStats>,
     /// Strategy, boundary side, memory size and safety layer: from the loop at that cycle
     /// (in-process runs) or from the daemon's newest status (live runs; none before the first).
-    pub controller: Option<ControllerView>,
+    pub controller: Option<Reported>,
+}
+
+/// What the controller reported, and when.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Reported {
+    pub view: ControllerView,
+    /// The run's time of the report, seconds: the row's own in-process (the loop's own cycle);
+    /// in live runs when the daemon's newest status arrived (it publishes `[loop]
+    /// status_rate_hz` of them a second, while the row's `mode` comes from every wheel command).
+    pub at_s: f64,
 }
 
 /// A summary of the daemon's loop health, from its status message.
@@ -110,13 +120,14 @@ impl Recorder {
     }
 
     /// CSV with a header: `time_s,x,y,theta,wheel0..2,mode,d0..d5`, then what the controller
-    /// was doing: `strategy,follow_side,remembered_points,clearance_m,speed_scale,vx_m_s,vy_m_s`
-    /// (empty before a live run's first status; `clearance_m` empty with no point near).
+    /// reported: `strategy,follow_side,remembered_points,clearance_m,speed_scale,vx_m_s,vy_m_s`
+    /// and `reported_age_s`, how long before the row it did (empty before a live run's first
+    /// status; `clearance_m` empty with no point near).
     pub fn write_csv(&self, mut out: impl Write) -> std::io::Result<()> {
         writeln!(
             out,
             "time_s,x_m,y_m,theta_rad,wheel0_rad_s,wheel1_rad_s,wheel2_rad_s,mode,d0_m,d1_m,d2_m,d3_m,d4_m,d5_m,\
-             strategy,follow_side,remembered_points,clearance_m,speed_scale,vx_m_s,vy_m_s"
+             strategy,follow_side,remembered_points,clearance_m,speed_scale,vx_m_s,vy_m_s,reported_age_s"
         )?;
         for r in &self.rows {
             let [w0, w1, w2] = r.wheels;
@@ -137,18 +148,19 @@ impl Recorder {
                 d[5]
             )?;
             match &r.controller {
-                Some(c) => writeln!(
+                Some(Reported { view: c, at_s }) => writeln!(
                     out,
-                    "{},{},{},{},{:.3},{:.4},{:.4}",
+                    "{},{},{},{},{:.3},{:.4},{:.4},{:.4}",
                     c.strategy.name(),
                     side_name(c.follow_side),
                     c.remembered_points,
                     c.clearance_m.map_or(String::new(), |m| format!("{m:.4}")),
                     c.speed_scale,
                     c.vx_m_s,
-                    c.vy_m_s
+                    c.vy_m_s,
+                    r.time_s - at_s
                 )?,
-                None => writeln!(out, ",,,,,,")?,
+                None => writeln!(out, ",,,,,,,")?,
             }
         }
         Ok(())
@@ -161,7 +173,7 @@ mod tests {
     use detour_core::avoidance::Strategy;
     use detour_core::boundary_following::Side;
 
-    fn row(controller: Option<ControllerView>) -> Row {
+    fn row(controller: Option<Reported>) -> Row {
         Row {
             time_s: 1.0,
             pose: Pose::default(),
@@ -188,7 +200,7 @@ mod tests {
             omega_rad_s: 0.0,
         };
         let mut recorder = Recorder::default();
-        recorder.push(row(Some(view)));
+        recorder.push(row(Some(Reported { view, at_s: 0.94 })));
         recorder.push(row(None));
         let mut csv = Vec::new();
         recorder.write_csv(&mut csv).unwrap();
@@ -205,6 +217,7 @@ mod tests {
         assert_eq!(value(lines[1], "remembered_points"), "42");
         assert_eq!(value(lines[1], "clearance_m"), "0.0310");
         assert_eq!(value(lines[1], "vy_m_s"), "-0.0500");
+        assert_eq!(value(lines[1], "reported_age_s"), "0.0600");
         assert!(lines.iter().all(|l| l.split(',').count() == header.len()), "{csv}");
         assert_eq!(value(lines[2], "strategy"), "");
     }

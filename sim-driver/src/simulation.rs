@@ -17,7 +17,7 @@ use rand_distr::{Distribution, Normal};
 use serde::Serialize;
 
 use crate::physics::Robot;
-use crate::record::{LoopStats, MemorySnapshot, Recorder, Row};
+use crate::record::{LoopStats, MemorySnapshot, Recorder, Reported, Row};
 use crate::scenario::Scenario;
 use crate::sensors::IrSensors;
 use crate::world::World;
@@ -192,7 +192,7 @@ impl Simulation {
         mode: Mode,
         target: Point2<f64>,
         loop_stats: Option<LoopStats>,
-        controller: Option<ControllerView>,
+        controller: Option<Reported>,
         ir: &detour_core::ir_calibration::IrCalibration,
     ) -> Row {
         Row {
@@ -305,7 +305,8 @@ pub fn run_in_process_with_restarts(
             target = control.last_step().map_or(goal, |s| s.diagnostics.target);
         }
         if let Some(r) = recorder.as_deref_mut().filter(|_| tick.is_multiple_of(record_every)) {
-            let controller = ControllerView::from_status(&control.status(now_ns));
+            let controller = ControllerView::from_status(&control.status(now_ns))
+                .map(|view| Reported { view, at_s: sim.time_s() });
             r.push(sim.row(&wheels, mode, target, None, controller, &config.ir));
             r.push_memory(MemorySnapshot::of(sim.time_s(), &control.state().memory, period_s));
         }

@@ -23,8 +23,15 @@ fn record(name: &str, strategy: Strategy) -> Recorder {
 #[test]
 fn the_recording_names_the_boundary_side_exactly_while_the_robot_follows_the_wall() {
     let recorder = record("wall", Strategy::Guarded);
-    let views: Vec<_> =
-        recorder.rows.iter().map(|r| (r.mode, r.controller.expect("in-process rows"))).collect();
+    let views: Vec<_> = recorder
+        .rows
+        .iter()
+        .map(|r| {
+            let reported = r.controller.expect("in-process rows");
+            assert_eq!(reported.at_s, r.time_s, "in-process, every row is reported in its own cycle");
+            (r.mode, reported.view)
+        })
+        .collect();
     assert!(views.iter().any(|(mode, _)| *mode == Mode::FollowBoundary), "the wall is followed");
     for (mode, view) in &views {
         assert_eq!(view.strategy, Strategy::Guarded);
@@ -36,7 +43,7 @@ fn the_recording_names_the_boundary_side_exactly_while_the_robot_follows_the_wal
 fn a_guarded_robot_translates_sideways_and_the_handouts_never_does() {
     let sideways = |strategy| {
         let recorder = record("lab-demo-obstacle", strategy);
-        recorder.rows.iter().filter_map(|r| r.controller).map(|c| c.vy_m_s.abs()).fold(0.0, f64::max)
+        recorder.rows.iter().filter_map(|r| r.controller).map(|c| c.view.vy_m_s.abs()).fold(0.0, f64::max)
     };
     assert!(sideways(Strategy::Guarded) > 0.05);
     assert!(sideways(Strategy::Handout) < 1e-9);

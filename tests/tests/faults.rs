@@ -175,6 +175,26 @@ fn bad_driver_input_is_rejected_counted_and_never_moves_the_robot() {
 }
 
 #[test]
+fn every_detour_sim_command_refuses_a_bad_config_with_78_naming_the_key_and_line() {
+    let sandbox = Sandbox::new("sim-bad-config");
+    let config = sandbox.root.join("bad.toml");
+    std::fs::write(&config, "[avoidance]\nstrategy = \"fast\"\n").unwrap();
+    let (config, scenario) = (config.to_str().unwrap(), demo_scenario());
+    let out = sandbox.root.join("out");
+    let commands: [Vec<&str>; 3] = [
+        vec!["run", scenario.to_str().unwrap(), "--in-process", "--config", config],
+        vec!["sweep", "--runs", "1", "--config", config, "--out", out.to_str().unwrap()],
+        vec!["demo", "--config", config, "--out", out.to_str().unwrap()],
+    ];
+    for args in commands {
+        let output = sandbox.command("detour-sim").args(&args).output().unwrap();
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(exit_code(output.status), 78, "{args:?}: {stderr}");
+        assert!(stderr.contains("avoidance.strategy") && stderr.contains("line 2"), "{args:?}: {stderr}");
+    }
+}
+
+#[test]
 fn every_binary_refuses_an_overlong_ipc_override_in_the_environment_with_78() {
     let sandbox = Sandbox::new("env-override");
     let long_prefix = "p".repeat(300);

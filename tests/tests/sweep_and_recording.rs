@@ -81,8 +81,16 @@ fn a_recording_has_every_channel_with_its_schema_and_messages() {
     assert_eq!(expect("/world", "foxglove.SceneUpdate"), 1);
     assert!(expect("/robot/scene", "foxglove.SceneUpdate").abs_diff(rows / 20) <= 2);
     assert!(expect("/loop", "detour.LoopStats") > rows / 2, "{counts:?}");
-    // From the daemon's status: every row after the first status names strategy and sub-mode.
-    assert!(expect("/controller", "detour.Controller") > rows * 9 / 10, "{counts:?}");
+    // The daemon's status messages (10 a second), each once, at the time it arrived.
+    let reports = expect("/controller", "detour.Controller");
+    assert!((rows / 20..=rows / 5).contains(&reports), "{reports} reports in {rows} rows");
+    let times: Vec<u64> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(Result::unwrap)
+        .filter(|m| m.channel.topic == "/controller")
+        .map(|m| m.log_time)
+        .collect();
+    assert!(times.windows(2).all(|w| w[0] < w[1]), "each report once: {times:?}");
 }
 
 /// The messages of `topic` in an MCAP file, decoded.

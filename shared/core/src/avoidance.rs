@@ -102,7 +102,19 @@ impl AvoidanceConfig {
         }
         self.guarded.validate()?;
         self.memory.validate()?;
-        self.safety.validate()
+        self.safety.validate()?;
+        // A narrow way taken with less clearance than the stop zone's would be refused by the
+        // safety layer in the middle of it: the robot would stop there.
+        if self.guarded.squeeze_margin_m < self.safety.stop_margin_m {
+            return Err(ConfigError::new(
+                "avoidance.guarded.squeeze_margin_m",
+                format!(
+                    "must be at least avoidance.safety.stop_margin_m ({}), got {}",
+                    self.safety.stop_margin_m, self.guarded.squeeze_margin_m
+                ),
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -244,6 +256,11 @@ mod tests {
         let mut cfg = AvoidanceConfig::default();
         cfg.guarded.max_deflection_rad = 2.0;
         assert_eq!(cfg.validate().unwrap_err().key, "avoidance.guarded.max_deflection_rad");
+        let mut cfg = AvoidanceConfig::default();
+        cfg.safety.stop_margin_m = cfg.guarded.squeeze_margin_m * 1.5;
+        assert_eq!(cfg.validate().unwrap_err().key, "avoidance.guarded.squeeze_margin_m");
+        cfg.guarded.squeeze_margin_m = cfg.safety.stop_margin_m;
+        assert_eq!(cfg.validate(), Ok(()), "as wide as the stop zone");
     }
 
     #[test]

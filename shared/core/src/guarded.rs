@@ -157,7 +157,7 @@ pub struct GuardedConfig {
     /// Clearance each side of the body when squeezing through a way too narrow for
     /// `pass_margin_m`, metres (default 0.015; at least `avoidance.safety.stop_margin_m`).
     pub squeeze_margin_m: f64,
-    /// Clearance kept to a followed boundary, metres (default 0.04).
+    /// Clearance kept to a followed boundary, metres (default 0.05).
     pub follow_clearance_m: f64,
     /// How far ahead the way along a boundary must be free, metres (default 0.12).
     pub follow_look_ahead_m: f64,

@@ -63,10 +63,10 @@ impl SafetyConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         require_positive_at_most("avoidance.safety.motor_lag_s", self.motor_lag_s, 1.0)?;
         require_positive_at_most("avoidance.safety.stop_margin_m", self.stop_margin_m, 0.5)?;
-        if !(self.latency_s >= 0.0 && self.latency_s.is_finite()) {
+        if !(self.latency_s >= 0.0 && self.latency_s <= 1.0) {
             return Err(ConfigError::new(
                 "avoidance.safety.latency_s",
-                format!("must be zero or a positive, finite number, got {}", self.latency_s),
+                format!("must be in [0, 1] seconds, got {}", self.latency_s),
             ));
         }
         Ok(())
@@ -163,10 +163,9 @@ mod tests {
             key(SafetyConfig { motor_lag_s: 0.0, ..Default::default() }),
             "avoidance.safety.motor_lag_s"
         );
-        assert_eq!(
-            key(SafetyConfig { latency_s: f64::NAN, ..Default::default() }),
-            "avoidance.safety.latency_s"
-        );
+        for latency_s in [f64::NAN, -0.01, 1.5, 1e300] {
+            assert_eq!(key(SafetyConfig { latency_s, ..Default::default() }), "avoidance.safety.latency_s");
+        }
         assert_eq!(
             key(SafetyConfig { stop_margin_m: -0.01, ..Default::default() }),
             "avoidance.safety.stop_margin_m"

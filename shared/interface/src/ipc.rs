@@ -398,6 +398,13 @@ impl Link {
         &self.namespace
     }
 
+    /// Where this namespace's daemon keeps the goal in force across restarts:
+    /// `<root_path>/<namespace>.goal`. It stays when the daemon stops (a restart resumes it); a
+    /// driver that made a namespace for one run removes it afterwards.
+    pub fn goal_file_path(&self) -> std::path::PathBuf {
+        self.runtime_dir.path().join(format!("{}.goal", self.namespace))
+    }
+
     /// Removes what crashed processes left behind; returns how many dead nodes were cleaned.
     pub fn remove_dead_nodes(&self) -> usize {
         let mut cleaned = 0;
