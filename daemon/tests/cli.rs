@@ -26,41 +26,58 @@ fn print_config_prints_every_section_with_the_defaults() {
     assert!(text.contains("k_rho = 1.0") && text.contains("k_beta = -1.0"), "{text}");
 }
 
-/// The shipped example is the configuration's reference: every key `--print-config` prints
-/// must be there, in its section (commented out where its default is derived or optional).
+/// The shipped example is the configuration's reference: every key `--print-config` prints is
+/// there, in its section, with the default as its value (commented out where the default is
+/// derived), and it lists nothing else but the keys that have no default.
 #[test]
-fn the_shipped_example_lists_every_key_print_config_prints() {
+fn the_shipped_example_lists_every_key_print_config_prints_with_its_default() {
+    const WITHOUT_DEFAULT: [&str; 6] =
+        ["loop.deadline_ms", "ipc.namespace", "ipc.root_path", "ipc.prefix", "goal.x", "goal.y"];
     let output = detourd().arg("--print-config").output().unwrap();
-    let printed: toml::Table = toml::from_str(&String::from_utf8(output.stdout).unwrap()).unwrap();
-    let mut keys = Vec::new();
-    collect_keys(&printed, "", &mut keys);
-    assert!(keys.len() > 60, "{keys:?}");
-    let example =
-        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/detourd.example.toml"))
-            .unwrap();
-    let mut section = String::new();
-    let mut listed = Vec::new();
-    for line in example.lines() {
-        let line = line.trim_start_matches(['#', ' ']);
-        if let Some(name) = line.strip_prefix('[').and_then(|rest| rest.split_once(']')) {
-            section = name.0.to_owned();
-        } else if let Some((key, _)) = line.split_once(" =") {
-            listed.push(format!("{section}.{}", key.trim()));
+    let printed = keys(&toml::from_str(&String::from_utf8(output.stdout).unwrap()).unwrap());
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/detourd.example.toml"))
+        .unwrap();
+    let set = keys(&toml::from_str(&text).unwrap());
+    let (mut section, mut commented) = (String::new(), Vec::new());
+    for line in text.lines() {
+        let uncommented = line.trim_start_matches(['#', ' ']);
+        if let Some((name, _)) = uncommented.strip_prefix('[').and_then(|rest| rest.split_once(']')) {
+            section = name.to_owned();
+        } else if let Some((key, _)) = uncommented.split_once(" =")
+            && line.starts_with('#')
+            && key.chars().all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '_')
+        {
+            commented.push(format!("{section}.{key}"));
         }
     }
-    let missing: Vec<_> = keys.iter().filter(|k| !listed.contains(k)).collect();
-    assert!(missing.is_empty(), "docs/detourd.example.toml lacks {missing:?}");
+    for (key, default) in &printed {
+        match set.iter().find(|(k, _)| k == key) {
+            Some((_, value)) => assert_eq!(value, default, "{key} in docs/detourd.example.toml"),
+            None => assert!(commented.contains(key), "docs/detourd.example.toml lacks {key}"),
+        }
+    }
+    for key in set.iter().map(|(k, _)| k).chain(&commented) {
+        assert!(
+            printed.iter().any(|(k, _)| k == key) || WITHOUT_DEFAULT.contains(&key.as_str()),
+            "docs/detourd.example.toml lists {key}, which the configuration does not have"
+        );
+    }
 }
 
-/// The dotted paths of `table`'s keys, each under `prefix`.
-fn collect_keys(table: &toml::Table, prefix: &str, keys: &mut Vec<String>) {
-    for (name, value) in table {
-        let path = if prefix.is_empty() { name.clone() } else { format!("{prefix}.{name}") };
-        match value {
-            toml::Value::Table(inner) => collect_keys(inner, &path, keys),
-            _ => keys.push(path),
+/// Every key of `table` by its dotted path, with its value.
+fn keys(table: &toml::Table) -> Vec<(String, toml::Value)> {
+    let mut keys = Vec::new();
+    let mut pending = vec![(String::new(), table)];
+    while let Some((prefix, table)) = pending.pop() {
+        for (name, value) in table {
+            let path = if prefix.is_empty() { name.clone() } else { format!("{prefix}.{name}") };
+            match value {
+                toml::Value::Table(inner) => pending.push((path, inner)),
+                _ => keys.push((path, value.clone())),
+            }
         }
     }
+    keys
 }
 
 #[test]

@@ -20,6 +20,11 @@ impl DaemonChild {
         self.child.id()
     }
 
+    /// How it ended, if it already has (a daemon that refused its configuration ends at once).
+    pub fn exited(&mut self) -> std::io::Result<Option<ExitStatus>> {
+        self.child.try_wait()
+    }
+
     /// SIGTERM, then up to five seconds for a clean exit, then SIGKILL.
     pub fn stop(&mut self) -> std::io::Result<ExitStatus> {
         if let Some(status) = self.child.try_wait()? {

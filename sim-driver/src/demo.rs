@@ -135,11 +135,11 @@ pub fn run_demo(
     out_dir: &Path,
     shutdown: &AtomicBool,
 ) -> Result<Vec<DemoRun>, DemoError> {
-    std::fs::create_dir_all(out_dir).map_err(output_error(out_dir))?;
     let config = match config_path {
         Some(p) => DaemonConfig::load(p).map_err(|e| DemoError::Config(e.to_string()))?,
         None => DaemonConfig::default(),
     };
+    std::fs::create_dir_all(out_dir).map_err(output_error(out_dir))?;
     let cases = demo_cases(config.avoidance.strategy);
     let mut runs = Vec::new();
     // One daemon per strategy, the configured one first.
@@ -150,27 +150,58 @@ pub fn run_demo(
         std::fs::write(&file, config.to_toml()).map_err(output_error(&file))?;
         let log = out_dir.join(format!("detourd-{}.log", strategy.name()));
         let namespace = format!("demo-{}-{}", std::process::id(), strategy.name());
-        let mut child = spawn_daemon(daemon, &namespace, &file, &log)?;
         let link = Link::attach(&config.ipc, &namespace, "detour-sim").map_err(LiveError::from)?;
+        let _goal_file = ThrowawayFile::new(link.goal_file_path());
+        let mut child = spawn_daemon(daemon, &namespace, &file, &log)?;
+        let daemon_failed = |status| DemoError::Daemon { status, log: log.display().to_string() };
         let mut ports = DriverPorts::open(&link).map_err(LiveError::from)?;
         for case in cases.iter().filter(|c| c.strategy == strategy) {
-            runs.push(run_case(*case, &config, &mut ports, out_dir, shutdown)?);
+            match run_case(*case, &config, &mut ports, out_dir, shutdown) {
+                Ok(run) => runs.push(run),
+                // A daemon that ended (a configuration it refused, say) says why in its log.
+                Err(DemoError::Live(LiveError::NoDaemon { .. })) if let Ok(Some(status)) = child.exited() => {
+                    return Err(daemon_failed(status));
+                }
+                Err(e) => return Err(e),
+            }
         }
-        let goal_file = link.goal_file_path();
         drop(ports);
         drop(link);
         let status = child.stop().map_err(output_error(&log))?;
-        // The namespace was the demo's alone: no restart will resume its goal.
-        match std::fs::remove_file(&goal_file) {
-            Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(output_error(&goal_file)(e)),
-            _ => {}
-        }
         if !status.success() {
-            return Err(DemoError::Daemon { status, log: log.display().to_string() });
+            return Err(daemon_failed(status));
         }
     }
     runs.sort_by_key(|r| cases.iter().position(|c| *c == r.case));
     Ok(runs)
+}
+
+/// A file of the demo's throwaway namespace that must not outlive the demo, however it ends:
+/// removed when made (a demo killed earlier under the same process id may have left one, which
+/// the namespace's new daemon would take for its own) and when dropped. The daemon keeps its
+/// goal in force in one (`Link::goal_file_path`) for a restart to resume.
+struct ThrowawayFile(PathBuf);
+
+impl ThrowawayFile {
+    fn new(path: PathBuf) -> Self {
+        Self::remove(&path);
+        Self(path)
+    }
+
+    fn remove(path: &Path) {
+        match std::fs::remove_file(path) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+                tracing::warn!(path = %path.display(), error = %e, "cannot remove the demo's file: remove it by hand");
+            }
+            _ => {}
+        }
+    }
+}
+
+impl Drop for ThrowawayFile {
+    fn drop(&mut self) {
+        Self::remove(&self.0);
+    }
 }
 
 fn other(strategy: Strategy) -> Strategy {
@@ -250,6 +281,17 @@ mod tests {
             watchdog_stops_ms: Vec::new(),
         };
         DemoRun { case, report, plot: PathBuf::new(), csv: PathBuf::new() }
+    }
+
+    #[test]
+    fn a_throwaway_file_is_gone_when_made_and_when_dropped() {
+        let path = std::env::temp_dir().join(format!("detour-demo-throwaway-{}", std::process::id()));
+        std::fs::write(&path, "left by an earlier demo").unwrap();
+        let file = ThrowawayFile::new(path.clone());
+        assert!(!path.exists(), "a stale file is removed when made");
+        std::fs::write(&path, "the daemon's goal").unwrap();
+        drop(file);
+        assert!(!path.exists(), "and the new one when dropped");
     }
 
     #[test]

@@ -235,14 +235,15 @@ pub fn run_live(
         }
         if let Some(r) = recorder.as_deref_mut().filter(|_| tick.is_multiple_of(record_every)) {
             let target = status.map_or(goal, |(s, _)| nalgebra::Point2::new(s.target_x, s.target_y));
-            let stats = status.map(|(s, _)| LoopStats {
-                deadline_misses: s.deadline_misses,
-                lateness_p99_ns: s.lateness.p99_ns,
-                execution_p99_ns: s.execution.p99_ns,
+            let controller = status.and_then(|(s, at_s)| {
+                let loop_stats = LoopStats {
+                    deadline_misses: s.deadline_misses,
+                    lateness_p99_ns: s.lateness.p99_ns,
+                    execution_p99_ns: s.execution.p99_ns,
+                };
+                Some(Reported { view: ControllerView::from_status(&s)?, loop_stats: Some(loop_stats), at_s })
             });
-            let controller =
-                status.and_then(|(s, at_s)| Some(Reported { view: ControllerView::from_status(&s)?, at_s }));
-            r.push(sim.row(&commanded, mode, target, stats, controller, ir));
+            r.push(sim.row(&commanded, mode, target, controller, ir));
             r.push_memory(shadow.memory(sim.time_s()));
         }
         if let Some(outcome) = outcome {

@@ -112,18 +112,21 @@ fn write_to<W: Write + Seek>(
         emit(&mut writer, "/tf", t, detour_viz::frame_transform(t, &row.pose))?;
         emit(&mut writer, "/robot/pose", t, detour_viz::pose_in_frame(t, &row.pose))?;
         emit(&mut writer, "/wheel_cmd", t, detour_viz::wheel_command(row.wheels, row.mode))?;
-        if let Some(stats) = row.loop_stats {
-            let message =
-                detour_viz::loop_stats(stats.deadline_misses, stats.lateness_p99_ns, stats.execution_p99_ns);
-            emit(&mut writer, "/loop", t, message)?;
-        }
-        // Each report once, at the time it was made: a live run's rows repeat the daemon's
-        // newest status between two.
+        // Each report once, at the time it was made (a live run's rows repeat the daemon's
+        // newest status between two), with the loop's health reported with it.
         if let Some(reported) = row.controller
             && last_report.is_none_or(|last| reported.at_s > last)
         {
             let at = (reported.at_s * 1e9).round() as u64;
             emit(&mut writer, "/controller", at, detour_viz::controller(&reported.view))?;
+            if let Some(stats) = reported.loop_stats {
+                let message = detour_viz::loop_stats(
+                    stats.deadline_misses,
+                    stats.lateness_p99_ns,
+                    stats.execution_p99_ns,
+                );
+                emit(&mut writer, "/loop", at, message)?;
+            }
             last_report = Some(reported.at_s);
         }
         // The scene at 5 Hz with the path at 10 Hz resolution: enough to follow, and the file

@@ -45,6 +45,8 @@ const MEMORY_COLOUR: RGBColor = RGBColor(204, 25, 153);
 /// [`MEMORY_COLOUR`] at the opacity of a point about to be forgotten, over white.
 const MEMORY_FAINT_COLOUR: RGBColor = RGBColor(240, 186, 224);
 const MEMORY_DOT_PX: u32 = 2;
+/// The dot at a heading line's or a ray's end.
+const END_DOT_PX: u32 = 3;
 /// The body is drawn every this many seconds along the path.
 const BODY_INTERVAL_S: f64 = 1.0;
 
@@ -67,11 +69,11 @@ fn draw(
     robot: &RobotGeometry,
 ) -> Result<(), Box<dyn std::error::Error>> {
     let rows = &recorder.rows;
-    let rays = match rows.last() {
+    let collision_rays = match rows.last() {
         Some(last) if report.outcome == Outcome::Collision => rays(last, robot.sensor_ring_radius_m),
         _ => Vec::new(),
     };
-    let (x_range, y_range) = bounds(scenario, rows, &rays, robot.body_radius_m);
+    let (x_range, y_range) = bounds(scenario, rows, &collision_rays, robot.body_radius_m);
     let root = SVGBackend::new(path, (1100, 800)).into_drawing_area();
     root.fill(&WHITE)?;
     let (map, legend_panel) = root.split_horizontally(800);
@@ -166,8 +168,8 @@ fn draw(
         draw_body(&mut chart, last, radius, BODY_COLOUR.mix(0.9))?;
         legend.push((format!("body, every {BODY_INTERVAL_S} s and at the end"), Swatch::Line(BODY_COLOUR)));
     }
-    if !rays.is_empty() {
-        draw_rays(&mut chart, &rays)?;
+    if !collision_rays.is_empty() {
+        draw_rays(&mut chart, &collision_rays)?;
         legend.push(("IR rays at the collision".into(), Swatch::Line(RAY_COLOUR)));
     }
 
@@ -209,7 +211,7 @@ fn draw_body(
     let nose = (x + radius * theta.cos(), y + radius * theta.sin());
     let heading = BODY_COLOUR.mix(0.9);
     chart.draw_series(std::iter::once(PathElement::new(vec![(x, y), nose], heading.stroke_width(1))))?;
-    chart.draw_series(std::iter::once(Circle::new(nose, 3, heading.filled())))?;
+    chart.draw_series(std::iter::once(Circle::new(nose, END_DOT_PX, heading.filled())))?;
     Ok(())
 }
 
@@ -235,7 +237,7 @@ fn rays(row: &Row, ring_radius_m: f64) -> Vec<Ray> {
 fn draw_rays(chart: &mut Chart, rays: &[Ray]) -> Result<(), Box<dyn std::error::Error>> {
     for &(from, to) in rays {
         chart.draw_series(std::iter::once(PathElement::new(vec![from, to], RAY_COLOUR.stroke_width(2))))?;
-        chart.draw_series(std::iter::once(Circle::new(to, 3, RAY_COLOUR.filled())))?;
+        chart.draw_series(std::iter::once(Circle::new(to, END_DOT_PX, RAY_COLOUR.filled())))?;
     }
     Ok(())
 }
@@ -244,7 +246,7 @@ fn draw_rays(chart: &mut Chart, rays: &[Ray]) -> Result<(), Box<dyn std::error::
 enum Swatch {
     /// Paths, bodies and rays.
     Line(RGBColor),
-    /// Obstacles.
+    /// Obstacles (walls are drawn as thick lines of the same colour).
     Area(RGBAColor),
     /// The start and the remembered points: a dot of this radius, px.
     Dot(RGBColor, u32),
@@ -370,7 +372,6 @@ mod tests {
             mode: Mode::Avoid,
             distances,
             target: Point2::origin(),
-            loop_stats: None,
             controller: None,
         };
         let rays = rays(&row, 0.1);

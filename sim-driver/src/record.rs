@@ -28,8 +28,6 @@ pub struct Row {
     pub distances: [f64; SENSOR_COUNT],
     /// The controller's active target: the goal, or the temporary goal while avoiding.
     pub target: Point2<f64>,
-    /// The daemon's loop statistics at that instant (live runs).
-    pub loop_stats: Option<LoopStats>,
     /// Strategy, boundary side, memory size and safety layer: from the loop at that cycle
     /// (in-process runs) or from the daemon's newest status (live runs; none before the first).
     pub controller: Option<Reported>,
@@ -39,6 +37,8 @@ pub struct Row {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Reported {
     pub view: ControllerView,
+    /// The daemon's loop health, reported with it (live runs).
+    pub loop_stats: Option<LoopStats>,
     /// The run's time of the report, seconds: the row's own in-process (the loop's own cycle);
     /// in live runs when the daemon's newest status arrived (it publishes `[loop]
     /// status_rate_hz` of them a second, while the row's `mode` comes from every wheel command).
@@ -148,7 +148,7 @@ impl Recorder {
                 d[5]
             )?;
             match &r.controller {
-                Some(Reported { view: c, at_s }) => writeln!(
+                Some(Reported { view: c, at_s, .. }) => writeln!(
                     out,
                     "{},{},{},{},{:.3},{:.4},{:.4},{:.4}",
                     c.strategy.name(),
@@ -181,7 +181,6 @@ mod tests {
             mode: Mode::FollowBoundary,
             distances: [0.4; SENSOR_COUNT],
             target: Point2::origin(),
-            loop_stats: None,
             controller,
         }
     }
@@ -200,7 +199,7 @@ mod tests {
             omega_rad_s: 0.0,
         };
         let mut recorder = Recorder::default();
-        recorder.push(row(Some(Reported { view, at_s: 0.94 })));
+        recorder.push(row(Some(Reported { view, loop_stats: None, at_s: 0.94 })));
         recorder.push(row(None));
         let mut csv = Vec::new();
         recorder.write_csv(&mut csv).unwrap();

@@ -17,7 +17,7 @@ use rand_distr::{Distribution, Normal};
 use serde::Serialize;
 
 use crate::physics::Robot;
-use crate::record::{LoopStats, MemorySnapshot, Recorder, Reported, Row};
+use crate::record::{MemorySnapshot, Recorder, Reported, Row};
 use crate::scenario::Scenario;
 use crate::sensors::IrSensors;
 use crate::world::World;
@@ -185,13 +185,12 @@ impl Simulation {
     }
 
     /// A recording row for the current instant: what the controller did (`commanded`, `mode`,
-    /// `target`, `loop_stats`, `controller`) and what the world looked like.
+    /// `target`, `controller`) and what the world looked like.
     pub fn row(
         &self,
         commanded: &WheelSpeeds,
         mode: Mode,
         target: Point2<f64>,
-        loop_stats: Option<LoopStats>,
         controller: Option<Reported>,
         ir: &detour_core::ir_calibration::IrCalibration,
     ) -> Row {
@@ -202,7 +201,6 @@ impl Simulation {
             mode,
             distances: self.last_ir.map(|raw| ir.distance(raw).unwrap_or(f64::NAN)),
             target,
-            loop_stats,
             controller,
         }
     }
@@ -305,9 +303,12 @@ pub fn run_in_process_with_restarts(
             target = control.last_step().map_or(goal, |s| s.diagnostics.target);
         }
         if let Some(r) = recorder.as_deref_mut().filter(|_| tick.is_multiple_of(record_every)) {
-            let controller = ControllerView::from_status(&control.status(now_ns))
-                .map(|view| Reported { view, at_s: sim.time_s() });
-            r.push(sim.row(&wheels, mode, target, None, controller, &config.ir));
+            let controller = ControllerView::from_status(&control.status(now_ns)).map(|view| Reported {
+                view,
+                loop_stats: None,
+                at_s: sim.time_s(),
+            });
+            r.push(sim.row(&wheels, mode, target, controller, &config.ir));
             r.push_memory(MemorySnapshot::of(sim.time_s(), &control.state().memory, period_s));
         }
         if let Some(outcome) = sim.advance(&wheels, dt) {

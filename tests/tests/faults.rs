@@ -186,12 +186,27 @@ fn every_detour_sim_command_refuses_a_bad_config_with_78_naming_the_key_and_line
         vec!["sweep", "--runs", "1", "--config", config, "--out", out.to_str().unwrap()],
         vec!["demo", "--config", config, "--out", out.to_str().unwrap()],
     ];
+    // `run` and `sweep` have exited 78 on it since they were written; `demo` exited 70.
     for args in commands {
         let output = sandbox.command("detour-sim").args(&args).output().unwrap();
         let stderr = String::from_utf8_lossy(&output.stderr);
         assert_eq!(exit_code(output.status), 78, "{args:?}: {stderr}");
         assert!(stderr.contains("avoidance.strategy") && stderr.contains("line 2"), "{args:?}: {stderr}");
     }
+}
+
+#[test]
+fn a_demo_whose_daemon_ends_at_once_says_so_and_where_its_log_is() {
+    let sandbox = Sandbox::new("demo-no-daemon");
+    let out = sandbox.root.join("out");
+    let output = sandbox
+        .command("detour-sim")
+        .args(["demo", "--daemon", "/bin/false", "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(exit_code(output.status), 70, "{stderr}");
+    assert!(stderr.contains("the daemon exited") && stderr.contains("detourd-guarded.log"), "{stderr}");
 }
 
 #[test]

@@ -51,12 +51,20 @@ fn a_seed_ends_the_same_in_process_and_through_the_real_daemon() {
 #[test]
 fn a_recording_has_every_channel_with_its_schema_and_messages() {
     let sandbox = Sandbox::new("mcap");
-    let mcap = sandbox.root.join("run.mcap");
+    let (mcap, csv) = (sandbox.root.join("run.mcap"), sandbox.root.join("run.csv"));
     let daemon = sandbox.daemon(&[]);
     let scenario = repo_root().join("scenarios/lab-demo-obstacle.toml");
     let report = run(
         &sandbox,
-        &[scenario.to_str().unwrap(), "--namespace", &sandbox.namespace, "--mcap", mcap.to_str().unwrap()],
+        &[
+            scenario.to_str().unwrap(),
+            "--namespace",
+            &sandbox.namespace,
+            "--mcap",
+            mcap.to_str().unwrap(),
+            "--record",
+            csv.to_str().unwrap(),
+        ],
     );
     assert_eq!(exit_code(daemon.stop().status), 0);
     assert_eq!(report["outcome"], "reached");
@@ -80,10 +88,10 @@ fn a_recording_has_every_channel_with_its_schema_and_messages() {
     assert!(expect("/wheel_cmd", "detour.WheelCommand").abs_diff(rows) <= 2);
     assert_eq!(expect("/world", "foxglove.SceneUpdate"), 1);
     assert!(expect("/robot/scene", "foxglove.SceneUpdate").abs_diff(rows / 20) <= 2);
-    assert!(expect("/loop", "detour.LoopStats") > rows / 2, "{counts:?}");
     // The daemon's status messages (10 a second), each once, at the time it arrived.
     let reports = expect("/controller", "detour.Controller");
     assert!((rows / 20..=rows / 5).contains(&reports), "{reports} reports in {rows} rows");
+    assert_eq!(expect("/loop", "detour.LoopStats"), reports, "the loop's health comes with each");
     let times: Vec<u64> = mcap::MessageStream::new(&bytes)
         .unwrap()
         .map(Result::unwrap)
@@ -91,6 +99,13 @@ fn a_recording_has_every_channel_with_its_schema_and_messages() {
         .map(|m| m.log_time)
         .collect();
     assert!(times.windows(2).all(|w| w[0] < w[1]), "each report once: {times:?}");
+    // The CSV's rows repeat the newest status, and say how old it is.
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let ages: Vec<f64> =
+        text.lines().skip(1).filter_map(|l| l.rsplit(',').next().unwrap().parse().ok()).collect();
+    assert!(ages.len() > rows * 9 / 10, "{} ages in {rows} rows", ages.len());
+    assert!(ages.iter().all(|a| (0.0..1.0).contains(a)), "{ages:?}");
+    assert!(ages.iter().filter(|a| **a > 0.0).count() > ages.len() / 2, "{ages:?}");
 }
 
 /// The messages of `topic` in an MCAP file, decoded.

@@ -63,6 +63,8 @@ impl SafetyConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         require_positive_at_most("avoidance.safety.motor_lag_s", self.motor_lag_s, 1.0)?;
         require_positive_at_most("avoidance.safety.stop_margin_m", self.stop_margin_m, 0.5)?;
+        // A second between a reading and its command is far beyond any loop this layer can
+        // keep safe (its slow-down zone would reach metres), and bounds every product of it.
         if !(self.latency_s >= 0.0 && self.latency_s <= 1.0) {
             return Err(ConfigError::new(
                 "avoidance.safety.latency_s",
@@ -165,6 +167,9 @@ mod tests {
         );
         for latency_s in [f64::NAN, -0.01, 1.5, 1e300] {
             assert_eq!(key(SafetyConfig { latency_s, ..Default::default() }), "avoidance.safety.latency_s");
+        }
+        for latency_s in [0.0, 1.0] {
+            assert_eq!(SafetyConfig { latency_s, ..Default::default() }.validate(), Ok(()));
         }
         assert_eq!(
             key(SafetyConfig { stop_margin_m: -0.01, ..Default::default() }),
