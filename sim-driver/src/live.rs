@@ -10,9 +10,8 @@ use detour_interface::exit::ExitCode;
 use detour_interface::ipc::{IpcError, Link, Publisher, Subscriber};
 use detour_interface::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
 use detour_rt::{monotonic_now_ns, sleep_until_ns};
-use detour_viz::ControllerView;
 
-use crate::record::{LoopStats, Recorder, Reported};
+use crate::record::{Recorder, Reported};
 use crate::scenario::Scenario;
 use crate::shadow::ShadowController;
 use crate::simulation::{Report, Simulation};
@@ -235,14 +234,7 @@ pub fn run_live(
         }
         if let Some(r) = recorder.as_deref_mut().filter(|_| tick.is_multiple_of(record_every)) {
             let target = status.map_or(goal, |(s, _)| nalgebra::Point2::new(s.target_x, s.target_y));
-            let controller = status.and_then(|(s, at_s)| {
-                let loop_stats = LoopStats {
-                    deadline_misses: s.deadline_misses,
-                    lateness_p99_ns: s.lateness.p99_ns,
-                    execution_p99_ns: s.execution.p99_ns,
-                };
-                Some(Reported { view: ControllerView::from_status(&s)?, loop_stats: Some(loop_stats), at_s })
-            });
+            let controller = status.and_then(|(s, at_s)| Reported::of_status(&s, at_s));
             r.push(sim.row(&commanded, mode, target, controller, ir));
             r.push_memory(shadow.memory(sim.time_s()));
         }

@@ -7,7 +7,7 @@ use detour_core::cycle::Mode;
 use detour_core::frames::{Pose, SENSOR_COUNT};
 use detour_core::kinematics::WheelSpeeds;
 use detour_core::obstacle_memory::ObstacleMemory;
-use detour_interface::messages::side_name;
+use detour_interface::messages::{DaemonStatus, side_name};
 use detour_viz::{ControllerView, MemoryPoint};
 use nalgebra::Point2;
 
@@ -43,6 +43,19 @@ pub struct Reported {
     /// in live runs when the daemon's newest status arrived (it publishes `[loop]
     /// status_rate_hz` of them a second, while the row's `mode` comes from every wheel command).
     pub at_s: f64,
+}
+
+impl Reported {
+    /// A daemon's status that arrived at `at_s` (`None` for a strategy this version does not
+    /// know).
+    pub fn of_status(status: &DaemonStatus, at_s: f64) -> Option<Self> {
+        let loop_stats = LoopStats {
+            deadline_misses: status.deadline_misses,
+            lateness_p99_ns: status.lateness.p99_ns,
+            execution_p99_ns: status.execution.p99_ns,
+        };
+        Some(Self { view: ControllerView::from_status(status)?, loop_stats: Some(loop_stats), at_s })
+    }
 }
 
 /// A summary of the daemon's loop health, from its status message.
