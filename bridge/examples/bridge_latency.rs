@@ -9,9 +9,10 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use clap::Parser;
-use detour_interface::ipc::{Channel, IpcConfig, Link};
+use detour_interface::ipc::{Channel, IpcConfig};
 use detour_interface::messages::{DaemonStatus, WheelCommand};
 use detour_interface::remote::{WirePayload, decode, key};
+use detour_link::Link;
 use detour_rt::monotonic_now_ns;
 use zenoh::Wait;
 

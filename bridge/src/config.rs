@@ -6,7 +6,7 @@
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 
-use detour_core::config::ConfigError;
+use detour_core::config::{ConfigError, TextPosition, require_positive_at_most};
 use detour_core::ir_calibration::IrCalibration;
 use detour_core::kinematics::RobotGeometry;
 use detour_interface::ipc::IpcConfig;
@@ -83,6 +83,10 @@ pub struct RobotConfig {
     pub allow_goals: bool,
     /// Goals farther than this from the base frame's origin are refused, metres (default 20).
     pub max_goal_distance_m: f64,
+    /// Goals (puts and queries together) forwarded at most this often, per second (default 5;
+    /// 0.01 to 100). Of the puts within an interval the newest is forwarded at its end; the
+    /// others and the queries within it are refused and counted.
+    pub max_goals_per_second: GoalsPerSecond,
     /// `[robot.decimate]`: forward every n-th sample per channel (default 1: full rate).
     pub decimate: Decimation,
 }
@@ -94,8 +98,47 @@ impl Default for RobotConfig {
             name: None,
             allow_goals: false,
             max_goal_distance_m: 20.0,
+            max_goals_per_second: GoalsPerSecond::default(),
             decimate: Decimation::default(),
         }
+    }
+}
+
+/// `max_goals_per_second`: checked as it is read, so a bad value is named with its line.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "f64", into = "f64")]
+pub struct GoalsPerSecond(f64);
+
+impl GoalsPerSecond {
+    const RANGE: std::ops::RangeInclusive<f64> = 0.01..=100.0;
+
+    pub fn get(self) -> f64 {
+        self.0
+    }
+}
+
+impl Default for GoalsPerSecond {
+    fn default() -> Self {
+        Self(5.0)
+    }
+}
+
+impl TryFrom<f64> for GoalsPerSecond {
+    type Error = String;
+
+    fn try_from(value: f64) -> Result<Self, String> {
+        if Self::RANGE.contains(&value) {
+            Ok(Self(value))
+        } else {
+            let (min, max) = (Self::RANGE.start(), Self::RANGE.end());
+            Err(format!("must be {min} to {max} goals a second, got {value}"))
+        }
+    }
+}
+
+impl From<GoalsPerSecond> for f64 {
+    fn from(rate: GoalsPerSecond) -> f64 {
+        rate.0
     }
 }
 
@@ -137,15 +180,8 @@ impl BridgeConfig {
     /// Parses and validates TOML text; `origin` names it in error messages.
     pub fn parse(text: &str, origin: &str) -> Result<Self, BridgeConfigError> {
         let mut config: BridgeConfig = toml::from_str(text).map_err(|e| {
-            let start = e.span().map_or(0, |span| span.start);
-            BridgeConfigError::Parse {
-                origin: origin.to_owned(),
-                line: text[..start.min(text.len())].matches('\n').count() + 1,
-                key: e
-                    .span()
-                    .map_or_else(|| "(file)".into(), |_| detour_control::config::key_at(text, start)),
-                message: e.message().to_owned(),
-            }
+            let TextPosition { line, key, .. } = TextPosition::of(text, e.span().map(|span| span.start));
+            BridgeConfigError::Parse { origin: origin.to_owned(), line, key, message: e.message().to_owned() }
         })?;
         if config.robot.is_empty() {
             config.robot.push(RobotConfig::default());
@@ -179,12 +215,7 @@ impl BridgeConfig {
             if let Some(name) = &robot.name {
                 validate_robot_name(name).map_err(|reason| ConfigError::new(key("name"), reason))?;
             }
-            if !(robot.max_goal_distance_m > 0.0 && robot.max_goal_distance_m <= 1000.0) {
-                return Err(ConfigError::new(
-                    key("max_goal_distance_m"),
-                    format!("must be in (0, 1000] metres, got {}", robot.max_goal_distance_m),
-                ));
-            }
+            require_positive_at_most(&key("max_goal_distance_m"), robot.max_goal_distance_m, 1000.0)?;
             let d = robot.decimate;
             for (field, n) in
                 [("status", d.status), ("wheel_cmd", d.wheel_cmd), ("ir", d.ir), ("pose", d.pose)]
@@ -265,6 +296,20 @@ mod tests {
         let twice =
             "[[robot]]\nnamespace = \"a\"\nname = \"r\"\n[[robot]]\nnamespace = \"b\"\nname = \"r\"\n";
         assert!(BridgeConfig::parse(twice, "t").unwrap_err().to_string().contains("robot[1].name"));
+    }
+
+    #[test]
+    fn a_goal_rate_out_of_bounds_is_named_with_its_line() {
+        for bad in ["0", "-1", "1e9", "nan", "\"fast\""] {
+            let text = format!("[[robot]]\nnamespace = \"a\"\nmax_goals_per_second = {bad}\n");
+            let message = BridgeConfig::parse(&text, "t").unwrap_err().to_string();
+            assert!(
+                message.contains("line 3") && message.contains("max_goals_per_second"),
+                "{bad}: {message}"
+            );
+        }
+        let ok = BridgeConfig::parse("[[robot]]\nmax_goals_per_second = 2\n", "t").unwrap();
+        assert_eq!(ok.robot[0].max_goals_per_second.get(), 2.0);
     }
 
     #[test]

@@ -1,7 +1,8 @@
-//! Which goals from the network reach a robot: a pure decision, so it is tested without a
+//! Which goals from the network reach a robot: pure decisions, so they are tested without a
 //! network. A goal is forwarded only when the robot's `allow_goals` is set, its bytes are a
 //! `detour::Goal::v1`, its coordinates are finite and within `max_goal_distance_m`; anything
-//! else is refused, counted and logged, never forwarded.
+//! else is refused, counted and logged, never forwarded. Before any of that, [`GoalRate`]
+//! admits at most `max_goals_per_second` goals a second, so a flood costs the robot nothing.
 
 use detour_interface::messages::Goal;
 use detour_interface::remote::{WireError, decode};
@@ -20,6 +21,40 @@ pub enum Refusal {
     Invalid(Rejection),
     #[error("goal ({x}, {y}) is {distance:.1} m from the origin, beyond max_goal_distance_m = {limit} m")]
     TooFar { x: f64, y: f64, distance: f64, limit: f64 },
+    #[error(
+        "robot {robot:?} takes at most {per_second} goals a second from the network (max_goals_per_second): send it again later"
+    )]
+    RateLimited { robot: String, per_second: f64 },
+}
+
+/// At most one goal every `1 / per_second` seconds for one robot. Pure: the caller passes
+/// the time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GoalRate {
+    interval_ns: u64,
+    /// When the next goal may pass.
+    next_ns: u64,
+}
+
+impl GoalRate {
+    /// `per_second` is validated by the configuration (0.01 to 100).
+    pub fn new(per_second: f64) -> Self {
+        Self { interval_ns: (1e9 / per_second).round() as u64, next_ns: 0 }
+    }
+
+    /// Goals a second.
+    pub fn per_second(&self) -> f64 {
+        1e9 / self.interval_ns as f64
+    }
+
+    /// Whether a goal may pass at `now_ns`; if it may, the next waits an interval.
+    pub fn admit(&mut self, now_ns: u64) -> bool {
+        if now_ns < self.next_ns {
+            return false;
+        }
+        self.next_ns = now_ns.saturating_add(self.interval_ns);
+        true
+    }
 }
 
 /// The gate of one robot.
@@ -59,6 +94,14 @@ mod tests {
 
     fn bytes(x: f64, y: f64) -> Vec<u8> {
         encode(&Goal { seq: 9, timestamp_ns: 1, x, y }).to_vec()
+    }
+
+    #[test]
+    fn the_rate_passes_one_goal_an_interval_however_many_come() {
+        let mut rate = GoalRate::new(4.0); // one every 250 ms
+        let passed = (0..10_000u64).filter(|i| rate.admit(i * 100_000)).count(); // 1 s, every 0.1 ms
+        assert_eq!(passed, 4);
+        assert!(rate.admit(1_000_000_000), "the next interval is open");
     }
 
     #[test]

@@ -9,11 +9,11 @@
 use std::collections::VecDeque;
 use std::sync::Arc;
 
-use detour_core::cycle::Mode;
 use detour_core::frames::{Pose, SENSOR_ANGLES_RAD, SENSOR_COUNT};
 use detour_core::ir_calibration::IrCalibration;
 use detour_core::kinematics::RobotGeometry;
 use detour_interface::messages::{DaemonStatus, IrSample, PoseSample, WheelCommand};
+use detour_interface::mode::Mode;
 use detour_viz::{ControllerView, MESSAGE_ENCODING, RobotScene, SCHEMA_ENCODING, TOPICS};
 use foxglove::{ChannelBuilder, FoxgloveError, RawChannel, Schema};
 use serde_json::{Value, json};

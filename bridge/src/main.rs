@@ -16,33 +16,17 @@ mod live;
 mod robot;
 mod session;
 
-use std::net::SocketAddr;
-use std::path::PathBuf;
 use std::process::ExitCode as ProcessExit;
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
 
 use clap::Parser;
+use detour_bridge::cli::Cli;
 use detour_interface::exit::ExitCode;
 
 use crate::config::BridgeConfig;
 use crate::live::LiveView;
 use crate::robot::RobotBridge;
-
-/// Serves robots of this host on Zenoh (and optionally to Foxglove).
-#[derive(Debug, Parser)]
-#[command(version, about)]
-struct Cli {
-    /// The bridge's configuration file (TOML; every key in docs/detour-bridge.example.toml).
-    #[arg(long, short)]
-    config: Option<PathBuf>,
-    /// Serve the live robot to Foxglove on this address (overrides `[foxglove] listen`).
-    #[arg(long)]
-    foxglove: Option<SocketAddr>,
-    /// Validate the configuration and exit (0 if valid, 78 if not).
-    #[arg(long)]
-    check_config: bool,
-}
 
 fn main() -> ProcessExit {
     let cli = Cli::parse();

@@ -4,16 +4,17 @@
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
 
+use detour_control::clock::MonotonicClock;
 use detour_control::config::DaemonConfig;
-use detour_control::control_loop::{ControlLoop, LoopEnd, LoopSettings, MonotonicClock, Ports};
+use detour_control::control_loop::{ControlLoop, LoopEnd, LoopSettings};
 use detour_interface::exit::ExitCode;
-use detour_interface::goal_intake::{GoalInbox, GoalIntake};
-use detour_interface::ipc::{AnnouncementError, Channel, IpcConfig, IpcError, Link, Publisher, Subscriber};
-use detour_interface::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
-use detour_interface::peer_retry::PeerRetry;
+use detour_interface::ipc::Channel;
+use detour_link::peer_retry::PeerRetry;
+use detour_link::{AnnouncementError, IpcError, Link};
 use nalgebra::Point2;
 
 use crate::goal_file::{GoalFile, GoalSaver};
+use crate::ports::IpcPorts;
 use crate::runtime_watch::RuntimeWatch;
 use crate::supervisor::{Heartbeat, Supervisor};
 
@@ -41,60 +42,6 @@ impl RunError {
     }
 }
 
-/// The daemon's channels over iceoryx2. Goals come from the [`GoalIntake`] thread: any local
-/// user who may open the namespace can publish one, and a publisher whose memory cannot be
-/// mapped would hold up the subscriber's `receive`. IR and pose have the robot's driver as
-/// their publisher, and the command and status publishers connect to new subscribers inside
-/// `send`: those stay on the loop (a command sent from another thread would reach the wheels
-/// later every cycle), where iceoryx2 waits for no peer's memory
-/// ([`REALTIME_PEER_TIMEOUT`](detour_interface::ipc::REALTIME_PEER_TIMEOUT)) and a
-/// [`PeerRetry`] thread retries, at most once a second, the peers it could not connect.
-pub struct IpcPorts {
-    ir: Subscriber<IrSample>,
-    pose: Subscriber<PoseSample>,
-    goal: GoalInbox,
-    command: Publisher<WheelCommand>,
-    status: Publisher<DaemonStatus>,
-}
-
-impl IpcPorts {
-    /// Opens the channels; the command publisher first, so a second daemon is refused before
-    /// it touches anything else. Goals arrive through a [`GoalIntake`] started on `ipc` and
-    /// the link's namespace, which runs until the returned handle is stopped or dropped.
-    pub fn open(link: &Link, ipc: &IpcConfig) -> Result<(Self, GoalIntake), IpcError> {
-        let command = link.publisher()?;
-        let status = link.publisher()?;
-        let (ir, pose) = (link.subscriber()?, link.subscriber()?);
-        let (intake, goal) = GoalIntake::start(ipc, link.namespace())?;
-        Ok((Self { ir, pose, goal, command, status }, intake))
-    }
-}
-
-impl Ports for IpcPorts {
-    fn receive_ir(&mut self, accept: &mut dyn FnMut(IrSample)) -> Result<(), IpcError> {
-        self.ir.drain(accept)
-    }
-    fn pending_ir_ns(&mut self) -> Option<u64> {
-        match self.ir.hold_pending() {
-            Ok(newest) => newest.map(|s| s.timestamp_ns),
-            Err(_) => Some(u64::MAX),
-        }
-    }
-    fn receive_pose(&mut self, accept: &mut dyn FnMut(PoseSample)) -> Result<(), IpcError> {
-        self.pose.drain(accept)
-    }
-    fn receive_goal(&mut self, accept: &mut dyn FnMut(Goal)) -> Result<(), IpcError> {
-        self.goal.drain(accept);
-        Ok(())
-    }
-    fn publish_command(&mut self, command: &WheelCommand) -> Result<(), IpcError> {
-        self.command.send(*command)
-    }
-    fn publish_status(&mut self, status: &DaemonStatus) -> Result<(), IpcError> {
-        self.status.send(*status)
-    }
-}
-
 /// Runs the daemon on `namespace` until `shutdown` is set, the overrun policy stops it, or its
 /// runtime directory disappears.
 pub fn run(config: &DaemonConfig, namespace: &str, shutdown: &AtomicBool) -> Result<LoopEnd, RunError> {
@@ -114,7 +61,7 @@ pub fn run(config: &DaemonConfig, namespace: &str, shutdown: &AtomicBool) -> Res
         let heartbeat = Arc::new(Heartbeat::default());
         let supervisor = Supervisor::start(Arc::clone(&heartbeat));
         let watch = RuntimeWatch::start(scope, announcement, shutdown);
-        let goal_file = GoalFile::new(link.goal_file_path());
+        let goal_file = GoalFile::of(&link);
         let saved = goal_file.load();
         let mut goal_saver = GoalSaver::start(goal_file.clone(), saved);
         let end = config.realtime.apply().map_err(RunError::from).map(|()| {

@@ -13,6 +13,7 @@ use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
 use std::thread::JoinHandle;
 
 use detour_interface::validation::check_goal_position;
+use detour_link::Link;
 use nalgebra::Point2;
 
 /// A goal and its `timestamp_ns`.
@@ -26,7 +27,13 @@ pub struct GoalFile {
 }
 
 impl GoalFile {
-    /// The goal file at `path` ([`Link::goal_file_path`](detour_interface::ipc::Link::goal_file_path)).
+    /// The goal file of the link's namespace, `<root_path>/<namespace>.goal`. It stays when
+    /// the daemon stops, so a restart resumes it.
+    pub fn of(link: &Link) -> Self {
+        Self::new(link.runtime_dir().path().join(format!("{}.goal", link.namespace())))
+    }
+
+    /// The goal file at `path`.
     pub fn new(path: PathBuf) -> Self {
         let boot_id = std::fs::read_to_string("/proc/sys/kernel/random/boot_id").unwrap_or_default();
         Self { path, boot_id: boot_id.trim().to_owned() }

@@ -4,8 +4,12 @@
 //! computes lives in `detour-control` and `detour-core`, which in-process simulations run too.
 //!
 //! # Layout
-//! - [`app`]: the wiring: channels as [`Ports`](detour_control::control_loop::Ports), the run,
-//!   its errors and their exit codes.
+//! - [`app`]: the wiring: the run, its errors and their exit codes.
+//! - [`ports`]: the channels over iceoryx2 as the loop's [`Ports`](detour_control::ports::Ports).
+//! - [`goal_intake`]: goals received off the real-time thread, handed over through a lock-free
+//!   queue.
+//! - [`ir_wake`]: whether the IR driver notifies, and the loop's sleep until it does.
+//! - [`cli`]: the command line, shared with the packaging's manual page and completions.
 //! - [`goal_file`]: the goal in force, kept across restarts so the newest goal wins.
 //! - [`runtime_watch`]: stops the daemon when its runtime directory disappears, off the loop
 //!   thread.
@@ -13,6 +17,10 @@
 //!   thread.
 
 pub mod app;
+pub mod cli;
 pub mod goal_file;
+pub mod goal_intake;
+pub mod ir_wake;
+pub mod ports;
 pub mod runtime_watch;
 pub mod supervisor;

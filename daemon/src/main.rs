@@ -1,6 +1,5 @@
 //! `detourd`: the Detour control daemon. See `detourd --help`.
 
-use std::path::PathBuf;
 use std::process::ExitCode as ProcessExit;
 
 use clap::Parser;
@@ -8,24 +7,7 @@ use detour_control::config::DaemonConfig;
 use detour_control::control_loop::LoopEnd;
 use detour_interface::exit::ExitCode;
 use detourd::app;
-
-/// Real-time obstacle-avoidance control daemon for a 3WD omnidirectional robot.
-#[derive(Debug, Parser)]
-#[command(version, about)]
-struct Cli {
-    /// Configuration file (TOML). Without one, the built-in defaults (Demo 4.1) apply.
-    #[arg(long, short)]
-    config: Option<PathBuf>,
-    /// Robot namespace: the channels are detour/<NAMESPACE>/… (overrides ipc.namespace).
-    #[arg(long, short)]
-    namespace: Option<String>,
-    /// Validate the configuration and exit (0 when valid, 78 when not).
-    #[arg(long)]
-    check_config: bool,
-    /// Print the effective configuration as TOML and exit.
-    #[arg(long)]
-    print_config: bool,
-}
+use detourd::cli::Cli;
 
 fn main() -> ProcessExit {
     let cli = Cli::parse();

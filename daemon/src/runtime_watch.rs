@@ -16,7 +16,7 @@ use std::sync::mpsc::{self, RecvTimeoutError, Sender};
 use std::thread::{Scope, ScopedJoinHandle};
 use std::time::Duration;
 
-use detour_interface::ipc::{Announcement, AnnouncementError};
+use detour_link::{Announcement, AnnouncementError};
 
 /// How often the runtime directory and the announcement are checked.
 pub const WATCH_INTERVAL: Duration = Duration::from_millis(500);

@@ -11,7 +11,7 @@ use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use detour_core::cycle::Mode;
+use detour_interface::mode::Mode;
 use sd_notify::NotifyState;
 
 use detour_control::control_loop::ControlLoop;

@@ -31,8 +31,15 @@ fn print_config_prints_every_section_with_the_defaults() {
 /// derived), and it lists nothing else but the keys that have no default.
 #[test]
 fn the_shipped_example_lists_every_key_print_config_prints_with_its_default() {
-    const WITHOUT_DEFAULT: [&str; 6] =
-        ["loop.deadline_ms", "ipc.namespace", "ipc.root_path", "ipc.prefix", "goal.x", "goal.y"];
+    const WITHOUT_DEFAULT: [&str; 7] = [
+        "loop.deadline_ms",
+        "ipc.namespace",
+        "ipc.root_path",
+        "ipc.prefix",
+        "goal.x",
+        "goal.y",
+        "robot.max_wheel_accel_rad_s2",
+    ];
     let output = detourd().arg("--print-config").output().unwrap();
     let printed = keys(&toml::from_str(&String::from_utf8(output.stdout).unwrap()).unwrap());
     let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/detourd.example.toml"))

@@ -8,12 +8,13 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use detour_control::config::DaemonConfig;
-use detour_control::control_loop::{ControlLoop, LoopSettings, Ports};
+use detour_control::control_loop::{ControlLoop, LoopSettings};
+use detour_control::ports::Ports;
 use detour_interface::messages::{IrSample, PoseSample};
 use detour_rt::heap::{CountingAllocator, heap_use_in};
 use detour_testkit::fakes::{FakeClock, ScriptedPorts};
-use detour_testkit::process::Sandbox;
-use detourd::app::IpcPorts;
+use detour_testkit::process::{Sandbox, TestSandbox};
+use detourd::ports::IpcPorts;
 use nalgebra::Point2;
 
 #[global_allocator]

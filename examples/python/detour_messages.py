@@ -326,6 +326,23 @@ class Channel(enum.Enum):
         """The iceoryx2 service name of this channel in ``namespace``."""
         return f"detour/{namespace}/{self.channel_name}"
 
+    def event_service_name(self, namespace: str) -> str:
+        """The iceoryx2 event service beside the channel: notify it after each send and the
+        daemon wakes for the sample at once instead of finding it at its next look."""
+        return f"detour/{namespace}/{self.channel_name}::event::v1"
+
+
+@dataclasses.dataclass(frozen=True)
+class EventQos:
+    """The settings every peer must open an event service with."""
+
+    max_notifiers: int
+    max_listeners: int
+
+
+EVENT_QOS = EventQos(max_notifiers=8, max_listeners=2)
+"""The same for every channel's event service."""
+
 
 QOS_TABLE = {c.channel_name: c.qos for c in Channel}
 """Channel name → QoS, the table of ``docs/interface.md``."""
@@ -465,6 +482,18 @@ class Publisher(_Port):
             pass
 
 
+class Notifier(_Port):
+    """The sending end of a channel's event."""
+
+    def notify(self) -> None:
+        """Wakes the daemon for the sample just sent. A failure is ignored: the daemon finds
+        the sample at its next look anyway."""
+        try:
+            self._port.notify()
+        except Exception:
+            pass
+
+
 class Subscriber(_Port):
     """The receiving end of a channel."""
 
@@ -542,6 +571,23 @@ class Link:
                 raise RobotOwnedError(f"{service} already has its {slots} publisher(s)") from e
             raise DetourIpcError(f"cannot create a publisher on {service}: {e}") from e
         return Publisher(port, channel, service)
+
+    def notifier(self, channel: Channel) -> Notifier:
+        """A notifier of ``channel``'s event, opened with :data:`EVENT_QOS`."""
+        iox2 = _iox2()
+        service = channel.event_service_name(self.namespace)
+        try:
+            event = (
+                self.node.service_builder(iox2.ServiceName.new(service))
+                .event()
+                .max_notifiers(EVENT_QOS.max_notifiers)
+                .max_listeners(EVENT_QOS.max_listeners)
+                .open_or_create()
+            )
+            port = event.notifier_builder().create()
+        except Exception as e:
+            raise DetourIpcError(f"cannot create a notifier on {service}: {e}") from e
+        return Notifier(port, channel, service)
 
     def subscriber(self, channel: Channel) -> Subscriber:
         """A subscriber on ``channel``."""
@@ -630,6 +676,7 @@ def _main(argv: list[str]) -> int:
                 "payload": c.payload.__name__,
                 "type_name": c.payload.type_name(),
                 **dataclasses.asdict(c.qos),
+                "event": {"service": c.event_service_name("<namespace>"), **dataclasses.asdict(EVENT_QOS)},
             }
             for c in Channel
         }

@@ -287,6 +287,9 @@ class Driver:
         self.ir = self.link.publisher(Channel.IR)
         self.pose = self.link.publisher(Channel.POSE)
         self.goals = self.link.publisher(Channel.GOAL)
+        # Notified after each send: the daemon sleeps until the sample instead of polling.
+        self.ir_ready = self.link.notifier(Channel.IR)
+        self.goal_ready = self.link.notifier(Channel.GOAL)
         self.commands = self.link.subscriber(Channel.WHEEL_CMD)
         self.seq = {"ir": 0, "pose": 0, "goal": 0}
         self.cmd = _CommandState()
@@ -302,6 +305,7 @@ class Driver:
         r = self.robot
         raw = r.read_ir()  # on hardware: read the ADC, then take the timestamp
         self.ir.send(IrSample(seq=self._next_seq("ir"), timestamp_ns=time.monotonic_ns(), raw=raw))
+        self.ir_ready.notify()
         seq = self._next_seq("pose")
         self.pose.send(
             PoseSample(seq=seq, timestamp_ns=time.monotonic_ns(), x=r.x, y=r.y, theta=r.theta)
@@ -316,6 +320,7 @@ class Driver:
         if self.goal_set_ns is None:
             self.goal_set_ns = time.monotonic_ns()
         self.goals.send(Goal(seq=seq, timestamp_ns=self.goal_set_ns, x=x, y=y))
+        self.goal_ready.notify()
 
     # --- commands -----------------------------------------------------------------------------
 

@@ -5,20 +5,24 @@
 //! - [`scenario`]: scenario files (TOML): world, start, goal, sensor and physics settings.
 //! - [`sensors`]: the IR sensors: Table 4.2 response, noise, 12-bit quantisation.
 //! - [`physics`]: the robot body: motor lag, wheel limit, forward kinematics.
-//! - [`simulation`]: one run and its referee (reached / collision / timeout); in-process runs.
+//! - [`simulation`]: one run's world and its referee (reached / collision / timeout).
+//! - [`driver`]: the simulated robot's driver, one physics tick ([`driver::SimDriver`]) that
+//!   both runners call: publish schedule, command watchdog, commands applied, recording.
+//! - [`in_process`]: the runner against the daemon's loop in this process, faster than real time.
+//! - [`play`]: `detour-sim run`, one scenario with its outputs.
 //! - [`sweep`]: randomised scenarios in-process, in parallel, each reproducible from its seed.
 //! - [`record`] and [`plot`]: the recorded path as CSV and as SVG; [`mcap_export`]: as MCAP;
 //!   [`shadow`]: a live run's obstacle memory, from the samples the driver sent.
-//! - [`bench`]: `detour-sim bench`, latency benchmarks with their baselines.
-//! - [`child`]: a `detourd` child process, always stopped and reaped.
-//! - [`live`]: the real-time driver over iceoryx2; [`demo`]: Demo 4.1 in one command.
+//! - [`live`]: the real-time runner against `detourd` over iceoryx2; [`demo`]: Demo 4.1 in
+//!   one command.
 
-pub mod bench;
-pub mod child;
 pub mod demo;
+pub mod driver;
+pub mod in_process;
 pub mod live;
 pub mod mcap_export;
 pub mod physics;
+pub mod play;
 pub mod plot;
 pub mod record;
 pub mod scenario;

@@ -5,12 +5,17 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use detour_control::config::DaemonConfig;
 use detour_control::schedule::ReleaseSchedule;
-use detour_core::cycle::Mode;
+use detour_core::frames::Pose;
 use detour_interface::exit::ExitCode;
-use detour_interface::ipc::{IpcError, Link, Publisher, Subscriber};
+use detour_interface::ipc::Channel;
 use detour_interface::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
+use detour_interface::mode::Mode;
+use detour_link::{IpcError, Link, Notifier, Publisher, Subscriber};
 use detour_rt::{monotonic_now_ns, sleep_until_ns};
 
+use nalgebra::Point2;
+
+use crate::driver::{ControlSide, ControllerReport, Readings, SimDriver};
 use crate::record::{Recorder, Reported};
 use crate::scenario::Scenario;
 use crate::shadow::ShadowController;
@@ -19,6 +24,10 @@ use crate::simulation::{Report, Simulation};
 /// While a command is due (the tick after an IR sample went out), the driver polls for it
 /// this often, ns: it applies a command within this time of its arrival.
 const COMMAND_POLL_NS: u64 = 20_000;
+
+/// Every this many ticks the goal's publisher updates its connections, so that a daemon that
+/// (re)started since receives the goal from the channel's history.
+const GOAL_CONNECTIONS_EVERY: u64 = 100;
 
 /// How long `run` waits for a daemon to start commanding before giving up, seconds.
 pub const ATTACH_TIMEOUT_S: f64 = 10.0;
@@ -57,8 +66,12 @@ impl LiveError {
 pub struct DriverPorts {
     namespace: String,
     ir: Publisher<IrSample>,
+    /// Wakes the daemon's loop after each IR sample: it sleeps until then, no polling.
+    ir_notifier: Notifier,
     pose: Publisher<PoseSample>,
     goal: Publisher<Goal>,
+    /// Wakes the daemon's goal intake after each goal sent or re-offered.
+    goal_notifier: Notifier,
     commands: Subscriber<WheelCommand>,
     status: Subscriber<DaemonStatus>,
     seq: [u64; 3],
@@ -69,8 +82,10 @@ impl DriverPorts {
         Ok(Self {
             namespace: link.namespace().to_owned(),
             ir: link.publisher()?,
+            ir_notifier: link.channel_notifier(Channel::Ir)?,
             pose: link.publisher()?,
             goal: link.publisher()?,
+            goal_notifier: link.channel_notifier(Channel::Goal)?,
             commands: link.subscriber()?,
             status: link.subscriber()?,
             seq: [0; 3],
@@ -84,10 +99,12 @@ impl DriverPorts {
 
     fn send_ir(&mut self, raw: [u16; 6]) -> Result<(), IpcError> {
         let seq = self.next_seq(0);
-        self.ir.send(IrSample { seq, timestamp_ns: monotonic_now_ns(), raw, reserved: 0 })
+        self.ir.send(IrSample { seq, timestamp_ns: monotonic_now_ns(), raw, reserved: 0 })?;
+        self.ir_notifier.notify();
+        Ok(())
     }
 
-    fn send_pose(&mut self, pose: detour_core::frames::Pose) -> Result<(), IpcError> {
+    fn send_pose(&mut self, pose: Pose) -> Result<(), IpcError> {
         let seq = self.next_seq(1);
         self.pose.send(PoseSample {
             seq,
@@ -100,7 +117,16 @@ impl DriverPorts {
 
     fn send_goal(&mut self, x: f64, y: f64) -> Result<(), IpcError> {
         let seq = self.next_seq(2);
-        self.goal.send(Goal { seq, timestamp_ns: monotonic_now_ns(), x, y })
+        self.goal.send(Goal { seq, timestamp_ns: monotonic_now_ns(), x, y })?;
+        self.goal_notifier.notify();
+        Ok(())
+    }
+
+    /// Connects subscribers that appeared since (a restarted daemon), handing them the goal
+    /// from the channel's history, and wakes the daemon's goal intake for it.
+    fn offer_goal(&self) {
+        self.goal.update_connections();
+        self.goal_notifier.notify();
     }
 }
 
@@ -109,139 +135,154 @@ impl DriverPorts {
 /// computes from the samples sent, see [`crate::shadow`]).
 ///
 /// First the start pose, the readings and the goal are published with the robot held still,
-/// until the daemon's commands show it has them; then physics runs at the scenario's rate,
-/// IR and pose are published at theirs, and the wheels follow the newest command from the
-/// moment it arrives (the physics step is split there), or stop when none arrived for
+/// until the daemon's commands show it has them; then the [`SimDriver`] ticks at the
+/// scenario's physics rate, and the wheels follow the newest command from the moment it
+/// arrives (the physics step is split there), or stop when none arrived for
 /// `physics.command_timeout_ms`.
 pub fn run_live(
     ports: &mut DriverPorts,
     scenario: &Scenario,
     config: &DaemonConfig,
-    mut recorder: Option<&mut Recorder>,
+    recorder: Option<&mut Recorder>,
     shutdown: &AtomicBool,
 ) -> Result<Report, LiveError> {
     let mut sim = Simulation::new(scenario, config.robot)?;
-    let ir = &config.ir;
-    let physics_hz = scenario.physics.rate_hz;
-    let every = |rate_hz: f64| ((physics_hz / rate_hz).round() as u64).max(1);
-    let (ir_every, pose_every, record_every) =
-        (every(scenario.sensors.ir_rate_hz), every(scenario.sensors.pose_rate_hz), every(100.0));
-    let dt = 1.0 / physics_hz;
-    let period_ns = (1e9 / physics_hz).round() as u64;
-    let command_timeout_s = scenario.physics.command_timeout_ms / 1e3;
     let goal = sim.goal();
-    let mut shadow = ShadowController::new(config, goal)?;
+    let measured = sim.measured_pose();
+    let mut driver = SimDriver::new(sim, config.ir, recorder);
+    let shadow = ShadowController::new(config, goal)?;
     ports.send_goal(goal.x, goal.y)?;
+    let period_ns = (1e9 / scenario.physics.rate_hz).round() as u64;
+    let mut side = Live {
+        ports,
+        shadow,
+        schedule: ReleaseSchedule::new(monotonic_now_ns(), period_ns),
+        period_ns,
+        shutdown,
+        goal,
+        measured,
+        last_command_seq: 0,
+        status: None,
+    };
+    side.attach(&mut driver)?;
+    driver.run(&mut side)
+}
 
-    let mut schedule = ReleaseSchedule::new(monotonic_now_ns(), period_ns);
-    let attach_deadline = monotonic_now_ns() + (ATTACH_TIMEOUT_S * 1e9) as u64;
-    let (mut attached, mut commanded, mut mode) = (false, [0.0; 3], Mode::Waiting);
-    let (mut last_command_s, mut last_command_seq, mut watchdog_tripped) = (0.0, 0, false);
-    let mut watchdog_stops_ms = Vec::new();
-    // The daemon's newest status, and the simulated time it arrived.
-    let mut status: Option<(DaemonStatus, f64)> = None;
-    let mut measured = sim.measured_pose();
-    // Physics already integrated into the current tick (a command that arrived mid-tick).
-    let mut partial_s = 0.0;
-    let mut mid_tick_outcome = None;
-    for tick in 0u64.. {
-        if shutdown.load(Ordering::Relaxed) {
+/// `detourd` over iceoryx2, on the real clock: one physics tick a period.
+struct Live<'p, 's> {
+    ports: &'p mut DriverPorts,
+    shadow: ShadowController,
+    schedule: ReleaseSchedule,
+    period_ns: u64,
+    shutdown: &'s AtomicBool,
+    goal: Point2<f64>,
+    /// The newest pose published.
+    measured: Pose,
+    last_command_seq: u64,
+    /// The daemon's newest status, and the simulated time it arrived.
+    status: Option<(DaemonStatus, f64)>,
+}
+
+impl Live<'_, '_> {
+    /// Publishes the start's readings with the robot held still until the daemon's commands
+    /// show that our samples reached it and it has our goal.
+    fn attach(&mut self, driver: &mut SimDriver) -> Result<(), LiveError> {
+        let deadline = monotonic_now_ns() + (ATTACH_TIMEOUT_S * 1e9) as u64;
+        let ir_every = driver.schedule().ir_every;
+        for tick in 0u64.. {
+            let mut attached = false;
+            self.wait_for_release(false, &mut |command, _| {
+                driver.apply(command, None);
+                attached |= command.ir_seq > 0 && command.pose_seq > 0 && driver.mode() != Mode::Waiting;
+            })?;
+            if attached {
+                return Ok(());
+            }
+            if monotonic_now_ns() > deadline {
+                return Err(LiveError::NoDaemon { namespace: self.ports.namespace.clone() });
+            }
+            if tick.is_multiple_of(ir_every) {
+                let raw = driver.sim().read_ir();
+                self.ports.send_ir(raw)?;
+                self.ports.send_pose(driver.sim().measured_pose())?;
+                self.ports.offer_goal();
+            }
+            self.schedule.advance(monotonic_now_ns());
+        }
+        unreachable!("the attach deadline ends the wait")
+    }
+
+    /// Waits for the tick's release, handing each new command to `apply` with how far into the
+    /// tick it arrived. With `poll` (an answer to IR just sent is due within microseconds) it
+    /// polls every [`COMMAND_POLL_NS`], otherwise it sleeps once to the release.
+    fn wait_for_release(
+        &mut self,
+        poll: bool,
+        apply: &mut dyn FnMut(&WheelCommand, f64),
+    ) -> Result<(), LiveError> {
+        if self.shutdown.load(Ordering::Relaxed) {
             return Err(LiveError::Interrupted);
         }
-        let release = schedule.release_ns();
-        // After publishing IR the answer is due within microseconds: poll for it until the
-        // tick, and apply it from the moment it arrives. Otherwise one sleep to the tick.
-        let poll = tick > 0 && (tick - 1).is_multiple_of(ir_every);
+        let release = self.schedule.release_ns();
         loop {
             let now = monotonic_now_ns();
-            if let Some(c) = ports.commands.latest()?
-                && c.seq != last_command_seq
+            if let Some(c) = self.ports.commands.latest()?
+                && c.seq != self.last_command_seq
             {
-                if attached && mid_tick_outcome.is_none() {
-                    // The tick began one period before this release: the old command ran
-                    // until now, the new one runs from now.
-                    let into_tick = (now.min(release) + period_ns).saturating_sub(release) as f64 / 1e9;
-                    if into_tick > partial_s {
-                        mid_tick_outcome = sim.advance(&commanded, into_tick - partial_s);
-                        partial_s = into_tick;
-                    }
-                }
-                last_command_seq = c.seq;
-                last_command_s = sim.time_s();
-                mode = Mode::from_wire(c.mode).unwrap_or(Mode::InvalidInput);
-                commanded =
-                    if c.wheel_rad_s.iter().all(|w| w.is_finite()) { c.wheel_rad_s } else { [0.0; 3] };
-                // Our own samples reached the daemon, and it has our goal: start the clock.
-                attached |= c.ir_seq > 0 && c.pose_seq > 0 && mode != Mode::Waiting;
+                self.last_command_seq = c.seq;
+                // The tick began one period before this release: the old command ran until
+                // now, the new one runs from now.
+                let into_tick_ns = (now.min(release) + self.period_ns).saturating_sub(release);
+                apply(&c, into_tick_ns as f64 / 1e9);
             }
             if now >= release {
-                break;
+                return Ok(());
             }
             let wake = if poll { (now + COMMAND_POLL_NS).min(release) } else { release };
             sleep_until_ns(wake).map_err(LiveError::Clock)?;
         }
-        let now = monotonic_now_ns();
-        if !attached {
-            if now > attach_deadline {
-                return Err(LiveError::NoDaemon { namespace: ports.namespace.clone() });
-            }
-            if tick.is_multiple_of(ir_every) {
-                let raw = sim.read_ir();
-                ports.send_ir(raw)?;
-                ports.send_pose(sim.measured_pose())?;
-                ports.goal.update_connections();
-            }
-            schedule.advance(monotonic_now_ns());
-            continue;
-        }
-        // The watchdog runs on the simulator's clock, the time the simulated robot lives in.
-        let silence_s = sim.time_s() - last_command_s;
-        if silence_s >= command_timeout_s - dt / 2.0 {
-            commanded = [0.0; 3];
-            if !watchdog_tripped {
-                tracing::warn!(
-                    timeout_ms = scenario.physics.command_timeout_ms,
-                    "no fresh wheel command: wheels stopped"
-                );
-                watchdog_stops_ms.push(silence_s * 1e3);
-                watchdog_tripped = true;
-            }
-        } else if watchdog_tripped {
-            tracing::info!("wheel commands are back");
-            watchdog_tripped = false;
-        }
-        let outcome = match mid_tick_outcome.take() {
-            Some(outcome) => Some(outcome),
-            None => sim.advance(&commanded, (dt - partial_s).max(0.0)),
-        };
-        partial_s = 0.0;
-        let raw = tick.is_multiple_of(ir_every).then(|| sim.read_ir());
-        if let Some(raw) = raw {
-            ports.send_ir(raw)?;
-        }
-        if tick.is_multiple_of(pose_every) {
-            measured = sim.measured_pose();
-            ports.send_pose(measured)?;
-        }
-        if let Some(raw) = raw {
-            shadow.observe(&raw, &measured);
-        }
-        if tick.is_multiple_of(100) {
-            ports.goal.update_connections();
-        }
-        if let Some(s) = ports.status.latest()? {
-            status = Some((s, sim.time_s()));
-        }
-        if let Some(r) = recorder.as_deref_mut().filter(|_| tick.is_multiple_of(record_every)) {
-            let target = status.map_or(goal, |(s, _)| nalgebra::Point2::new(s.target_x, s.target_y));
-            let controller = status.and_then(|(s, at_s)| Reported::of_status(&s, at_s));
-            r.push(sim.row(&commanded, mode, target, controller, ir));
-            r.push_memory(shadow.memory(sim.time_s()));
-        }
-        if let Some(outcome) = outcome {
-            return Ok(Report { watchdog_stops_ms, ..sim.report(outcome) });
-        }
-        schedule.advance(monotonic_now_ns());
     }
-    unreachable!("the timeout ends every run")
+}
+
+impl ControlSide for Live<'_, '_> {
+    type Error = LiveError;
+
+    fn publish(&mut self, readings: &Readings) -> Result<(), LiveError> {
+        if let Some(raw) = readings.ir {
+            self.ports.send_ir(raw)?;
+        }
+        if let Some(pose) = readings.pose {
+            self.measured = pose;
+            self.ports.send_pose(pose)?;
+        }
+        if let Some(raw) = readings.ir {
+            self.shadow.observe(&raw, &self.measured);
+        }
+        if readings.tick.is_multiple_of(GOAL_CONNECTIONS_EVERY) {
+            self.ports.offer_goal();
+        }
+        if let Some(s) = self.ports.status.latest()? {
+            self.status = Some((s, readings.time_s));
+        }
+        Ok(())
+    }
+
+    fn answers(
+        &mut self,
+        readings: &Readings,
+        apply: &mut dyn FnMut(&WheelCommand, f64),
+    ) -> Result<(), LiveError> {
+        self.wait_for_release(readings.ir.is_some(), apply)?;
+        self.schedule.advance(monotonic_now_ns());
+        Ok(())
+    }
+
+    fn report(&mut self, _readings: &Readings, time_s: f64) -> ControllerReport {
+        let target = self.status.map_or(self.goal, |(s, _)| Point2::new(s.target_x, s.target_y));
+        ControllerReport {
+            target,
+            reported: self.status.and_then(|(s, at_s)| Reported::of_status(&s, at_s)),
+            memory: self.shadow.memory(time_s),
+        }
+    }
 }

@@ -2,13 +2,15 @@
 //! by the controller's mode (the guarded strategy's sub-modes each in their own colour), the
 //! robot's body (disc and heading) every second and at the end, the obstacle points the
 //! strategy remembers at the end, faded by age, and, after a collision, the six IR rays as they
-//! were at that instant. The legend sits in a panel beside the map, never on the data.
+//! were at that instant. A moving obstacle is drawn as its track, its outline where it was at
+//! each body snapshot (faint) and where it was at the end (solid). The legend sits in a panel
+//! beside the map, never on the data.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
-use detour_core::cycle::Mode;
 use detour_core::frames::{SENSOR_COUNT, SensorFrames};
 use detour_core::kinematics::RobotGeometry;
+use detour_interface::mode::Mode;
 use detour_viz::memory_opacity;
 use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
@@ -42,11 +44,28 @@ const GOAL_COLOUR: RGBColor = RGBColor(44, 160, 44);
 const BODY_COLOUR: RGBColor = RGBColor(60, 60, 60);
 const RAY_COLOUR: RGBColor = RGBColor(188, 189, 34);
 const MEMORY_COLOUR: RGBColor = RGBColor(204, 25, 153);
+const MOVING_COLOUR: RGBColor = RGBColor(0, 115, 115);
 /// [`MEMORY_COLOUR`] at the opacity of a point about to be forgotten, over white.
 const MEMORY_FAINT_COLOUR: RGBColor = RGBColor(240, 186, 224);
 const MEMORY_DOT_PX: u32 = 2;
 /// The dot at a heading line's or a ray's end.
 const END_DOT_PX: u32 = 3;
+/// Why a plot could not be drawn.
+#[derive(Debug, thiserror::Error)]
+#[error("cannot draw {path}: {message}; check that its directory exists and is writable")]
+pub struct PlotError {
+    pub path: PathBuf,
+    /// The drawing back end's own words.
+    pub message: String,
+}
+
+impl PlotError {
+    fn drawing(path: &Path) -> impl FnOnce(Box<dyn std::error::Error>) -> Self {
+        let path = path.to_path_buf();
+        move |e| Self { path, message: e.to_string() }
+    }
+}
+
 /// The body is drawn every this many seconds along the path.
 const BODY_INTERVAL_S: f64 = 1.0;
 
@@ -57,8 +76,8 @@ pub fn plot_run(
     recorder: &Recorder,
     report: &Report,
     robot: &RobotGeometry,
-) -> Result<(), String> {
-    draw(path, scenario, recorder, report, robot).map_err(|e| format!("cannot draw {}: {e}", path.display()))
+) -> Result<(), PlotError> {
+    draw(path, scenario, recorder, report, robot).map_err(PlotError::drawing(path))
 }
 
 fn draw(
@@ -73,14 +92,18 @@ fn draw(
         Some(last) if report.outcome == Outcome::Collision => rays(last, robot.sensor_ring_radius_m),
         _ => Vec::new(),
     };
-    let (x_range, y_range) = bounds(scenario, rows, &collision_rays, robot.body_radius_m);
+    let (x_range, y_range) = bounds(scenario, recorder, &collision_rays, robot.body_radius_m);
     let root = SVGBackend::new(path, (1100, 800)).into_drawing_area();
     root.fill(&WHITE)?;
     let (map, legend_panel) = root.split_horizontally(800);
-    let mut legend = Vec::new();
     let strategy = rows.iter().find_map(|r| r.controller).map_or("", |c| c.view.strategy.name());
+    let contacts = if report.contacts_struck + report.contacts_at_fault > 0 {
+        format!(", contacts {} struck / {} at fault", report.contacts_struck, report.contacts_at_fault)
+    } else {
+        String::new()
+    };
     let caption = format!(
-        "{} ({strategy}): {:?}, final error {:.1} mm, {:.1} s",
+        "{} ({strategy}): {:?}, final error {:.1} mm, {:.1} s{contacts}",
         scenario.name,
         report.outcome,
         report.final_error_m * 1000.0,
@@ -93,36 +116,106 @@ fn draw(
         .y_label_area_size(50)
         .build_cartesian_2d(x_range, y_range)?;
     chart.configure_mesh().x_desc("x (m)").y_desc("y (m)").light_line_style(WHITE.mix(0.0)).draw()?;
-
-    // Walls in the colour of the other obstacles, so that one legend entry stands for all.
-    let obstacle_colour = OBSTACLE_COLOUR.mix(OBSTACLE_OPACITY);
-    let obstacle_style = ShapeStyle::from(&obstacle_colour).filled();
-    for o in &scenario.obstacles {
-        match *o {
-            Obstacle::Circle { x, y, radius } => {
-                let outline: Vec<_> = (0..=64)
-                    .map(|i| {
-                        let a = i as f64 / 64.0 * std::f64::consts::TAU;
-                        (x + radius * a.cos(), y + radius * a.sin())
-                    })
-                    .collect();
-                chart.draw_series(std::iter::once(Polygon::new(outline, obstacle_style)))?;
-            }
-            Obstacle::Box { .. } => {
-                let corners = o.corners().iter().map(|p| (p.x, p.y)).collect::<Vec<_>>();
-                chart.draw_series(std::iter::once(Polygon::new(corners, obstacle_style)))?;
-            }
-            Obstacle::Wall { x0, y0, x1, y1 } => {
-                chart.draw_series(LineSeries::new([(x0, y0), (x1, y1)], obstacle_colour.stroke_width(3)))?;
-            }
-        }
+    // Layers from the bottom up; each adds its legend entries.
+    let mut legend = Vec::new();
+    let standing: Vec<Obstacle> =
+        scenario.obstacles.iter().filter(|o| o.motion.is_none()).map(|o| o.shape).collect();
+    draw_obstacles(&mut chart, &standing, &mut legend)?;
+    draw_moving(&mut chart, scenario, recorder, &mut legend)?;
+    draw_path(&mut chart, rows, &mut legend)?;
+    draw_memory(&mut chart, recorder, &mut legend)?;
+    draw_bodies(&mut chart, rows, robot.body_radius_m, &mut legend)?;
+    if !collision_rays.is_empty() {
+        draw_rays(&mut chart, &collision_rays)?;
+        legend.push(("IR rays at the collision".into(), Swatch::Line(RAY_COLOUR)));
     }
+    draw_start_and_goal(&mut chart, scenario, &mut legend)?;
+    draw_legend(&legend_panel, &legend)?;
+    root.present()?;
+    Ok(())
+}
 
-    if !scenario.obstacles.is_empty() {
+type Legend = Vec<(String, Swatch)>;
+type Drawn = Result<(), Box<dyn std::error::Error>>;
+
+/// Walls in the colour of the other obstacles, so that one legend entry stands for all.
+fn draw_obstacles(chart: &mut Chart, obstacles: &[Obstacle], legend: &mut Legend) -> Drawn {
+    let obstacle_colour = OBSTACLE_COLOUR.mix(OBSTACLE_OPACITY);
+    for o in obstacles {
+        draw_shape(chart, o, obstacle_colour, true)?;
+    }
+    if !obstacles.is_empty() {
         legend.push(("obstacle".into(), Swatch::Area(obstacle_colour)));
     }
+    Ok(())
+}
 
-    // The path, one segment per pair of rows, coloured by the mode of the earlier row.
+/// One obstacle's shape in `colour`, filled or as an outline.
+fn draw_shape(chart: &mut Chart, o: &Obstacle, colour: RGBAColor, filled: bool) -> Drawn {
+    let outline: Vec<(f64, f64)> = match *o {
+        Obstacle::Circle { x, y, radius } => (0..=64)
+            .map(|i| {
+                let a = i as f64 / 64.0 * std::f64::consts::TAU;
+                (x + radius * a.cos(), y + radius * a.sin())
+            })
+            .collect(),
+        Obstacle::Box { .. } => o.corners().iter().chain(o.corners().first()).map(|p| (p.x, p.y)).collect(),
+        Obstacle::Wall { x0, y0, x1, y1 } => {
+            chart.draw_series(LineSeries::new([(x0, y0), (x1, y1)], colour.stroke_width(3)))?;
+            return Ok(());
+        }
+    };
+    if filled {
+        chart.draw_series(std::iter::once(Polygon::new(outline, ShapeStyle::from(&colour).filled())))?;
+    } else {
+        chart.draw_series(std::iter::once(PathElement::new(outline, colour.stroke_width(1))))?;
+    }
+    Ok(())
+}
+
+/// Each moving obstacle: its track (where its reference point went), its outline at each body
+/// snapshot, faint, and where it was at the end, solid.
+fn draw_moving(chart: &mut Chart, scenario: &Scenario, recorder: &Recorder, legend: &mut Legend) -> Drawn {
+    if recorder.moving.is_empty() || recorder.rows.is_empty() {
+        return Ok(());
+    }
+    let snapshots = body_snapshots(&recorder.rows);
+    let last = recorder.rows.len() - 1;
+    for (k, &index) in recorder.moving.iter().enumerate() {
+        let spec = &scenario.obstacles[index];
+        let at = |row: usize| {
+            let now = recorder.moving_at(row).get(k).copied().unwrap_or_else(|| spec.shape.reference());
+            spec.shape.translated(now - spec.shape.reference())
+        };
+        let track: Vec<(f64, f64)> =
+            (0..=last).filter_map(|i| recorder.moving_at(i).get(k)).map(|p| (p.x, p.y)).collect();
+        chart
+            .draw_series(std::iter::once(PathElement::new(track, MOVING_COLOUR.mix(0.8).stroke_width(1))))?;
+        for &row in &snapshots {
+            draw_shape(chart, &at(row), MOVING_COLOUR.mix(0.45), false)?;
+        }
+        draw_shape(chart, &at(last), MOVING_COLOUR.mix(0.75), true)?;
+    }
+    legend.push(("moving obstacle: at the end, its track".into(), Swatch::Area(MOVING_COLOUR.mix(0.75))));
+    legend.push(("(outline: where it was at each body)".into(), Swatch::Line(MOVING_COLOUR)));
+    Ok(())
+}
+
+/// The rows at which the body is drawn: one every BODY_INTERVAL_S from the start.
+fn body_snapshots(rows: &[Row]) -> Vec<usize> {
+    let mut next_body_s = 0.0;
+    let mut snapshots = Vec::new();
+    for (i, row) in rows.iter().enumerate() {
+        if row.time_s >= next_body_s {
+            snapshots.push(i);
+            next_body_s += BODY_INTERVAL_S;
+        }
+    }
+    snapshots
+}
+
+/// The path, one segment per pair of rows, coloured by the mode of the earlier row.
+fn draw_path(chart: &mut Chart, rows: &[Row], legend: &mut Legend) -> Drawn {
     for mode in Mode::ALL {
         let segments: Vec<_> = rows
             .windows(2)
@@ -140,39 +233,41 @@ fn draw(
         chart.draw_series(segments)?;
         legend.push((format!("path: {}", mode.name()), Swatch::Line(mode_colour(mode))));
     }
+    Ok(())
+}
 
-    // What the strategy remembers at the end: the newest points solid, the oldest faint.
+/// What the strategy remembers at the end: the newest points solid, the oldest faint.
+fn draw_memory(chart: &mut Chart, recorder: &Recorder, legend: &mut Legend) -> Drawn {
     let memory = &recorder.final_memory.points;
-    if !memory.is_empty() {
-        chart.draw_series(memory.iter().map(|p| {
-            let opacity = memory_opacity(p.age_s, recorder.memory_max_age_s);
-            Circle::new((p.x, p.y), MEMORY_DOT_PX, MEMORY_COLOUR.mix(opacity).filled())
-        }))?;
-        let remembered = format!("{} points remembered at the end", memory.len());
-        legend.push((remembered, Swatch::Dot(MEMORY_COLOUR, MEMORY_DOT_PX)));
-        let faint = Swatch::Dot(MEMORY_FAINT_COLOUR, MEMORY_DOT_PX);
-        legend.push(("(faint: about to be forgotten)".into(), faint));
+    if memory.is_empty() {
+        return Ok(());
     }
+    chart.draw_series(memory.iter().map(|p| {
+        let opacity = memory_opacity(p.age_s, recorder.memory_max_age_s);
+        Circle::new((p.x, p.y), MEMORY_DOT_PX, MEMORY_COLOUR.mix(opacity).filled())
+    }))?;
+    let remembered = format!("{} points remembered at the end", memory.len());
+    legend.push((remembered, Swatch::Dot(MEMORY_COLOUR, MEMORY_DOT_PX)));
+    let faint = Swatch::Dot(MEMORY_FAINT_COLOUR, MEMORY_DOT_PX);
+    legend.push(("(faint: about to be forgotten)".into(), faint));
+    Ok(())
+}
 
-    // The body every BODY_INTERVAL_S, faint, and at the end, solid: a disc and its heading,
-    // above the path.
-    let radius = robot.body_radius_m;
-    let mut next_body_s = 0.0;
-    for row in rows {
-        if row.time_s >= next_body_s {
-            draw_body(&mut chart, row, radius, BODY_COLOUR.mix(0.25))?;
-            next_body_s += BODY_INTERVAL_S;
-        }
+/// The body every BODY_INTERVAL_S, faint, and at the end, solid: a disc and its heading, above
+/// the path.
+fn draw_bodies(chart: &mut Chart, rows: &[Row], radius: f64, legend: &mut Legend) -> Drawn {
+    for i in body_snapshots(rows) {
+        draw_body(chart, &rows[i], radius, BODY_COLOUR.mix(0.25))?;
     }
     if let Some(last) = rows.last() {
-        draw_body(&mut chart, last, radius, BODY_COLOUR.mix(0.9))?;
+        draw_body(chart, last, radius, BODY_COLOUR.mix(0.9))?;
         legend.push((format!("body, every {BODY_INTERVAL_S} s and at the end"), Swatch::Line(BODY_COLOUR)));
     }
-    if !collision_rays.is_empty() {
-        draw_rays(&mut chart, &collision_rays)?;
-        legend.push(("IR rays at the collision".into(), Swatch::Line(RAY_COLOUR)));
-    }
+    Ok(())
+}
 
+/// The start as a dot, the goal as a cross in its ±1 cm box.
+fn draw_start_and_goal(chart: &mut Chart, scenario: &Scenario, legend: &mut Legend) -> Drawn {
     let (sx, sy) = (scenario.start.x, scenario.start.y);
     chart.draw_series(std::iter::once(Circle::new((sx, sy), START_DOT_PX, START_COLOUR.filled())))?;
     legend.push(("start".into(), Swatch::Dot(START_COLOUR, START_DOT_PX)));
@@ -184,8 +279,6 @@ fn draw(
         GOAL_COLOUR.stroke_width(1),
     )))?;
     legend.push(("goal, ±1 cm box".into(), Swatch::Cross(GOAL_COLOUR)));
-    draw_legend(&legend_panel, &legend)?;
-    root.present()?;
     Ok(())
 }
 
@@ -281,20 +374,28 @@ fn draw_legend(
 /// beyond the farthest point, ray end included, so that nothing ends on the edge.
 fn bounds(
     scenario: &Scenario,
-    rows: &[Row],
+    recorder: &Recorder,
     rays: &[Ray],
     body_radius_m: f64,
 ) -> (std::ops::Range<f64>, std::ops::Range<f64>) {
+    let rows = &recorder.rows;
     let mut points = vec![(scenario.start.x, scenario.start.y), (scenario.goal.x, scenario.goal.y)];
     points.extend(rows.iter().map(|r| (r.pose.x, r.pose.y)));
     points.extend(rays.iter().map(|&(_, to)| to));
+    let extent = |o: &Obstacle, points: &mut Vec<(f64, f64)>| match *o {
+        Obstacle::Circle { x, y, radius } => {
+            points.extend([(x - radius, y - radius), (x + radius, y + radius)])
+        }
+        Obstacle::Box { .. } => points.extend(o.corners().iter().map(|p| (p.x, p.y))),
+        Obstacle::Wall { x0, y0, x1, y1 } => points.extend([(x0, y0), (x1, y1)]),
+    };
     for o in &scenario.obstacles {
-        match *o {
-            Obstacle::Circle { x, y, radius } => {
-                points.extend([(x - radius, y - radius), (x + radius, y + radius)])
-            }
-            Obstacle::Box { .. } => points.extend(o.corners().iter().map(|p| (p.x, p.y))),
-            Obstacle::Wall { x0, y0, x1, y1 } => points.extend([(x0, y0), (x1, y1)]),
+        extent(&o.shape, &mut points);
+    }
+    for (k, &index) in recorder.moving.iter().enumerate() {
+        let shape = scenario.obstacles[index].shape;
+        for now in recorder.moving_positions.iter().filter_map(|row| row.get(k)) {
+            extent(&shape.translated(now - shape.reference()), &mut points);
         }
     }
     let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
@@ -312,8 +413,8 @@ pub fn success_rate(
     title: &str,
     x_label: &str,
     bins: &[(String, usize, usize)],
-) -> Result<(), String> {
-    draw_success(path, title, x_label, bins).map_err(|e| format!("cannot draw {}: {e}", path.display()))
+) -> Result<(), PlotError> {
+    draw_success(path, title, x_label, bins).map_err(PlotError::drawing(path))
 }
 
 fn draw_success(
@@ -368,6 +469,9 @@ mod tests {
         let row = Row {
             time_s: 0.0,
             pose: Pose::new(0.0, 0.0, 0.3),
+            odometry: Pose::new(0.0, 0.0, 0.3),
+            contacts_at_fault: 0,
+            contacts_struck: 0,
             wheels: [0.0; 3],
             mode: Mode::Avoid,
             distances,
@@ -376,7 +480,8 @@ mod tests {
         };
         let rays = rays(&row, 0.1);
         assert_eq!(rays.len(), SENSOR_COUNT - 1, "a sensor that read nothing has no ray");
-        let (x, y) = bounds(&scenario, &[row], &rays, 0.1);
+        let recorder = Recorder { rows: vec![row], ..Recorder::default() };
+        let (x, y) = bounds(&scenario, &recorder, &rays, 0.1);
         for (_, (ex, ey)) in rays {
             let inside = x.start + 0.05 < ex && ex < x.end - 0.05 && y.start + 0.05 < ey && ey < y.end - 0.05;
             assert!(inside, "ray end ({ex}, {ey}) not well inside {x:?} × {y:?}");

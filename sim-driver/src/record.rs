@@ -3,11 +3,11 @@
 
 use std::io::Write;
 
-use detour_core::cycle::Mode;
 use detour_core::frames::{Pose, SENSOR_COUNT};
 use detour_core::kinematics::WheelSpeeds;
 use detour_core::obstacle_memory::ObstacleMemory;
 use detour_interface::messages::{DaemonStatus, side_name};
+use detour_interface::mode::Mode;
 use detour_viz::{ControllerView, MemoryPoint};
 use nalgebra::Point2;
 
@@ -20,6 +20,11 @@ pub struct Row {
     pub time_s: f64,
     /// Ground-truth pose.
     pub pose: Pose,
+    /// The pose the robot believes: its odometry, which it publishes (before the pose noise).
+    pub odometry: Pose,
+    /// Contacts with moving obstacles so far: the robot's fault, and struck.
+    pub contacts_at_fault: u32,
+    pub contacts_struck: u32,
     /// Commanded wheel angular velocities, rad/s.
     pub wheels: WheelSpeeds,
     /// The controller's mode for that command.
@@ -101,6 +106,11 @@ pub struct Recorder {
     pub final_memory: MemorySnapshot,
     /// The age at which the memory forgets a point, seconds (`avoidance.memory.max_age_s`).
     pub memory_max_age_s: f64,
+    /// The scenario indices of the moving obstacles.
+    pub moving: Vec<usize>,
+    /// Per row (when the scenario has moving obstacles): where each moving obstacle's
+    /// reference point was, in the order of [`Self::moving`].
+    pub moving_positions: Vec<Vec<Point2<f64>>>,
 }
 
 impl Recorder {
@@ -126,23 +136,38 @@ impl Recorder {
         self.final_memory = snapshot;
     }
 
+    /// Where the moving obstacles were at row `i`'s time (empty without any).
+    pub fn moving_at(&self, i: usize) -> &[Point2<f64>] {
+        self.moving_positions.get(i).map_or(&[], Vec::as_slice)
+    }
+
     /// The newest snapshot at or before `time_s` (nothing before the first).
     pub fn memory_at(&self, time_s: f64) -> &[MemoryPoint] {
         let i = self.memory.partition_point(|s| s.time_s <= time_s + 1e-9);
         i.checked_sub(1).map_or(&[], |i| &self.memory[i].points)
     }
 
-    /// CSV with a header: `time_s,x,y,theta,wheel0..2,mode,d0..d5`, then what the controller
-    /// reported: `strategy,follow_side,remembered_points,clearance_m,speed_scale,vx_m_s,vy_m_s`
-    /// and `reported_age_s`, how long before the row it did (empty before a live run's first
+    /// CSV with a header: `time_s,x,y,theta` (the true pose), `wheel0..2,mode,d0..d5`, the
+    /// odometry `odom_x_m,odom_y_m,odom_theta_rad`, the contacts so far
+    /// `contacts_at_fault,contacts_struck`, for each moving obstacle `obstacle<i>_x_m,
+    /// obstacle<i>_y_m` (i its index in the scenario), then what the controller reported:
+    /// `strategy,follow_side,remembered_points,clearance_m,speed_scale,vx_m_s,vy_m_s` and, last,
+    /// `reported_age_s`, how long before the row it did (empty before a live run's first
     /// status; `clearance_m` empty with no point near).
     pub fn write_csv(&self, mut out: impl Write) -> std::io::Result<()> {
-        writeln!(
+        write!(
             out,
             "time_s,x_m,y_m,theta_rad,wheel0_rad_s,wheel1_rad_s,wheel2_rad_s,mode,d0_m,d1_m,d2_m,d3_m,d4_m,d5_m,\
-             strategy,follow_side,remembered_points,clearance_m,speed_scale,vx_m_s,vy_m_s,reported_age_s"
+             odom_x_m,odom_y_m,odom_theta_rad,contacts_at_fault,contacts_struck,"
         )?;
-        for r in &self.rows {
+        for i in &self.moving {
+            write!(out, "obstacle{i}_x_m,obstacle{i}_y_m,")?;
+        }
+        writeln!(
+            out,
+            "strategy,follow_side,remembered_points,clearance_m,speed_scale,vx_m_s,vy_m_s,reported_age_s"
+        )?;
+        for (k, r) in self.rows.iter().enumerate() {
             let [w0, w1, w2] = r.wheels;
             let d = r.distances;
             write!(
@@ -160,6 +185,15 @@ impl Recorder {
                 d[4],
                 d[5]
             )?;
+            let o = r.odometry;
+            write!(
+                out,
+                "{:.6},{:.6},{:.6},{},{},",
+                o.x, o.y, o.theta, r.contacts_at_fault, r.contacts_struck
+            )?;
+            for p in self.moving_at(k) {
+                write!(out, "{:.4},{:.4},", p.x, p.y)?;
+            }
             match &r.controller {
                 Some(Reported { view: c, at_s, .. }) => writeln!(
                     out,
@@ -190,6 +224,9 @@ mod tests {
         Row {
             time_s: 1.0,
             pose: Pose::default(),
+            odometry: Pose::new(0.01, 0.0, 0.0),
+            contacts_at_fault: 0,
+            contacts_struck: 2,
             wheels: [0.0; 3],
             mode: Mode::FollowBoundary,
             distances: [0.4; SENSOR_COUNT],
@@ -211,9 +248,11 @@ mod tests {
             vy_m_s: -0.05,
             omega_rad_s: 0.0,
         };
-        let mut recorder = Recorder::default();
+        let mut recorder = Recorder { moving: vec![3], ..Recorder::default() };
         recorder.push(row(Some(Reported { view, loop_stats: None, at_s: 0.94 })));
+        recorder.moving_positions.push(vec![Point2::new(0.5, -0.25)]);
         recorder.push(row(None));
+        recorder.moving_positions.push(vec![Point2::new(0.5, -0.2)]);
         let mut csv = Vec::new();
         recorder.write_csv(&mut csv).unwrap();
         let csv = String::from_utf8(csv).unwrap();
@@ -232,6 +271,9 @@ mod tests {
         assert_eq!(value(lines[1], "reported_age_s"), "0.0600");
         assert!(lines.iter().all(|l| l.split(',').count() == header.len()), "{csv}");
         assert_eq!(value(lines[2], "strategy"), "");
+        assert_eq!(value(lines[1], "odom_x_m"), "0.010000");
+        assert_eq!(value(lines[1], "contacts_struck"), "2");
+        assert_eq!(value(lines[2], "obstacle3_y_m"), "-0.2000");
     }
 
     #[test]

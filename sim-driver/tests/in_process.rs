@@ -4,10 +4,11 @@ use std::path::Path;
 
 use detour_control::config::DaemonConfig;
 use detour_core::avoidance::Strategy;
-use detour_core::cycle::Mode;
-use detour_sim::record::Recorder;
+use detour_interface::mode::Mode;
+use detour_sim::in_process::{Faults, run_in_process, run_with_faults};
+use detour_sim::record::{Recorder, Row};
 use detour_sim::scenario::Scenario;
-use detour_sim::simulation::{GOAL_BOX_M, Outcome, run_in_process};
+use detour_sim::simulation::{GOAL_BOX_M, Outcome};
 
 /// The recording of a shipped scenario run in-process with `strategy`.
 fn record(name: &str, strategy: Strategy) -> Recorder {
@@ -107,4 +108,70 @@ fn every_shipped_scenario_is_reached_in_process() {
         println!("{}: {:?} {:.1} s, clearance {:?}", scenario.name, r.outcome, r.time_s, r.min_clearance_m);
         assert_eq!(r.outcome, Outcome::Reached, "{}: {r:?}", path.display());
     }
+}
+
+#[test]
+fn an_in_process_run_whose_commands_stop_reaching_the_robot_is_braked_by_the_watchdog() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/lab-demo-free.toml");
+    let scenario = Scenario::load(&path).unwrap();
+    let config = DaemonConfig::default();
+    let undisturbed = run_in_process(&scenario, &config, None).unwrap();
+    assert!(undisturbed.watchdog_stops_ms.is_empty(), "{undisturbed:?}");
+    let lost_from_s = 1.0;
+    assert!(undisturbed.time_s > 2.0 * lost_from_s, "the robot is still driving when the commands stop");
+    let mut recorder = Recorder::new(config.avoidance.memory.max_age_s);
+    let faults = Faults { commands_lost_from_s: Some(lost_from_s), ..Faults::default() };
+    let report = run_with_faults(&scenario, &config, Some(&mut recorder), &faults).unwrap();
+    // One stop, the timeout after the last command (the loop's period before the loss at most).
+    let timeout_ms = scenario.physics.command_timeout_ms;
+    let period_ms = 1e3 / config.control_loop.rate_hz;
+    let step_ms = 1e3 / scenario.physics.rate_hz;
+    let [stop_ms] = report.watchdog_stops_ms[..] else { panic!("one watchdog stop: {report:?}") };
+    assert!((timeout_ms - step_ms..=timeout_ms + step_ms).contains(&stop_ms), "{stop_ms} ms");
+    let moving = |r: &&Row| r.wheels.iter().any(|w| *w != 0.0);
+    let last_moving = recorder.rows.iter().rfind(moving).expect("it drove").time_s;
+    let braked_by_s = lost_from_s + (timeout_ms + step_ms) / 1e3;
+    assert!(last_moving > lost_from_s - period_ms / 1e3 && last_moving < braked_by_s, "{last_moving} s");
+    // Held still from then on: it never reaches the goal.
+    assert_eq!(report.outcome, Outcome::Timeout, "{report:?}");
+    assert!(report.final_error_m > GOAL_BOX_M, "{report:?}");
+}
+
+#[test]
+fn the_person_crossing_the_demo_path_is_recorded_where_it_walks_and_in_every_output() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/lab-demo-person.toml");
+    let scenario = Scenario::load(&path).unwrap();
+    let config = DaemonConfig::default();
+    let mut recorder = Recorder::new(config.avoidance.memory.max_age_s);
+    let report = run_in_process(&scenario, &config, Some(&mut recorder)).unwrap();
+    assert_eq!(report.contacts_at_fault, 0, "{report:?}");
+    assert_eq!(recorder.moving, [0]);
+    assert_eq!(recorder.moving_positions.len(), recorder.rows.len());
+    // The person walks its route at 0.15 m/s from (0.841, 0.156) toward (-0.469, 1.073),
+    // unless it bumped the robot (then it stepped back and waited).
+    let start = nalgebra::Point2::new(0.841, 0.156);
+    let first = recorder.moving_at(0)[0];
+    assert!((first - start).norm() < 0.01, "{first:?}");
+    let walked = (recorder.moving_at(recorder.rows.len() - 1)[0] - start).norm();
+    assert!(walked > 0.3 && walked <= 0.15 * report.time_s + 1e-6, "{walked} m in {} s", report.time_s);
+    let mut csv = Vec::new();
+    recorder.write_csv(&mut csv).unwrap();
+    let csv = String::from_utf8(csv).unwrap();
+    let header = csv.lines().next().unwrap();
+    assert!(header.contains(",contacts_at_fault,contacts_struck,obstacle0_x_m,obstacle0_y_m,"), "{header}");
+    let dir = std::env::temp_dir().join(format!("detour-person-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    detour_sim::plot::plot_run(&dir.join("p.svg"), &scenario, &recorder, &report, &config.robot).unwrap();
+    detour_sim::mcap_export::write(&dir.join("p.mcap"), &scenario, &recorder, &config.robot).unwrap();
+    let mcap = std::fs::read(dir.join("p.mcap")).unwrap();
+    let svg = std::fs::read_to_string(dir.join("p.svg")).unwrap();
+    std::fs::remove_dir_all(&dir).unwrap();
+    assert!(svg.contains("moving obstacle"), "the plot's legend names it");
+    let topics: Vec<String> = mcap::MessageStream::new(&mcap)
+        .unwrap()
+        .filter_map(Result::ok)
+        .filter(|m| m.channel.topic == "/world")
+        .map(|m| String::from_utf8(m.data.to_vec()).unwrap())
+        .collect();
+    assert!(topics.len() > 10, "the moving obstacle is sent on /world over time: {}", topics.len());
 }

@@ -1,4 +1,4 @@
-//! Issue 12, item 2: a daemon restarted in the middle of avoidance must be at least as safe as
+//! A daemon restarted in the middle of avoidance must be at least as safe as
 //! the running one. The obstacle demo (Demo 4.1 with the post), in-process through the daemon's
 //! own loop, with the loop thrown away and started afresh from the robot's pose: the
 //! controller's state, its obstacle memory and the latched temporary goal are all lost.
@@ -7,8 +7,9 @@ use std::path::Path;
 
 use detour_control::config::DaemonConfig;
 use detour_core::avoidance::Strategy;
+use detour_sim::in_process::{Faults, run_in_process, run_with_faults};
 use detour_sim::scenario::Scenario;
-use detour_sim::simulation::{Outcome, Report, run_in_process, run_in_process_with_restarts};
+use detour_sim::simulation::{Outcome, Report};
 
 fn obstacle_demo() -> Scenario {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios/lab-demo-obstacle.toml");
@@ -22,7 +23,8 @@ fn config(strategy: Strategy) -> DaemonConfig {
 }
 
 fn restarted_at(config: &DaemonConfig, restarts_s: &[f64]) -> Report {
-    run_in_process_with_restarts(&obstacle_demo(), config, None, restarts_s).unwrap()
+    let faults = Faults { restarts_s: restarts_s.to_vec(), ..Faults::default() };
+    run_with_faults(&obstacle_demo(), config, None, &faults).unwrap()
 }
 
 fn assert_reached_untouched(report: &Report, case: &str) {

@@ -6,71 +6,16 @@ mod calibrate;
 mod remote;
 mod status;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::ExitCode as ProcessExit;
 
-use clap::{Parser, Subcommand};
+use clap::Parser;
 use detour_control::config::DaemonConfig;
 use detour_interface::exit::ExitCode;
-use detour_interface::ipc::Link;
+use detour_link::Link;
+use detourctl::cli::{Cli, Command};
 
 use crate::status::{CtlError, permission_problem, read_status, render, set_goal, to_json};
-
-/// Operator CLI for detourd.
-#[derive(Debug, Parser)]
-#[command(version, about)]
-struct Cli {
-    /// Robot namespace of the daemon (default: `ipc.namespace` of --config, else "default").
-    #[arg(long, short, global = true)]
-    namespace: Option<String>,
-    /// detourd's configuration file, for its `[ipc]` root path and prefix.
-    #[arg(long, short, global = true)]
-    config: Option<PathBuf>,
-    /// Ask over the network instead: a detour-bridge's Zenoh endpoint, e.g. tcp/192.0.2.7:7447.
-    #[arg(long, global = true, value_name = "ENDPOINT")]
-    connect: Option<String>,
-    /// With --connect: the robot's network name (`detourctl --connect … fleet` lists them).
-    #[arg(long, global = true, requires = "connect")]
-    robot: Option<String>,
-    /// With --connect: a Zenoh configuration file (JSON5) for the link, e.g. the TLS client
-    /// certificates and user/password of docs/zenoh-tls-client.example.json5.
-    #[arg(long, global = true, requires = "connect", value_name = "FILE")]
-    zenoh_config: Option<PathBuf>,
-    #[command(subcommand)]
-    command: Command,
-}
-
-#[derive(Debug, Subcommand)]
-enum Command {
-    /// Print the daemon's live status.
-    Status {
-        /// Print one JSON object instead of the table.
-        #[arg(long)]
-        json: bool,
-    },
-    /// Send the daemon a new goal, in metres of the base frame (finite, |x|, |y| ≤ 10000).
-    Goal {
-        #[arg(allow_hyphen_values = true)]
-        x: f64,
-        #[arg(allow_hyphen_values = true)]
-        y: f64,
-    },
-    /// With --connect: every robot the bridges' network knows, with mode, goal distance, loop
-    /// rate and deadline misses.
-    Fleet {
-        /// Print one JSON array instead of the table.
-        #[arg(long)]
-        json: bool,
-    },
-    /// Fit Eq. (4.15) to a measured IR table (CSV: V_raw,d in metres) and print the [ir] section.
-    Calibrate {
-        /// The table, e.g. shared/core/data/table_4_2.csv.
-        table: PathBuf,
-        /// Draw the data and both fitted curves as SVG.
-        #[arg(long)]
-        plot: Option<PathBuf>,
-    },
-}
 
 fn main() -> ProcessExit {
     let cli = Cli::parse();

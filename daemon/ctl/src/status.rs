@@ -3,12 +3,13 @@
 use std::time::Duration;
 
 use detour_core::avoidance::Strategy;
-use detour_core::cycle::Mode;
+use detour_interface::ipc::Channel;
 use detour_interface::messages::{DaemonStatus, DurationStats, Goal, side_name};
+use detour_interface::mode::Mode;
 use serde_json::json;
 
 use detour_interface::exit::ExitCode;
-use detour_interface::ipc::{IpcError, Link};
+use detour_link::{IpcError, Link};
 use detour_rt::monotonic_now_ns;
 
 /// Why a `detourctl` command failed.
@@ -84,13 +85,17 @@ pub fn read_status(link: &Link) -> Result<DaemonStatus, CtlError> {
 pub fn set_goal(link: &Link, x: f64, y: f64) -> Result<DaemonStatus, CtlError> {
     let before = read_status(link)?;
     let publisher = link.publisher::<Goal>()?;
+    let notifier = link.channel_notifier(Channel::Goal)?;
     let subscriber = link.subscriber::<DaemonStatus>()?;
     let now = monotonic_now_ns();
     // Goals are commands, not a stream: the timestamp serves as an ever-increasing seq.
     publisher.send(Goal { seq: now, timestamp_ns: now, x, y })?;
     let deadline = now + WAIT.as_nanos() as u64;
     while monotonic_now_ns() < deadline {
+        // A daemon that attached after the send gets the goal from the history on connecting;
+        // each notification wakes its goal intake for it.
         publisher.update_connections();
+        notifier.notify();
         if let Some(s) = subscriber.latest()? {
             if s.has_goal == 1 && s.goal_x == x && s.goal_y == y {
                 return Ok(s);

@@ -9,7 +9,7 @@
 use std::path::Path;
 
 use detour_core::avoidance::AvoidanceConfig;
-use detour_core::config::{ConfigError, CoreConfig};
+use detour_core::config::{ConfigError, CoreConfig, TextPosition, require_positive_at_most, require_within};
 use detour_core::controller::ControllerConfig;
 use detour_core::cycle::Controller;
 use detour_core::ir_calibration::IrCalibration;
@@ -206,13 +206,12 @@ impl DaemonConfig {
     /// Parses and validates TOML text; `origin` names it in error messages.
     pub fn parse(text: &str, origin: &str) -> Result<Self, DaemonConfigError> {
         let config: DaemonConfig = toml::from_str(text).map_err(|e| {
-            let offset = e.span().map_or(0, |span| span.start);
-            let (line, column) = line_and_column(text, offset);
+            let TextPosition { line, column, key } = TextPosition::of(text, e.span().map(|span| span.start));
             DaemonConfigError::Parse {
                 origin: origin.to_owned(),
                 line,
                 column,
-                key: e.span().map(|span| key_at(text, span.start)).unwrap_or_else(|| "(file)".into()),
+                key,
                 message: e.message().to_owned(),
             }
         })?;
@@ -283,97 +282,10 @@ impl DaemonConfig {
     }
 
     fn validate(&self) -> Result<(), ConfigError> {
-        let l = &self.control_loop;
-        if !(10.0..=2000.0).contains(&l.rate_hz) {
-            return Err(ConfigError::new(
-                "loop.rate_hz",
-                format!("must be between 10 and 2000 Hz, got {}", l.rate_hz),
-            ));
-        }
-        if let Some(deadline) = l.deadline_ms {
-            let period_ms = 1e3 / l.rate_hz;
-            if !(0.1..=period_ms).contains(&deadline) {
-                return Err(ConfigError::new(
-                    "loop.deadline_ms",
-                    format!(
-                        "must be at least 0.1 ms and at most the period ({period_ms} ms), got {deadline}"
-                    ),
-                ));
-            }
-        }
-        if !(1.0..=l.rate_hz).contains(&l.status_rate_hz) {
-            return Err(ConfigError::new(
-                "loop.status_rate_hz",
-                format!(
-                    "must be at least 1 Hz (detourctl waits 2 s for a status) and at most loop.rate_hz ({}), got {}",
-                    l.rate_hz, l.status_rate_hz
-                ),
-            ));
-        }
-        let half_period_us = 5e5 / l.rate_hz;
-        if !(l.phase_lead_us >= 0.0 && l.phase_lead_us <= half_period_us) {
-            return Err(ConfigError::new(
-                "loop.phase_lead_us",
-                format!(
-                    "must be between 0 and half the period ({half_period_us} µs), got {}",
-                    l.phase_lead_us
-                ),
-            ));
-        }
-        if !(l.phase_slew_percent > 0.0 && l.phase_slew_percent <= 10.0) {
-            return Err(ConfigError::new(
-                "loop.phase_slew_percent",
-                format!(
-                    "must be above 0 and at most 10 (% of the period per cycle), got {}",
-                    l.phase_slew_percent
-                ),
-            ));
-        }
-        for (key, value) in [("loop.wake_early_us", l.wake_early_us), ("loop.wake_wait_us", l.wake_wait_us)] {
-            if !(value >= 0.0 && value <= half_period_us) {
-                return Err(ConfigError::new(
-                    key,
-                    format!("must be between 0 and half the period ({half_period_us} µs), got {value}"),
-                ));
-            }
-        }
-        let r = l.wake_recheck_us;
-        if !(r == 0.0 || (10.0..=half_period_us).contains(&r)) {
-            return Err(ConfigError::new(
-                "loop.wake_recheck_us",
-                format!(
-                    "must be 0 (sleep to the backstop) or between 10 µs and half the period ({half_period_us} µs), got {r}"
-                ),
-            ));
-        }
-        if l.wake_early_us + l.wake_wait_us > half_period_us {
-            return Err(ConfigError::new(
-                "loop.wake_wait_us",
-                format!(
-                    "loop.wake_early_us + loop.wake_wait_us must be at most half the period ({half_period_us} µs): the backstop comes half a period after each sample; got {} + {}",
-                    l.wake_early_us, l.wake_wait_us
-                ),
-            ));
-        }
-        let i = &self.inputs;
-        for (key, value) in
-            [("inputs.ir_timeout_ms", i.ir_timeout_ms), ("inputs.pose_timeout_ms", i.pose_timeout_ms)]
-        {
-            if !(5.0..=1000.0).contains(&value) {
-                return Err(ConfigError::new(key, format!("must be 5 to 1000 ms, got {value}")));
-            }
-        }
-        if !(0.0..=1000.0).contains(&i.future_tolerance_ms) {
-            return Err(ConfigError::new(
-                "inputs.future_tolerance_ms",
-                format!("must be 0 to 1000 ms, got {}", i.future_tolerance_ms),
-            ));
-        }
-        if let Some(g) = self.goal
-            && let Err(reason) = check_goal_position(g.x, g.y)
-        {
-            let key = if check_goal_position(g.x, 0.0).is_err() { "goal.x" } else { "goal.y" };
-            return Err(ConfigError::new(key, reason.to_string()));
+        self.control_loop.validate()?;
+        self.inputs.validate()?;
+        if let Some(goal) = self.goal {
+            goal.validate()?;
         }
         self.ipc.validate()?;
         self.realtime.validate(self.deadline_ns())?;
@@ -382,34 +294,59 @@ impl DaemonConfig {
     }
 }
 
-/// The 1-based line and column (in characters) of byte `offset` of a text.
-fn line_and_column(text: &str, offset: usize) -> (usize, usize) {
-    let before = text.get(..offset).unwrap_or(text);
-    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
-    (before.matches('\n').count() + 1, before[line_start..].chars().count() + 1)
+impl LoopConfig {
+    fn validate(&self) -> Result<(), ConfigError> {
+        require_within("loop.rate_hz", self.rate_hz, 10.0..=2000.0, "Hz")?;
+        let period_ms = 1e3 / self.rate_hz;
+        if let Some(deadline) = self.deadline_ms {
+            require_within("loop.deadline_ms", deadline, 0.1..=period_ms, "ms")
+                .map_err(|e| e.because("at most the period"))?;
+        }
+        require_within("loop.status_rate_hz", self.status_rate_hz, 1.0..=self.rate_hz, "Hz")
+            .map_err(|e| e.because("detourctl waits 2 s for a status, and at most loop.rate_hz"))?;
+        let half_period_us = 5e5 / self.rate_hz;
+        let half_period = |e: ConfigError| e.because("half the period");
+        for (key, value) in [
+            ("loop.phase_lead_us", self.phase_lead_us),
+            ("loop.wake_early_us", self.wake_early_us),
+            ("loop.wake_wait_us", self.wake_wait_us),
+        ] {
+            require_within(key, value, 0.0..=half_period_us, "µs").map_err(half_period)?;
+        }
+        require_positive_at_most("loop.phase_slew_percent", self.phase_slew_percent, 10.0)
+            .map_err(|e| e.because("% of the period per cycle"))?;
+        if self.wake_recheck_us != 0.0 {
+            require_within("loop.wake_recheck_us", self.wake_recheck_us, 10.0..=half_period_us, "µs")
+                .map_err(|e| e.because("or 0: sleep to the backstop; at most half the period"))?;
+        }
+        if self.wake_early_us + self.wake_wait_us > half_period_us {
+            return Err(ConfigError::new(
+                "loop.wake_wait_us",
+                format!(
+                    "loop.wake_early_us + loop.wake_wait_us must be at most half the period ({half_period_us} µs): the backstop comes half a period after each sample; got {} + {}",
+                    self.wake_early_us, self.wake_wait_us
+                ),
+            ));
+        }
+        Ok(())
+    }
 }
 
-/// The dotted key (`table.key`) of the line holding byte `offset` of a TOML text (also used by
-/// `detour-bridge` for its own file).
-pub fn key_at(text: &str, offset: usize) -> String {
-    let before = &text[..offset.min(text.len())];
-    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
-    let line = text[line_start..].lines().next().unwrap_or("").trim();
-    let table = before[..line_start]
-        .lines()
-        .rev()
-        .map(str::trim)
-        .find(|l| l.starts_with('['))
-        .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim().to_owned());
-    if line.starts_with('[') {
-        return line.trim_matches(|c| c == '[' || c == ']').trim().to_owned();
+impl InputConfig {
+    fn validate(&self) -> Result<(), ConfigError> {
+        require_within("inputs.ir_timeout_ms", self.ir_timeout_ms, 5.0..=1000.0, "ms")?;
+        require_within("inputs.pose_timeout_ms", self.pose_timeout_ms, 5.0..=1000.0, "ms")?;
+        require_within("inputs.future_tolerance_ms", self.future_tolerance_ms, 0.0..=1000.0, "ms")
     }
-    let key = line.split('=').next().unwrap_or("").trim();
-    match (table, key.is_empty()) {
-        (Some(t), false) => format!("{t}.{key}"),
-        (Some(t), true) => t,
-        (None, false) => key.to_owned(),
-        (None, true) => "(file)".to_owned(),
+}
+
+impl GoalConfig {
+    /// Within the goal channel's limits, so the configured goal is one the channel could carry.
+    fn validate(&self) -> Result<(), ConfigError> {
+        check_goal_position(self.x, self.y).map_err(|reason| {
+            let key = if check_goal_position(self.x, 0.0).is_err() { "goal.x" } else { "goal.y" };
+            ConfigError::new(key, reason.to_string())
+        })
     }
 }
 

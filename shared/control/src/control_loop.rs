@@ -9,72 +9,21 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use detour_core::boundary_following::Side;
-use detour_core::cycle::{Controller, ControllerState, Mode, Step, step};
+use detour_core::cycle::{Controller, ControllerState, Step, step};
 use detour_core::frames::Pose;
 use detour_core::guarded::Phase;
 use detour_interface::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
+use detour_interface::mode::Mode;
 use detour_interface::validation::{Limits, Rejection, StreamGate, check_goal, check_ir, check_pose};
 use nalgebra::Point2;
 
-use detour_interface::ipc::IpcError;
-
+use crate::clock::Clock;
 use crate::config::DaemonConfig;
 use crate::monitor::{DeadlineMonitor, Decision, OverrunPolicy, Verdict};
-use crate::phase::{LockState, PhaseLock, PhaseLockSettings};
-use crate::schedule::ReleaseSchedule;
-use crate::wake::{DueEstimator, WakePlan, WakeSettings};
-
-/// The loop's source of time.
-pub trait Clock {
-    /// CLOCK_MONOTONIC nanoseconds.
-    fn now_ns(&self) -> u64;
-    /// Blocks until the absolute time `deadline_ns`.
-    fn sleep_until_ns(&self, deadline_ns: u64);
-    /// Busy-waits until `ready()` or the absolute time `deadline_ns`, whichever comes first;
-    /// returns whether `ready()` was. `ready()` is asked at least once, even at the deadline.
-    /// (Wake-on-sample: a poll of the subscriber costs about a microsecond, a wake-up from a
-    /// sleep tens on a VM; see [`crate::wake`].)
-    fn spin_until_ns(&self, deadline_ns: u64, ready: &mut dyn FnMut() -> bool) -> bool {
-        loop {
-            if ready() {
-                return true;
-            }
-            if self.now_ns() >= deadline_ns {
-                return false;
-            }
-            std::hint::spin_loop();
-        }
-    }
-}
-
-/// The real clock: CLOCK_MONOTONIC and `clock_nanosleep(TIMER_ABSTIME)`.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct MonotonicClock;
-
-impl Clock for MonotonicClock {
-    fn now_ns(&self) -> u64 {
-        detour_rt::monotonic_now_ns()
-    }
-
-    fn sleep_until_ns(&self, deadline_ns: u64) {
-        if let Err(e) = detour_rt::sleep_until_ns(deadline_ns) {
-            tracing::error!(error = %e, "clock_nanosleep failed");
-        }
-    }
-}
-
-/// The loop's channels. Receivers hand over every sample since the last call, oldest first.
-pub trait Ports {
-    fn receive_ir(&mut self, accept: &mut dyn FnMut(IrSample)) -> Result<(), IpcError>;
-    /// The timestamp of the newest IR sample waiting to be received, unvalidated, if any
-    /// (wake-on-sample polls this, to tell its slot's sample from a late one of the slot
-    /// before). On an error, `Some(u64::MAX)`: the cycle's receive then reports and counts it.
-    fn pending_ir_ns(&mut self) -> Option<u64>;
-    fn receive_pose(&mut self, accept: &mut dyn FnMut(PoseSample)) -> Result<(), IpcError>;
-    fn receive_goal(&mut self, accept: &mut dyn FnMut(Goal)) -> Result<(), IpcError>;
-    fn publish_command(&mut self, command: &WheelCommand) -> Result<(), IpcError>;
-    fn publish_status(&mut self, status: &DaemonStatus) -> Result<(), IpcError>;
-}
+use crate::phase::PhaseLockSettings;
+use crate::ports::{PortError, Ports};
+use crate::release::{Released, Releaser};
+use crate::wake::WakeSettings;
 
 /// Logs a repeated condition at most once a second, with the count of what was suppressed.
 #[derive(Debug, Clone, Copy, Default)]
@@ -180,6 +129,8 @@ pub struct ControlLoop {
     ir: Input<IrSample>,
     pose: Input<PoseSample>,
     goals: Input<Goal>,
+    /// `new goal` is logged at most once a second, like the loop's other repeated messages.
+    goal_throttle: Throttle,
     monitor: DeadlineMonitor,
     mode: Mode,
     mode_throttle: Throttle,
@@ -210,6 +161,7 @@ impl ControlLoop {
             ir: Input::default(),
             pose: Input::default(),
             goals: Input::default(),
+            goal_throttle: Throttle::default(),
             monitor: DeadlineMonitor::new(settings.deadline_ns, settings.overrun),
             mode: Mode::Waiting,
             mode_throttle: Throttle::default(),
@@ -276,61 +228,17 @@ impl ControlLoop {
         shutdown: &AtomicBool,
         mut after_cycle: impl FnMut(&ControlLoop),
     ) -> LoopEnd {
+        let mut releaser = Releaser::new(&self.settings, clock.now_ns());
+        self.first_release_ns = releaser.backstop_ns();
         let mut end = LoopEnd::Shutdown;
-        let mut schedule =
-            ReleaseSchedule::new(clock.now_ns() + self.settings.period_ns, self.settings.period_ns);
-        self.first_release_ns = schedule.release_ns();
-        let mut phase = self.settings.phase_lock.map(PhaseLock::new);
-        let mut opened = self.first_release_ns - self.settings.period_ns;
-        let mut due = self.settings.wake.map(DueEstimator::new);
         while !shutdown.load(Ordering::Relaxed) {
-            let backstop = schedule.release_ns();
-            let locked = phase.as_ref().is_some_and(|lock| lock.state() == LockState::Locked);
-            let plan = self.settings.wake.map(|wake| {
-                let due = due.as_ref().filter(|_| locked).and_then(|d| d.due_ns(opened));
-                WakePlan::new(wake, opened, backstop, due)
-            });
-            let on_sample = match &plan {
-                Some(plan) => Self::wait_for_sample(clock, ports, plan),
-                None => {
-                    clock.sleep_until_ns(backstop);
-                    false
-                }
-            };
-            let wake = clock.now_ns();
-            let newest_before = self.ir.latest.map(|s| s.timestamp_ns);
-            self.cycle(wake, ports);
+            let wakeup = releaser.wait(clock, ports);
+            let newest_before = self.newest_ir_ns();
+            self.cycle(wakeup.at_ns, ports);
             let done = clock.now_ns();
-            let newest = self.ir.latest.map(|s| s.timestamp_ns);
-            // A cycle woken by a sample that was rejected counts from the start of polling.
-            let release = match plan {
-                Some(plan) if on_sample => plan.release_of_sample(
-                    newest.filter(|_| newest != newest_before).unwrap_or(plan.poll_from_ns),
-                    wake,
-                ),
-                _ => backstop,
-            };
-            self.last_release_ns = release;
-            if let Some(lock) = phase.as_mut() {
-                schedule.shift(lock.observe(backstop, newest));
-            }
-            if let Some(due) = due.as_mut() {
-                due.observe(newest);
-            }
-            let skipped = schedule.advance(done);
-            // The next slot opens when this one has ended and its cycle is done.
-            opened = done.max(backstop);
-            if let Verdict::Missed { warn: Some(misses) } = self.monitor.record(release, wake, done, skipped)
-            {
-                tracing::warn!(
-                    misses_since_last_warning = misses,
-                    total = self.monitor.deadline_misses,
-                    execution_us = (done - wake) / 1000,
-                    lateness_us = wake.saturating_sub(release) / 1000,
-                    deadline_us = self.settings.deadline_ns / 1000,
-                    "deadline missed"
-                );
-            }
+            let released = releaser.finish(&wakeup, newest_before, self.newest_ir_ns(), done);
+            self.last_release_ns = released.release_ns;
+            self.monitor_cycle(released, wakeup.at_ns, done);
             if self.monitor.cycles.is_multiple_of(self.settings.status_every) {
                 let status = self.status(done);
                 let sent = ports.publish_status(&status);
@@ -350,27 +258,23 @@ impl ControlLoop {
         end
     }
 
-    /// Waits for the slot's cycle as `plan` says: sleeps to the start of polling, polls for
-    /// the slot's IR sample until its end, then looks again at every recheck, else sleeps to
-    /// the backstop. Returns whether a sample woke it.
-    fn wait_for_sample(clock: &impl Clock, ports: &mut impl Ports, plan: &WakePlan) -> bool {
-        if plan.polls() {
-            clock.sleep_until_ns(plan.poll_from_ns);
-            let mut ready = || ports.pending_ir_ns().is_some_and(|t| plan.is_this_slots(t));
-            if clock.spin_until_ns(plan.poll_until_ns, &mut ready) {
-                return true;
-            }
-            let mut looked = plan.poll_until_ns;
-            while let Some(next) = plan.recheck_after(looked) {
-                clock.sleep_until_ns(next);
-                if ready() {
-                    return true;
-                }
-                looked = clock.now_ns();
-            }
+    fn newest_ir_ns(&self) -> Option<u64> {
+        self.ir.latest.map(|s| s.timestamp_ns)
+    }
+
+    /// Reports a cycle that started at `wake` and finished at `done` to the deadline monitor.
+    fn monitor_cycle(&mut self, released: Released, wake: u64, done: u64) {
+        let verdict = self.monitor.record(released.release_ns, wake, done, released.skipped);
+        if let Verdict::Missed { warn: Some(misses) } = verdict {
+            tracing::warn!(
+                misses_since_last_warning = misses,
+                total = self.monitor.deadline_misses,
+                execution_us = (done - wake) / 1000,
+                lateness_us = wake.saturating_sub(released.release_ns) / 1000,
+                deadline_us = self.settings.deadline_ns / 1000,
+                "deadline missed"
+            );
         }
-        clock.sleep_until_ns(plan.backstop_ns);
-        false
     }
 
     /// One cycle at time `now_ns`: read, validate, decide, publish. Returns the command sent.
@@ -382,6 +286,7 @@ impl ControlLoop {
             (mode, wheels) = (Mode::Overrun, [0.0; 3]);
         }
         self.wheels = wheels;
+        self.state.sent(wheels);
         if mode != self.mode {
             if let Some(suppressed) = self.mode_throttle.admit(now_ns) {
                 tracing::info!(from = self.mode.name(), to = mode.name(), suppressed, "mode changed");
@@ -427,7 +332,9 @@ impl ControlLoop {
             let goal = Point2::new(g.x, g.y);
             self.goal_timestamp_ns = g.timestamp_ns;
             if self.goal != Some(goal) {
-                tracing::info!(x = g.x, y = g.y, "new goal");
+                if let Some(suppressed) = self.goal_throttle.admit(now) {
+                    tracing::info!(x = g.x, y = g.y, suppressed, "new goal");
+                }
                 self.goal = Some(goal);
             }
         }
@@ -459,7 +366,7 @@ impl ControlLoop {
         let pose_now = Pose::new(pose.x, pose.y, pose.theta);
         let step = step(&self.controller, &mut self.state, &ir.raw, &pose_now, self.goal.as_ref());
         self.step = Some(step);
-        step.diagnostics.mode
+        step.diagnostics.mode.into()
     }
 
     fn command(&mut self, now: u64, wheels: [f64; 3], mode: Mode) -> WheelCommand {
@@ -478,7 +385,7 @@ impl ControlLoop {
         }
     }
 
-    fn count_io(&mut self, result: Result<(), IpcError>, now: u64) {
+    fn count_io(&mut self, result: Result<(), PortError>, now: u64) {
         if let Err(error) = result {
             self.io_errors += 1;
             if let Some(suppressed) = self.io_throttle.admit(now) {

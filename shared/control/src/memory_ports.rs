@@ -5,10 +5,10 @@
 
 use std::collections::VecDeque;
 
-use detour_interface::ipc::{Channel, IpcError};
+use detour_interface::ipc::Channel;
 use detour_interface::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
 
-use crate::control_loop::Ports;
+use crate::ports::{PortError, Ports};
 
 /// Samples waiting to be received, oldest first.
 #[derive(Debug, Clone)]
@@ -80,26 +80,26 @@ impl Default for MemoryPorts {
 }
 
 impl Ports for MemoryPorts {
-    fn receive_ir(&mut self, accept: &mut dyn FnMut(IrSample)) -> Result<(), IpcError> {
+    fn receive_ir(&mut self, accept: &mut dyn FnMut(IrSample)) -> Result<(), PortError> {
         self.ir.drain(accept);
         Ok(())
     }
-    fn pending_ir_ns(&mut self) -> Option<u64> {
-        self.ir.newest().map(|s| s.timestamp_ns)
+    fn pending_ir_ns(&mut self) -> Result<Option<u64>, PortError> {
+        Ok(self.ir.newest().map(|s| s.timestamp_ns))
     }
-    fn receive_pose(&mut self, accept: &mut dyn FnMut(PoseSample)) -> Result<(), IpcError> {
+    fn receive_pose(&mut self, accept: &mut dyn FnMut(PoseSample)) -> Result<(), PortError> {
         self.pose.drain(accept);
         Ok(())
     }
-    fn receive_goal(&mut self, accept: &mut dyn FnMut(Goal)) -> Result<(), IpcError> {
+    fn receive_goal(&mut self, accept: &mut dyn FnMut(Goal)) -> Result<(), PortError> {
         self.goal.drain(accept);
         Ok(())
     }
-    fn publish_command(&mut self, command: &WheelCommand) -> Result<(), IpcError> {
+    fn publish_command(&mut self, command: &WheelCommand) -> Result<(), PortError> {
         self.commands.publish(command);
         Ok(())
     }
-    fn publish_status(&mut self, status: &DaemonStatus) -> Result<(), IpcError> {
+    fn publish_status(&mut self, status: &DaemonStatus) -> Result<(), PortError> {
         self.status.publish(status);
         Ok(())
     }

@@ -16,10 +16,15 @@
 //! between, so such a sample waits about a recheck (plus the timer's wake-up) and the CPU is
 //! spent only while one is overdue.
 //!
-//! The wait is a bounded spin on the subscriber after an absolute `clock_nanosleep`: an
-//! iceoryx2 event would need every driver to signal one, and its timed wait (a Unix datagram
-//! socket's `SO_RCVTIMEO`) is rounded up to the kernel's tick (4 ms with `CONFIG_HZ=250`), as is
-//! the WaitSet's `epoll_wait` to milliseconds: neither can be a sub-millisecond backstop.
+//! A driver that notifies the IR channel's event after each sample is not polled for: the
+//! loop sleeps from the slot's opening until the notification or the backstop, whichever comes
+//! first, in one call ([`Ports::wait_ir_until_ns`]: `ppoll` on the event's socket, whose
+//! timeout is kept to the nanosecond; the event's own timed wait, a socket's `SO_RCVTIMEO`, is
+//! rounded up to the kernel's tick, and iceoryx2's WaitSet to milliseconds). For a driver that
+//! does not notify the wait is a bounded spin on the subscriber after an absolute
+//! `clock_nanosleep`.
+//!
+//! [`Ports::wait_ir_until_ns`]: crate::ports::Ports::wait_ir_until_ns
 
 /// The `[loop] wake_*` settings, in nanoseconds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

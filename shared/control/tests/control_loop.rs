@@ -6,8 +6,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use detour_control::config::DaemonConfig;
 use detour_control::control_loop::{ControlLoop, LoopEnd, LoopSettings};
 use detour_control::memory_ports::MemoryPorts;
-use detour_core::cycle::Mode;
+use detour_control::ports::PortError;
 use detour_interface::messages::{Goal, IrSample, PoseSample, WheelCommand};
+use detour_interface::mode::Mode;
 use detour_testkit::fakes::{FakeClock, ScriptedPorts};
 use nalgebra::Point2;
 
@@ -314,35 +315,26 @@ impl<'a> LivePorts<'a> {
     }
 }
 
-impl detour_control::control_loop::Ports for LivePorts<'_> {
-    fn receive_ir(
-        &mut self,
-        accept: &mut dyn FnMut(IrSample),
-    ) -> Result<(), detour_interface::ipc::IpcError> {
+impl detour_control::ports::Ports for LivePorts<'_> {
+    fn receive_ir(&mut self, accept: &mut dyn FnMut(IrSample)) -> Result<(), PortError> {
         self.deliver();
         self.ports.receive_ir(accept)
     }
-    fn pending_ir_ns(&mut self) -> Option<u64> {
+    fn pending_ir_ns(&mut self) -> Result<Option<u64>, PortError> {
         self.deliver();
         self.ports.pending_ir_ns()
     }
-    fn receive_pose(
-        &mut self,
-        accept: &mut dyn FnMut(PoseSample),
-    ) -> Result<(), detour_interface::ipc::IpcError> {
+    fn receive_pose(&mut self, accept: &mut dyn FnMut(PoseSample)) -> Result<(), PortError> {
         self.ports.receive_pose(accept)
     }
-    fn receive_goal(&mut self, accept: &mut dyn FnMut(Goal)) -> Result<(), detour_interface::ipc::IpcError> {
+    fn receive_goal(&mut self, accept: &mut dyn FnMut(Goal)) -> Result<(), PortError> {
         self.ports.receive_goal(accept)
     }
-    fn publish_command(&mut self, command: &WheelCommand) -> Result<(), detour_interface::ipc::IpcError> {
+    fn publish_command(&mut self, command: &WheelCommand) -> Result<(), PortError> {
         self.commands.push(*command);
         Ok(())
     }
-    fn publish_status(
-        &mut self,
-        status: &detour_interface::messages::DaemonStatus,
-    ) -> Result<(), detour_interface::ipc::IpcError> {
+    fn publish_status(&mut self, status: &detour_interface::messages::DaemonStatus) -> Result<(), PortError> {
         self.ports.publish_status(status)
     }
 }
@@ -434,4 +426,27 @@ fn without_rechecks_a_sample_later_than_the_wait_is_left_to_the_backstop() {
         "{very_late:?}"
     );
     assert_eq!(control.monitor().deadline_misses, 0);
+}
+
+#[test]
+fn after_holding_the_robot_an_acceleration_limited_command_starts_again_from_zero() {
+    // Samples for 20 cycles, none for 10 (stale: held at zero), then samples again.
+    let clock = FakeClock::starting_at(MS);
+    let mut ports = ScriptedPorts::new(|k, ports| {
+        if !(20..30).contains(&k) {
+            publish_samples(k, clock.peek_ns(), ports);
+        }
+    });
+    let config =
+        "[inputs]\nir_timeout_ms = 30.0\npose_timeout_ms = 30.0\n[robot]\nmax_wheel_accel_rad_s2 = 40.0\n";
+    let mut control = control_loop(config, Some(Point2::new(1.0, 0.0)));
+    run_for(&mut control, &clock, &mut ports, 60);
+    let commands = &ports.commands;
+    assert!(commands.iter().any(|c| mode(c) == Mode::Stale), "the inputs went stale");
+    for pair in commands.windows(2) {
+        let (before, after) = (pair[0].wheel_rad_s, pair[1].wheel_rad_s);
+        let change = (0..3).map(|i| (after[i] - before[i]).abs()).fold(0.0, f64::max);
+        // Holding zeroes the wheels at once; every other change is within 40 rad/s² · 10 ms.
+        assert!(!moves(&pair[1]) || change <= 0.4 + 1e-12, "{before:?} → {after:?}");
+    }
 }

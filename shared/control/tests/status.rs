@@ -6,8 +6,8 @@ use detour_control::config::DaemonConfig;
 use detour_control::control_loop::{ControlLoop, LoopSettings};
 use detour_control::memory_ports::MemoryPorts;
 use detour_core::avoidance::Strategy;
-use detour_core::cycle::Mode;
 use detour_interface::messages::{DaemonStatus, IrSample, PoseSample};
+use detour_interface::mode::Mode;
 use nalgebra::Point2;
 
 const PERIOD_NS: u64 = 10_000_000;

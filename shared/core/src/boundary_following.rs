@@ -190,61 +190,99 @@ impl<'a> Surroundings<'a> {
         needed_m: f64,
         step: &SweepStep,
     ) -> Option<f64> {
-        let start = match self.start.get() {
+        let start = self.start_direction(start_rad);
+        let Some(start_blocker) =
+            blocker(self.offsets, &start, half_width_m, needed_m, self.start_blocker.get())
+        else {
+            return Some(start_rad);
+        };
+        self.start_blocker.set(start_blocker);
+        let mut probe = Probe { offsets: self.offsets, half_width_m, needed_m, last_blocker: start_blocker };
+        let (blocked, free) = probe.coarse_sweep(start, start_rad, side, max_sweep_rad, step)?;
+        Some(start_rad + side.sweep_sign() * probe.refine(start_rad, side, blocked, free))
+    }
+
+    /// The unit vector of `start_rad`, computed once for the searches that share a start.
+    fn start_direction(&self, start_rad: f64) -> Vector2<f64> {
+        match self.start.get() {
             Some((rad, unit)) if rad.to_bits() == start_rad.to_bits() => unit,
             _ => {
                 let start = unit(start_rad);
                 self.start.set(Some((start_rad, start)));
                 start
             }
-        };
-        let blocker_of =
-            |direction: &Vector2<f64>, from| blocker(self.offsets, direction, half_width_m, needed_m, from);
-        let Some(start_blocker) = blocker_of(&start, self.start_blocker.get()) else {
-            return Some(start_rad);
-        };
-        self.start_blocker.set(start_blocker);
-        let (sign, step_rad) = (side.sweep_sign(), step.angle_rad);
-        let mut last_blocker = start_blocker;
-        let mut free_along = |direction: &Vector2<f64>| match blocker_of(direction, last_blocker) {
+        }
+    }
+}
+
+/// One search's test of direction after direction for the body, widened to `half_width_m`,
+/// travelling `needed_m`: each test starts from the point that blocked the last.
+struct Probe<'a> {
+    offsets: &'a [Vector2<f64>],
+    half_width_m: f64,
+    needed_m: f64,
+    last_blocker: usize,
+}
+
+impl Probe<'_> {
+    fn is_free(&mut self, direction: &Vector2<f64>) -> bool {
+        match blocker(self.offsets, direction, self.half_width_m, self.needed_m, self.last_blocker) {
             Some(index) => {
-                last_blocker = index;
+                self.last_blocker = index;
                 false
             }
             None => true,
-        };
-        let steps = (max_sweep_rad / step_rad).ceil() as usize;
-        let (mut blocked, mut free) = (0.0, None);
-        // The coarse directions are the start turned by one step after another: a few floating-point
-        // products each, where a sine and cosine of each angle cost ten times as much (the search
-        // tries up to 64 directions a cycle when surrounded). The last, clamped to the sweep's end,
-        // is taken at its angle.
+        }
+    }
+
+    /// The coarse sweep from the blocked `start` (at `start_rad`) away from the boundary on
+    /// `side`: the last blocked and the first free sweep angle, `None` if every step through
+    /// `max_sweep_rad` is blocked.
+    ///
+    /// The coarse directions are the start turned by one step after another: a few
+    /// floating-point products each, where a sine and cosine of each angle cost ten times as
+    /// much (the search tries up to 64 directions a cycle when surrounded). The last, clamped to
+    /// the sweep's end, is taken at its angle.
+    fn coarse_sweep(
+        &mut self,
+        start: Vector2<f64>,
+        start_rad: f64,
+        side: Side,
+        max_sweep_rad: f64,
+        step: &SweepStep,
+    ) -> Option<(f64, f64)> {
+        let steps = (max_sweep_rad / step.angle_rad).ceil() as usize;
         let turn = step.turn(side);
         let mut turned = start;
+        let mut blocked = 0.0;
         for k in 1..=steps {
             turned = turn * turned;
-            let sweep = k as f64 * step_rad;
+            let sweep = k as f64 * step.angle_rad;
             let (sweep, direction) = if sweep < max_sweep_rad {
                 (sweep, turned)
             } else {
-                (max_sweep_rad, unit(start_rad + sign * max_sweep_rad))
+                (max_sweep_rad, unit(start_rad + side.sweep_sign() * max_sweep_rad))
             };
-            if free_along(&direction) {
-                free = Some(sweep);
-                break;
+            if self.is_free(&direction) {
+                return Some((blocked, sweep));
             }
             blocked = sweep;
         }
-        let mut free = free?;
+        None
+    }
+
+    /// The coarse step from `blocked` to `free` (sweep angles from `start_rad` toward `side`),
+    /// bisected [`REFINEMENTS`] times: the free sweep angle nearest the blocked one found.
+    fn refine(&mut self, start_rad: f64, side: Side, mut blocked: f64, mut free: f64) -> f64 {
         for _ in 0..REFINEMENTS {
             let mid = 0.5 * (blocked + free);
-            if free_along(&unit(start_rad + sign * mid)) {
+            if self.is_free(&unit(start_rad + side.sweep_sign() * mid)) {
                 free = mid;
             } else {
                 blocked = mid;
             }
         }
-        Some(start_rad + sign * free)
+        free
     }
 }
 

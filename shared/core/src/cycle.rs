@@ -4,7 +4,7 @@
 //! a period, the in-process simulation calls the very same function.
 //!
 //! The state is advanced in place rather than returned: it holds the obstacle memory (8 KiB),
-//! and a new state by value cost three copies of it a cycle, a tenth to a fifth of `step`
+//! and a new state by value would cost three copies of it a cycle, a tenth to a fifth of `step`
 //! (docs/benchmarks.md §1).
 //!
 //! ```
@@ -32,85 +32,29 @@ use crate::guarded::{GuardedState, SearchSteps};
 use crate::kinematics::{Kinematics, WheelSpeeds};
 use crate::obstacle_memory::{BeamModel, ObstacleMemory};
 
-/// What the controller is doing this cycle. The discriminants are part of the IPC contract
-/// (`docs/interface.md`).
+/// What the step chose to do this cycle. The daemon's loop reports it with modes of its own
+/// (stale inputs, overruns, shutdown): the wire enum is the contract's (`detour-interface`).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash)]
-#[repr(u32)]
 pub enum Mode {
-    /// No goal yet, or no samples yet: the wheels are held at zero.
+    /// No goal yet: the wheels are held at zero.
     #[default]
-    Waiting = 0,
+    Waiting,
     /// Driving toward the final goal (Eq. 4.1–4.3, 4.12–4.13).
-    GoToGoal = 1,
+    GoToGoal,
     /// At risk of collision (Eq. 4.4): driving toward the temporary goal (Eq. 4.7–4.11).
-    Avoid = 2,
+    Avoid,
     /// At risk and no sensor reads collision-free: rotating in place toward the widest gap.
-    Escape = 3,
+    Escape,
     /// Within the goal tolerance: stopped.
-    GoalReached = 4,
-    /// (Daemon) an input sample is older than its timeout: stopped until fresh data returns.
-    Stale = 5,
+    GoalReached,
     /// A sample that failed validation reached the cycle: stopped.
-    InvalidInput = 6,
-    /// (Daemon) the controller is shutting down: the final zero command.
-    Shutdown = 7,
-    /// (Daemon) deadlines were missed several cycles in a row (`[monitor]`): stopped until
-    /// cycles are on time again.
-    Overrun = 8,
+    InvalidInput,
     /// (Guarded) keeping a boundary on one side until the progress condition lets it go.
-    FollowBoundary = 9,
+    FollowBoundary,
     /// (Guarded) cold start: rotating in place to look around before translating.
-    Scan = 10,
+    Scan,
     /// (Guarded) near the goal: holonomic position control, heading held.
-    Arrive = 11,
-}
-
-impl Mode {
-    pub const ALL: [Mode; 12] = [
-        Mode::Waiting,
-        Mode::GoToGoal,
-        Mode::Avoid,
-        Mode::Escape,
-        Mode::GoalReached,
-        Mode::Stale,
-        Mode::InvalidInput,
-        Mode::Shutdown,
-        Mode::Overrun,
-        Mode::FollowBoundary,
-        Mode::Scan,
-        Mode::Arrive,
-    ];
-
-    /// The mode of a wire value, or `None` for a value this version does not know.
-    pub fn from_wire(value: u32) -> Option<Mode> {
-        Mode::ALL.into_iter().find(|m| *m as u32 == value)
-    }
-
-    /// Lower-case name used in logs, status output and recordings.
-    pub fn name(self) -> &'static str {
-        match self {
-            Mode::Waiting => "waiting",
-            Mode::GoToGoal => "go-to-goal",
-            Mode::Avoid => "avoid",
-            Mode::Escape => "escape",
-            Mode::GoalReached => "goal-reached",
-            Mode::Stale => "stale",
-            Mode::InvalidInput => "invalid-input",
-            Mode::Shutdown => "shutdown",
-            Mode::Overrun => "overrun",
-            Mode::FollowBoundary => "follow-boundary",
-            Mode::Scan => "scan",
-            Mode::Arrive => "arrive",
-        }
-    }
-
-    /// Whether the wheels may turn in this mode.
-    pub fn moves(self) -> bool {
-        matches!(
-            self,
-            Mode::GoToGoal | Mode::Avoid | Mode::Escape | Mode::FollowBoundary | Mode::Scan | Mode::Arrive
-        )
-    }
+    Arrive,
 }
 
 /// What the cycle remembers from one period to the next.
@@ -128,6 +72,15 @@ pub struct ControllerState {
     pub memory: ObstacleMemory,
     /// (Guarded) phase, estimates and the boundary being followed.
     pub guarded: GuardedState,
+}
+
+impl ControllerState {
+    /// Tells the state the command the caller actually sent, when it is not the step's (a loop
+    /// holding the robot on stale inputs or overruns sends zero): the guarded strategy's next
+    /// command changes from it within `robot.max_wheel_accel_rad_s2`.
+    pub fn sent(&mut self, wheels: WheelSpeeds) {
+        self.guarded.sent = wheels;
+    }
 }
 
 /// What the cycle computed, for status messages, logs and recordings. Always finite.
@@ -226,7 +179,12 @@ impl Controller {
         }
         let frames = SensorFrames::new(config.robot.sensor_ring_radius_m);
         Ok(Self {
-            beams: BeamModel::new(&frames, &config.avoidance.memory),
+            beams: BeamModel::new(
+                &frames,
+                &config.avoidance.memory,
+                config.ir.min_distance_m,
+                config.avoidance.guarded.cycle_period_s,
+            ),
             search_steps: SearchSteps::default(),
             frames,
             kinematics: Kinematics::new(config.robot)?,

@@ -25,8 +25,8 @@
 //! and S_5 of the handout's forward driving is never where the robot goes.
 //!
 //! Positions are an α-filter of the measured pose predicted with the commanded velocity through
-//! the motor lag: with pose noise the goal tolerance is judged on the estimate, not on one noisy
-//! sample.
+//! the motor lag ([`motion_estimate`](crate::motion_estimate)): with pose noise the goal
+//! tolerance is judged on the estimate, not on one noisy sample.
 
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_6, PI};
 
@@ -35,10 +35,12 @@ use serde::{Deserialize, Serialize};
 
 use crate::avoidance::Distances;
 use crate::boundary_following::{SWEEP_STEP_RAD, Side, Surroundings, SweepStep, moves_at_all};
-use crate::config::{ConfigError, require_positive_at_most};
+use crate::config::{ConfigError, require_positive_at_most, require_within};
 use crate::controller::PolarError;
 use crate::cycle::{Controller, ControllerState, Diagnostics, Mode, Step};
 use crate::frames::{Pose, SENSOR_ANGLES_RAD, wrap_angle};
+use crate::kinematics::WheelSpeeds;
+use crate::motion_estimate::{PoseFilter, VelocityEstimator};
 use crate::obstacle_memory::Neighbourhood;
 use crate::safety::limit;
 
@@ -75,13 +77,24 @@ impl Lead {
 }
 /// An obstacle point within this distance of the centre decides which sensor leads, metres.
 pub const SIDE_DECIDING_RANGE_M: f64 = 0.30;
-/// A measured position this far from the prediction resets the estimate, metres: a jump of the
-/// pose source (re-localisation), not noise.
-pub const POSE_JUMP_M: f64 = 0.05;
 /// Up to this heading error from the lead sensor's ideal, the robot translates at full speed;
-/// beyond, it slows linearly to [`MIN_TURNING_SPEED_FRACTION`] at 90°.
+/// beyond, it slows linearly toward none at [`ZERO_SPEED_HEADING_ERROR_RAD`], but not below
+/// [`MIN_TURNING_SPEED_FRACTION`].
 pub const FULL_SPEED_HEADING_ERROR_RAD: f64 = FRAC_PI_6;
+/// 90°: the lead sensor then looks across the direction of travel.
+pub const ZERO_SPEED_HEADING_ERROR_RAD: f64 = FRAC_PI_2;
 pub const MIN_TURNING_SPEED_FRACTION: f64 = 0.2;
+/// A search for the way toward the goal sweeps up to a half turn on each side: the two sides
+/// together try every direction.
+pub const GOAL_SWEEP_RAD: f64 = PI;
+/// A following sweep turns from its start (turned [`FOLLOW_TURN_IN_RAD`] in toward the
+/// boundary) through all but the last 18° of a full turn: a full turn would end on the start
+/// direction again, already found blocked.
+pub const FOLLOW_SWEEP_RAD: f64 = 1.9 * PI;
+/// Backing away with no direction free, the robot moves at this fraction of `max_speed_m_s`:
+/// the way back is checked only for moving at all, not for the body's width over a distance,
+/// so slowly, for the safety layer and the next readings to catch what lies there.
+pub const ESCAPE_SPEED_FRACTION: f64 = 0.25;
 /// While following, each cycle's sweep starts this far toward the boundary from the previous
 /// direction of travel, so the robot wraps around convex corners.
 pub const FOLLOW_TURN_IN_RAD: f64 = PI / 3.0;
@@ -222,9 +235,7 @@ impl GuardedConfig {
             // can then overflow.
             require_positive_at_most(&key(name), value, 1e3)?;
         }
-        if !(self.cold_start_scan_rad >= 0.0 && self.cold_start_scan_rad <= 2.0 * PI) {
-            return Err(ConfigError::new(key("cold_start_scan_rad"), "must be in [0, 2π] radians"));
-        }
+        require_within(key("cold_start_scan_rad"), self.cold_start_scan_rad, 0.0..=2.0 * PI, "rad")?;
         if !(self.max_deflection_rad > LEAVE_HYSTERESIS_RAD && self.max_deflection_rad < FRAC_PI_2) {
             return Err(ConfigError::new(
                 key("max_deflection_rad"),
@@ -234,13 +245,13 @@ impl GuardedConfig {
                 ),
             ));
         }
-        if !(self.sway_amplitude_rad >= 0.0 && self.sway_amplitude_rad <= FULL_SPEED_HEADING_ERROR_RAD) {
-            return Err(ConfigError::new(key("sway_amplitude_rad"), "must be in [0, π/6] radians"));
-        }
-        if !(self.pose_filter_gain > 0.0 && self.pose_filter_gain <= 1.0) {
-            return Err(ConfigError::new(key("pose_filter_gain"), "must be in (0, 1]"));
-        }
-        Ok(())
+        require_within(
+            key("sway_amplitude_rad"),
+            self.sway_amplitude_rad,
+            0.0..=FULL_SPEED_HEADING_ERROR_RAD,
+            "rad",
+        )?;
+        require_positive_at_most(&key("pose_filter_gain"), self.pose_filter_gain, 1.0)
     }
 }
 
@@ -270,15 +281,18 @@ pub struct GuardedState {
     /// Heading at the previous cycle, radians.
     pub last_theta: Option<f64>,
     /// Estimated position, base frame.
-    pub position_estimate: Option<Point2<f64>>,
+    pub position_estimate: PoseFilter,
     /// Estimated velocity, base frame (the commanded one through the motor lag), m/s.
-    pub velocity_estimate: Vector2<f64>,
+    pub velocity_estimate: VelocityEstimator,
     /// Direction of travel at the last cycle, base frame, radians.
     pub travel_rad: f64,
     /// The side last passed an obstacle on while going to the goal.
     pub deflection_side: Side,
     /// The sensor kept on the direction of travel.
     pub lead: Lead,
+    /// The last command sent, rad/s: the next differs by `robot.max_wheel_accel_rad_s2` per
+    /// second at most ([`ControllerState::sent`]).
+    pub sent: WheelSpeeds,
 }
 
 /// The heading's oscillation about the lead sensor's ideal while translating: the beams sweep
@@ -329,6 +343,15 @@ struct Intent {
     target: Point2<f64>,
 }
 
+/// The intent as the wheels will carry it out.
+struct Command {
+    wheels: WheelSpeeds,
+    /// The safety layer's factor on the intended velocity, in [0, 1].
+    speed_scale: f64,
+    /// The velocity asked of the wheels (before their saturation), base frame, m/s.
+    velocity: Vector2<f64>,
+}
+
 /// One cycle of the guarded strategy from valid distances, pose and goal.
 pub fn step(
     controller: &Controller,
@@ -340,144 +363,94 @@ pub fn step(
 ) -> Step {
     let cfg = controller.config();
     let g = &cfg.avoidance.guarded;
-    let body = cfg.robot.body_radius_m;
     let dt = g.cycle_period_s;
     let s = &mut state.guarded;
-
-    let measured = pose.position();
-    let position = match s.position_estimate {
-        Some(previous) => {
-            let predicted = previous + s.velocity_estimate * dt;
-            let innovation = measured - predicted;
-            if innovation.norm() > POSE_JUMP_M {
-                measured
-            } else {
-                predicted + innovation * g.pose_filter_gain
-            }
-        }
-        None => measured,
-    };
-    s.position_estimate = Some(position);
+    let position =
+        s.position_estimate.update(pose.position(), s.velocity_estimate.displacement(dt), g.pose_filter_gain);
     let here = Pose::new(position.x, position.y, pose.theta);
-    state.memory.advance(s.velocity_estimate.norm() * dt);
-    let radius =
-        body + g.look_ahead_m.max(cfg.avoidance.safety.reach_m(g.max_speed_m_s)) + g.follow_clearance_m;
-    let mut near = Neighbourhood::new(radius);
-    state.memory.observe(distances, controller.beams(), &here, cfg.ir.min_distance_m, dt, &mut near);
+    state.memory.advance(s.velocity_estimate.travelled_m(dt));
+    let mut near = Neighbourhood::new(neighbourhood_radius_m(controller));
+    state.memory.observe(distances, &here, controller.beams(), &mut near);
 
     let sway = Sway::at(g, state.memory.cycle() as f64 * dt);
     let at = Situation { near: near.offsets(), nearest: near.nearest(), distances, sway, pose: &here, goal };
     let intent = plan(controller, s, &at);
     s.last_theta = Some(pose.theta);
+    let command = command(controller, s, &near, &intent, pose.theta);
 
-    let speed_scale = limit(near.offsets(), &intent.velocity, body, &cfg.avoidance.safety);
-    let velocity = intent.velocity * speed_scale;
-    let robot_frame = Rotation2::new(-pose.theta) * velocity;
-    let kinematics = controller.kinematics();
-    let wheels = kinematics.saturate(kinematics.robot_wheels(robot_frame.x, robot_frame.y, intent.omega));
-    let commanded = kinematics.forward(&wheels, pose.theta).xy();
-    let blend = 1.0 - (-dt / cfg.avoidance.safety.motor_lag_s).exp();
-    s.velocity_estimate += (commanded - s.velocity_estimate) * blend;
-
-    let error = PolarError::toward(&here, &intent.target);
     let diagnostics = Diagnostics {
         mode: intent.mode,
-        error,
+        error: PolarError::toward(&here, &intent.target),
         target: intent.target,
-        v: velocity.norm(),
+        v: command.velocity.norm(),
         omega: intent.omega,
-        clearance_m: near.nearest_distance_m().map(|r| r - body),
-        speed_scale,
+        clearance_m: near.nearest_distance_m().map(|r| r - cfg.robot.body_radius_m),
+        speed_scale: command.speed_scale,
         ..diagnostics
     };
-    Step { wheels, diagnostics }
+    Step { wheels: command.wheels, diagnostics }
+}
+
+/// How far from the robot's centre the strategy looks at remembered points, metres: the body,
+/// the farther of the look-ahead and the safety layer's reach at full speed, and the clearance
+/// kept to a boundary. No search and no speed limit of this cycle is decided by a point beyond.
+fn neighbourhood_radius_m(controller: &Controller) -> f64 {
+    let cfg = controller.config();
+    let g = &cfg.avoidance.guarded;
+    cfg.robot.body_radius_m
+        + g.look_ahead_m.max(cfg.avoidance.safety.reach_m(g.max_speed_m_s))
+        + g.follow_clearance_m
+}
+
+/// The intent through the safety layer and the wheels' limits, `theta` the measured heading;
+/// the velocity estimate follows what the saturated wheels will do.
+fn command(
+    controller: &Controller,
+    s: &mut GuardedState,
+    near: &Neighbourhood,
+    intent: &Intent,
+    theta: f64,
+) -> Command {
+    let cfg = controller.config();
+    let kinematics = controller.kinematics();
+    let speed_scale = limit(
+        near.offsets(),
+        &intent.velocity,
+        cfg.robot.body_radius_m,
+        kinematics.sure_deceleration_m_s2(),
+        &cfg.avoidance.safety,
+    );
+    let velocity = intent.velocity * speed_scale;
+    let robot_frame = Rotation2::new(-theta) * velocity;
+    let wanted = kinematics.saturate(kinematics.robot_wheels(robot_frame.x, robot_frame.y, intent.omega));
+    let wheels = kinematics.limit_acceleration(wanted, &s.sent, cfg.avoidance.guarded.cycle_period_s);
+    s.sent = wheels;
+    let commanded = kinematics.forward(&wheels, theta).xy();
+    s.velocity_estimate.follow(
+        commanded,
+        cfg.avoidance.guarded.cycle_period_s,
+        cfg.avoidance.safety.motor_lag_s,
+    );
+    Command { wheels, speed_scale, velocity }
 }
 
 /// The phase machine: what to do this cycle, and the next phase.
 fn plan(controller: &Controller, s: &mut GuardedState, at: &Situation<'_>) -> Intent {
-    let (near, pose, goal) = (at.near, at.pose, at.goal);
-    let cfg = controller.config();
-    let g = &cfg.avoidance.guarded;
-    let to_goal = goal - pose.position();
+    let g = &controller.config().avoidance.guarded;
+    let to_goal = at.goal - at.pose.position();
     let rho = to_goal.norm();
     let goal_rad = to_goal.y.atan2(to_goal.x);
-    let release = if s.phase == Phase::Reached {
-        cfg.controller.goal_release_m
-    } else {
-        cfg.controller.goal_tolerance_m
-    };
-    let still = Intent { mode: Mode::GoalReached, velocity: Vector2::zeros(), omega: 0.0, target: *goal };
-    if rho <= release {
+    if at_goal(controller, s.phase, rho) {
         s.phase = Phase::Reached;
-        return still;
+        return Intent { mode: Mode::GoalReached, velocity: Vector2::zeros(), omega: 0.0, target: *at.goal };
     }
-    if s.phase == Phase::Scan {
-        if let Some(last) = s.last_theta {
-            s.scan_turned_rad += wrap_angle(pose.theta - last).abs();
-        }
-        if s.scan_turned_rad < g.cold_start_scan_rad {
-            if s.scan_sign == 0.0 {
-                let toward = wrap_angle(goal_rad - s.lead.sensor_angle_rad() - pose.theta);
-                s.scan_sign = if toward < 0.0 { -1.0 } else { 1.0 };
-            }
-            return Intent {
-                mode: Mode::Scan,
-                velocity: Vector2::zeros(),
-                omega: s.scan_sign * g.max_turn_rate_rad_s,
-                target: *goal,
-            };
-        }
+    if let Some(turn) = scan(g, s, at, goal_rad) {
+        return turn;
     }
     if matches!(s.phase, Phase::Scan | Phase::Reached) {
         s.phase = Phase::GoToGoal;
     }
-
-    // The margin each side narrows toward the stop margin as the goal nears: a goal closer to a
-    // wall than `pass_margin_m` is still reachable, slowly, under the safety layer.
-    let horizon = rho.min(g.look_ahead_m);
-    let stop = cfg.avoidance.safety.stop_margin_m;
-    let pass =
-        body_half_width(controller, stop + (g.pass_margin_m - stop).max(0.0) * horizon / g.look_ahead_m);
-    let preferred_side = s.deflection_side;
-    let around = Surroundings::new(near);
-    let steps = controller.search_steps();
-    let deflection = |half_width_m: f64, needed_m: f64, side: Side, max_sweep_rad: f64, step: &SweepStep| {
-        around
-            .first_free_direction(goal_rad, side, max_sweep_rad, half_width_m, needed_m, step)
-            .map(|a| (side, wrap_angle(a - goal_rad).abs(), a))
-    };
-    // The other side wins only by SIDE_HYSTERESIS_RAD, so it is searched no further than that.
-    let comfortable = |side: Side, sweep: f64| deflection(pass, horizon, side, sweep, &steps.boundary);
-    let comfortable = || match comfortable(preferred_side, PI) {
-        Some(p) if p.1 <= SIDE_HYSTERESIS_RAD => Some(p),
-        Some(p) => comfortable(preferred_side.other(), p.1 - SIDE_HYSTERESIS_RAD).or(Some(p)),
-        None => comfortable(preferred_side.other(), PI),
-    };
-    // A gap a few centimetres wider than the body fails the comfortable margin, all the more as
-    // the beams' arcs make it look narrower from afar: when squeezing through it saves at least
-    // SQUEEZE_GAIN_RAD of deflection, the robot takes it, slowly, with `squeeze_margin_m` a side.
-    let squeeze = body_half_width(controller, g.squeeze_margin_m.min(pass - cfg.robot.body_radius_m));
-    // A narrow way counts only if it leads through: free for a body length beyond the look-ahead
-    // (or to the goal), as a gap between two walls is, and the way into a pocket is not.
-    let through = rho.min(g.look_ahead_m + SQUEEZE_THROUGH_BODIES * 2.0 * cfg.robot.body_radius_m);
-    let towards_goal = || {
-        let way = comfortable();
-        let deviation = way.map_or(PI, |p| p.1);
-        // A narrow way is taken only while a beam sees through it (`seen_open`): with no beam
-        // reading that far, whatever the search found would be refused, so it does not run.
-        let open = cfg.avoidance.memory.max_hit_distance_m;
-        if deviation <= SQUEEZE_GAIN_RAD || !at.distances.iter().any(|&d| d >= open) {
-            return way.map(|p| (p, false));
-        }
-        let sweep = (deviation - SQUEEZE_GAIN_RAD).min(SQUEEZE_MAX_DEFLECTION_RAD);
-        let tight = |side: Side| deflection(squeeze, through, side, sweep, &steps.squeeze);
-        let tight = tight(preferred_side)
-            .into_iter()
-            .chain(tight(preferred_side.other()))
-            .min_by(|a, b| a.1.total_cmp(&b.1));
-        tight.filter(|p| seen_open(at, p.2, open)).map(|p| (p, true)).or(way.map(|p| (p, false)))
-    };
-
+    let ways = Ways::new(controller, at, rho, goal_rad);
     // The way toward the goal, once searched this cycle (the searches are pure: when they run
     // changes nothing but the cost).
     let mut way_to_goal = None;
@@ -485,59 +458,278 @@ fn plan(controller: &Controller, s: &mut GuardedState, at: &Situation<'_>) -> In
         // The way matters only once the progress condition holds: searched only then, and kept
         // for going to the goal below.
         if rho < hit_distance_m - g.progress_margin_m {
-            way_to_goal = Some(towards_goal());
+            way_to_goal = Some(ways.toward_goal(s.deflection_side));
         }
-        let open =
-            way_to_goal.flatten().is_some_and(|d| d.0.1 <= g.max_deflection_rad - LEAVE_HYSTERESIS_RAD);
-        if near.is_empty() || open {
-            s.phase = Phase::GoToGoal;
-        } else {
-            let follow = body_half_width(controller, g.follow_clearance_m);
-            let start = s.travel_rad - side.sweep_sign() * FOLLOW_TURN_IN_RAD;
-            let along = |half_width_m: f64| {
-                around.first_free_direction(
-                    start,
-                    side,
-                    1.9 * PI,
-                    half_width_m,
-                    g.follow_look_ahead_m,
-                    &steps.boundary,
-                )
-            };
-            // Inside a pocket narrower than the following clearance allows (a U a few centimetres
-            // wider than the body), follow at the squeeze margin rather than stop.
-            return match along(follow).or_else(|| along(squeeze)) {
-                Some(angle) => travel(controller, s, at, Mode::FollowBoundary, angle, g.max_speed_m_s),
-                None => escape(controller, at),
-            };
+        if !leaves_boundary(g, at, way_to_goal.flatten()) {
+            return follow_boundary(controller, s, at, &ways, side);
+        }
+        s.phase = Phase::GoToGoal;
+    }
+    let way = way_to_goal.unwrap_or_else(|| ways.toward_goal(s.deflection_side));
+    go_to_goal(controller, s, at, &ways, way)
+}
+
+/// Whether the goal holds the robot: within `controller.goal_tolerance_m`, or once reached,
+/// within `controller.goal_release_m` (the hysteresis keeps pose noise from restarting it).
+fn at_goal(controller: &Controller, phase: Phase, rho: f64) -> bool {
+    let c = &controller.config().controller;
+    rho <= if phase == Phase::Reached { c.goal_release_m } else { c.goal_tolerance_m }
+}
+
+/// The cold-start scan: turning in place, toward the goal's side, until `cold_start_scan_rad`
+/// has been swept, so that a restart next to an obstacle sees it before translating. `None`
+/// outside the scan and once it is done.
+fn scan(g: &GuardedConfig, s: &mut GuardedState, at: &Situation<'_>, goal_rad: f64) -> Option<Intent> {
+    if s.phase != Phase::Scan {
+        return None;
+    }
+    if let Some(last) = s.last_theta {
+        s.scan_turned_rad += wrap_angle(at.pose.theta - last).abs();
+    }
+    if s.scan_turned_rad < g.cold_start_scan_rad {
+        if s.scan_sign == 0.0 {
+            let toward = wrap_angle(goal_rad - s.lead.sensor_angle_rad() - at.pose.theta);
+            s.scan_sign = if toward < 0.0 { -1.0 } else { 1.0 };
+        }
+        let omega = s.scan_sign * g.max_turn_rate_rad_s;
+        return Some(Intent { mode: Mode::Scan, velocity: Vector2::zeros(), omega, target: *at.goal });
+    }
+    None
+}
+
+/// Whether a following episode ends this cycle: nothing is near any more, or the progress
+/// condition held and `way` toward the goal is free within the largest deflection less
+/// [`LEAVE_HYSTERESIS_RAD`] (so that it does not begin again at once).
+fn leaves_boundary(g: &GuardedConfig, at: &Situation<'_>, way: Option<Way>) -> bool {
+    at.near.is_empty() || way.is_some_and(|w| w.deviation_rad <= g.max_deflection_rad - LEAVE_HYSTERESIS_RAD)
+}
+
+/// Going to the goal along `way`. A way deflected beyond `max_deflection_rad` begins a following
+/// episode, which takes its first step in this cycle: where it begins, its progress condition
+/// cannot hold, and the points that blocked the way are near, so it would not end at once.
+fn go_to_goal(
+    controller: &Controller,
+    s: &mut GuardedState,
+    at: &Situation<'_>,
+    ways: &Ways<'_>,
+    way: Option<Way>,
+) -> Intent {
+    let g = &controller.config().avoidance.guarded;
+    match way {
+        Some(way) if way.deviation_rad <= g.max_deflection_rad => approach(controller, s, at, &way, ways.rho),
+        Some(way) => {
+            // The boundary is on the side away from the sweep that found the way round.
+            s.phase = Phase::FollowBoundary { side: way.side, hit_distance_m: ways.rho };
+            s.deflection_side = way.side;
+            follow_boundary(controller, s, at, ways, way.side)
+        }
+        None => escape(controller, at),
+    }
+}
+
+/// Translating along `way`, `rho` from the goal: at a speed the position controller
+/// v = k·(goal − position) allows, slow through a narrow way, and within `arrive_radius_m`
+/// with the heading held.
+fn approach(
+    controller: &Controller,
+    s: &mut GuardedState,
+    at: &Situation<'_>,
+    way: &Way,
+    rho: f64,
+) -> Intent {
+    let g = &controller.config().avoidance.guarded;
+    if way.deviation_rad > 0.0 {
+        s.deflection_side = way.side;
+    }
+    let limit = if way.squeezed { g.close_speed_m_s } else { g.max_speed_m_s };
+    let speed = limit.min(g.arrive_gain_per_s * rho);
+    if rho <= g.arrive_radius_m {
+        s.travel_rad = way.angle_rad;
+        return Intent {
+            mode: Mode::Arrive,
+            velocity: unit(way.angle_rad) * speed,
+            omega: 0.0,
+            target: *at.goal,
+        };
+    }
+    travel(controller, s, at, Mode::GoToGoal, way.angle_rad, speed)
+}
+
+/// One cycle along the boundary on `side`: the first direction free for
+/// `follow_look_ahead_m`, swept away from the boundary from [`FOLLOW_TURN_IN_RAD`] inside the
+/// last direction of travel.
+fn follow_boundary(
+    controller: &Controller,
+    s: &mut GuardedState,
+    at: &Situation<'_>,
+    ways: &Ways<'_>,
+    side: Side,
+) -> Intent {
+    let g = &controller.config().avoidance.guarded;
+    let start = s.travel_rad - side.sweep_sign() * FOLLOW_TURN_IN_RAD;
+    let along = |half_width_m: f64| {
+        let step = &ways.steps.boundary;
+        ways.around.first_free_direction(
+            start,
+            side,
+            FOLLOW_SWEEP_RAD,
+            half_width_m,
+            g.follow_look_ahead_m,
+            step,
+        )
+    };
+    // Inside a pocket narrower than the following clearance allows (a U a few centimetres
+    // wider than the body), follow at the squeeze margin rather than stop.
+    match along(body_half_width(controller, g.follow_clearance_m))
+        .or_else(|| along(ways.squeeze_half_width_m))
+    {
+        Some(angle) => travel(controller, s, at, Mode::FollowBoundary, angle, g.max_speed_m_s),
+        None => escape(controller, at),
+    }
+}
+
+/// A free direction toward the goal found by a search.
+#[derive(Debug, Clone, Copy)]
+struct Way {
+    /// The side the search swept toward (the boundary is on the other).
+    side: Side,
+    /// |angle − goal direction|, radians.
+    deviation_rad: f64,
+    /// The direction, base frame, radians.
+    angle_rad: f64,
+    /// Free only at the squeeze margin.
+    squeezed: bool,
+}
+
+/// One cycle's searches for a way toward the goal, over the remembered points near the robot,
+/// with the widths and lengths they need for the distance ρ to the goal.
+struct Ways<'a> {
+    around: Surroundings<'a>,
+    steps: &'a SearchSteps,
+    /// This cycle's readings and pose, to tell whether a beam sees through a narrow way.
+    at: &'a Situation<'a>,
+    rho: f64,
+    /// The goal's direction, base frame, radians.
+    goal_rad: f64,
+    /// Half-width of the body with the comfortable margin, metres.
+    pass_half_width_m: f64,
+    /// How far the way toward the goal must be free, metres.
+    horizon_m: f64,
+    /// Half-width of the body with the squeeze margin, metres.
+    squeeze_half_width_m: f64,
+    /// How far a narrow way must be free, metres.
+    through_m: f64,
+    /// A beam reading at least this far sees through a narrow way (`max_hit_distance_m`).
+    open_m: f64,
+}
+
+impl<'a> Ways<'a> {
+    fn new(controller: &'a Controller, at: &'a Situation<'a>, rho: f64, goal_rad: f64) -> Self {
+        let cfg = controller.config();
+        let g = &cfg.avoidance.guarded;
+        // The margin each side narrows toward the stop margin as the goal nears: a goal closer to
+        // a wall than `pass_margin_m` is still reachable, slowly, under the safety layer.
+        let horizon = rho.min(g.look_ahead_m);
+        let stop = cfg.avoidance.safety.stop_margin_m;
+        let pass =
+            body_half_width(controller, stop + (g.pass_margin_m - stop).max(0.0) * horizon / g.look_ahead_m);
+        // A gap a few centimetres wider than the body fails the comfortable margin, all the more
+        // as the beams' arcs make it look narrower from afar: when squeezing through it saves at
+        // least SQUEEZE_GAIN_RAD of deflection, the robot takes it, slowly, with
+        // `squeeze_margin_m` a side.
+        let squeeze = body_half_width(controller, g.squeeze_margin_m.min(pass - cfg.robot.body_radius_m));
+        // A narrow way counts only if it leads through: free for a body length beyond the
+        // look-ahead (or to the goal), as a gap between two walls is, and the way into a pocket
+        // is not.
+        let through = rho.min(g.look_ahead_m + SQUEEZE_THROUGH_BODIES * 2.0 * cfg.robot.body_radius_m);
+        Self {
+            around: Surroundings::new(at.near),
+            steps: controller.search_steps(),
+            at,
+            rho,
+            goal_rad,
+            pass_half_width_m: pass,
+            horizon_m: horizon,
+            squeeze_half_width_m: squeeze,
+            through_m: through,
+            open_m: cfg.avoidance.memory.max_hit_distance_m,
         }
     }
 
-    match way_to_goal.unwrap_or_else(towards_goal) {
-        Some(((side, deviation, angle), squeezed)) if deviation <= g.max_deflection_rad => {
-            if deviation > 0.0 {
-                s.deflection_side = side;
-            }
-            let limit = if squeezed { g.close_speed_m_s } else { g.max_speed_m_s };
-            let speed = limit.min(g.arrive_gain_per_s * rho);
-            if rho <= g.arrive_radius_m {
-                s.travel_rad = angle;
-                return Intent {
-                    mode: Mode::Arrive,
-                    velocity: unit(angle) * speed,
-                    omega: 0.0,
-                    target: *goal,
-                };
-            }
-            travel(controller, s, at, Mode::GoToGoal, angle, speed)
+    /// The way toward the goal: the comfortable one, or a narrow way that saves at least
+    /// [`SQUEEZE_GAIN_RAD`] of deflection and that a beam sees through; `preferred` is the side
+    /// last passed an obstacle on.
+    fn toward_goal(&self, preferred: Side) -> Option<Way> {
+        let way = self.comfortable(preferred);
+        // No way at all deviates by as much as any can.
+        let deviation = way.map_or(PI, |w| w.deviation_rad);
+        // A narrow way is taken only while a beam sees through it (`seen_open`): with no beam
+        // reading that far, whatever the search found would be refused, so it does not run.
+        if deviation <= SQUEEZE_GAIN_RAD || !self.at.distances.iter().any(|&d| d >= self.open_m) {
+            return way;
         }
-        Some(((side, _, _), _)) => {
-            // The boundary is on the side away from the sweep that found the way round.
-            s.phase = Phase::FollowBoundary { side, hit_distance_m: rho };
-            s.deflection_side = side;
-            plan(controller, s, at)
+        self.narrow(preferred, deviation).or(way)
+    }
+
+    /// The way toward the goal at the comfortable margin, on the `preferred` side unless the
+    /// other deflects less by [`SIDE_HYSTERESIS_RAD`]: the side does not flip on noise.
+    fn comfortable(&self, preferred: Side) -> Option<Way> {
+        let search = |side: Side, sweep_rad: f64| {
+            self.swept_from_goal(
+                side,
+                sweep_rad,
+                self.pass_half_width_m,
+                self.horizon_m,
+                &self.steps.boundary,
+            )
+        };
+        // The other side wins only by SIDE_HYSTERESIS_RAD, so it is searched no further than that.
+        match search(preferred, GOAL_SWEEP_RAD) {
+            Some(way) if way.deviation_rad <= SIDE_HYSTERESIS_RAD => Some(way),
+            Some(way) => search(preferred.other(), way.deviation_rad - SIDE_HYSTERESIS_RAD).or(Some(way)),
+            None => search(preferred.other(), GOAL_SWEEP_RAD),
         }
-        None => escape(controller, at),
+    }
+
+    /// The narrow way, on either side, that deflects least and by at most `deviation` less
+    /// [`SQUEEZE_GAIN_RAD`], if a beam sees through it.
+    fn narrow(&self, preferred: Side, deviation: f64) -> Option<Way> {
+        let sweep_rad = (deviation - SQUEEZE_GAIN_RAD).min(SQUEEZE_MAX_DEFLECTION_RAD);
+        let search = |side: Side| {
+            self.swept_from_goal(
+                side,
+                sweep_rad,
+                self.squeeze_half_width_m,
+                self.through_m,
+                &self.steps.squeeze,
+            )
+        };
+        search(preferred)
+            .into_iter()
+            .chain(search(preferred.other()))
+            .min_by(|a, b| a.deviation_rad.total_cmp(&b.deviation_rad))
+            .filter(|w| seen_open(self.at, w.angle_rad, self.open_m))
+            .map(|w| Way { squeezed: true, ..w })
+    }
+
+    /// The first direction free for `needed_m` at `half_width_m`, swept from the goal's toward
+    /// `side` through at most `max_sweep_rad`.
+    fn swept_from_goal(
+        &self,
+        side: Side,
+        max_sweep_rad: f64,
+        half_width_m: f64,
+        needed_m: f64,
+        step: &SweepStep,
+    ) -> Option<Way> {
+        self.around
+            .first_free_direction(self.goal_rad, side, max_sweep_rad, half_width_m, needed_m, step)
+            .map(|angle_rad| Way {
+                side,
+                deviation_rad: wrap_angle(angle_rad - self.goal_rad).abs(),
+                angle_rad,
+                squeezed: false,
+            })
     }
 }
 
@@ -577,7 +769,8 @@ fn travel(
     // the sway and swing through about half of it.
     let omega = (g.turn_gain_per_s * swayed + at.sway.rate_rad_s)
         .clamp(-g.max_turn_rate_rad_s, g.max_turn_rate_rad_s);
-    let slow = (FRAC_PI_2 - heading_error.abs()) / (FRAC_PI_2 - FULL_SPEED_HEADING_ERROR_RAD);
+    let slow = (ZERO_SPEED_HEADING_ERROR_RAD - heading_error.abs())
+        / (ZERO_SPEED_HEADING_ERROR_RAD - FULL_SPEED_HEADING_ERROR_RAD);
     let speed = speed * slow.clamp(MIN_TURNING_SPEED_FRACTION, 1.0);
     let nearest = at.nearest.map_or(f64::INFINITY, |q| q.norm()) - controller.config().robot.body_radius_m;
     let speed = if nearest < g.close_clearance_m { speed.min(g.close_speed_m_s) } else { speed };
@@ -615,6 +808,6 @@ fn escape(controller: &Controller, at: &Situation<'_>) -> Intent {
     let g = &controller.config().avoidance.guarded;
     let away = at.nearest.map_or(Vector2::zeros(), |q| -q.normalize());
     let free = moves_at_all(at.near, at.nearest, &away, controller.config().robot.body_radius_m);
-    let velocity = if free { away * (0.25 * g.max_speed_m_s) } else { Vector2::zeros() };
+    let velocity = if free { away * (ESCAPE_SPEED_FRACTION * g.max_speed_m_s) } else { Vector2::zeros() };
     Intent { mode: Mode::Escape, velocity, omega: g.max_turn_rate_rad_s, target: *at.goal }
 }

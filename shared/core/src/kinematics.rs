@@ -21,7 +21,7 @@ use std::f64::consts::{FRAC_PI_3, PI};
 use nalgebra::{Matrix3, Rotation2, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::config::{ConfigError, require_positive_at_most};
+use crate::config::{ConfigError, require_positive_at_most, require_within};
 
 /// Angular velocities of the three wheels, rad/s (positive: counter-clockwise seen from the
 /// wheel's outside, which drives the robot counter-clockwise about its centre).
@@ -44,6 +44,11 @@ pub struct RobotGeometry {
     pub sensor_ring_radius_m: f64,
     /// Radius of the robot's body for collision checks, metres (default 0.10).
     pub body_radius_m: f64,
+    /// Largest change of a wheel's angular velocity the motors deliver, rad/s² (default: none,
+    /// the handout's model). With it, the guarded strategy never commands a faster change, and
+    /// its safety layer stops within the distance this deceleration needs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_wheel_accel_rad_s2: Option<f64>,
 }
 
 impl Default for RobotGeometry {
@@ -55,6 +60,7 @@ impl Default for RobotGeometry {
             max_wheel_speed_rad_s: 15.0,
             sensor_ring_radius_m: 0.10,
             body_radius_m: 0.10,
+            max_wheel_accel_rad_s2: None,
         }
     }
 }
@@ -75,11 +81,11 @@ impl Kinematics {
         require_positive_at_most("robot.max_wheel_speed_rad_s", geometry.max_wheel_speed_rad_s, 1e4)?;
         require_positive_at_most("robot.sensor_ring_radius_m", geometry.sensor_ring_radius_m, 10.0)?;
         require_positive_at_most("robot.body_radius_m", geometry.body_radius_m, 10.0)?;
-        if let Some(a) = geometry.wheel_angles_rad.iter().find(|a| !(-2.0 * PI..=2.0 * PI).contains(*a)) {
-            return Err(ConfigError::new(
-                "robot.wheel_angles_rad",
-                format!("each angle must be within ±2π rad, got {a}"),
-            ));
+        if let Some(accel) = geometry.max_wheel_accel_rad_s2 {
+            require_positive_at_most("robot.max_wheel_accel_rad_s2", accel, 1e5)?;
+        }
+        for angle in geometry.wheel_angles_rad {
+            require_within("robot.wheel_angles_rad", angle, -2.0 * PI..=2.0 * PI, "rad")?;
         }
         let (r, l) = (geometry.wheel_radius_m, geometry.wheel_distance_m);
         let rows = geometry.wheel_angles_rad.map(|a| Vector3::new(-a.sin(), a.cos(), l) / r);
@@ -128,6 +134,29 @@ impl Kinematics {
         Vector3::new(v_base.x, v_base.y, robot.z)
     }
 
+    /// `wheels`, moved from the `previous` command by at most `max_wheel_accel_rad_s2`·`dt` on
+    /// any wheel: the change is scaled by one factor, so the wheels still head for `wheels`
+    /// together. Unchanged without an acceleration limit.
+    pub fn limit_acceleration(&self, wheels: WheelSpeeds, previous: &WheelSpeeds, dt: f64) -> WheelSpeeds {
+        let Some(accel) = self.geometry.max_wheel_accel_rad_s2 else { return wheels };
+        let change: WheelSpeeds = std::array::from_fn(|i| wheels[i] - previous[i]);
+        let peak = change.iter().fold(0.0f64, |m, c| m.max(c.abs()));
+        let allowed = accel * dt;
+        if peak > allowed {
+            std::array::from_fn(|i| previous[i] + change[i] * (allowed / peak))
+        } else {
+            wheels
+        }
+    }
+
+    /// A deceleration of the body's translation the wheels can always deliver, m/s²:
+    /// `max_wheel_accel_rad_s2`·r, for no wheel turns faster than |v|/r at speed |v|
+    /// (its row of the wheel matrix, (−sin a_i, cos a_i)/r, has norm 1/r). Infinite without a
+    /// limit.
+    pub fn sure_deceleration_m_s2(&self) -> f64 {
+        self.geometry.max_wheel_accel_rad_s2.map_or(f64::INFINITY, |a| a * self.geometry.wheel_radius_m)
+    }
+
     /// Scales all three wheels by one factor so none exceeds the limit: the direction of motion
     /// and the ratio of translation to rotation are kept, only the speed drops.
     ///
@@ -155,6 +184,32 @@ mod tests {
 
     fn kinematics() -> Kinematics {
         Kinematics::new(RobotGeometry::default()).unwrap()
+    }
+
+    #[test]
+    fn an_acceleration_limit_caps_every_wheels_change_and_keeps_its_direction() {
+        let limited =
+            Kinematics::new(RobotGeometry { max_wheel_accel_rad_s2: Some(50.0), ..Default::default() })
+                .unwrap();
+        let previous = [1.0, -2.0, 0.5];
+        // Wanted changes of +4, −2, −1 rad/s; 50 rad/s² over 10 ms allows 0.5 on any wheel.
+        let wheels = limited.limit_acceleration([5.0, -4.0, -0.5], &previous, 0.01);
+        let expected = [1.5, -2.25, 0.375];
+        for (w, e) in wheels.iter().zip(expected) {
+            assert!((w - e).abs() < 1e-12, "{wheels:?}");
+        }
+        assert_eq!(limited.limit_acceleration([1.2, -2.1, 0.5], &previous, 0.01), [1.2, -2.1, 0.5]);
+        assert_eq!(kinematics().limit_acceleration([5.0, -4.0, -0.5], &previous, 0.01), [5.0, -4.0, -0.5]);
+        assert!((limited.sure_deceleration_m_s2() - 50.0 * 0.024).abs() < 1e-12);
+        assert_eq!(kinematics().sure_deceleration_m_s2(), f64::INFINITY);
+    }
+
+    #[test]
+    fn a_bad_acceleration_limit_names_its_key() {
+        for accel in [0.0, -1.0, f64::NAN, f64::INFINITY, 1e6] {
+            let geometry = RobotGeometry { max_wheel_accel_rad_s2: Some(accel), ..Default::default() };
+            assert_eq!(Kinematics::new(geometry).unwrap_err().key, "robot.max_wheel_accel_rad_s2");
+        }
     }
 
     #[test]

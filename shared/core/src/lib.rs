@@ -10,7 +10,7 @@
 //! - [`guarded`]: the default strategy, beyond the handout: scan, go to goal, follow boundary,
 //!   arrive, over [`obstacle_memory`] (remembered hit points, filtered by [`bearing_sectors`]),
 //!   [`boundary_following`] (free directions for the body's width) and [`safety`] (speed
-//!   limited by clearance).
+//!   limited by clearance), with [`motion_estimate`] (position and velocity estimates).
 //! - [`controller`]: the exponentially stabilising controller (Eq. 4.1–4.3, 4.12–4.13).
 //! - [`kinematics`]: 3WD inverse and forward kinematics, wheel-speed saturation.
 //! - [`cycle`]: the whole control cycle, `step`, and its modes and diagnostics.
@@ -32,6 +32,7 @@ pub mod frames;
 pub mod guarded;
 pub mod ir_calibration;
 pub mod kinematics;
+pub mod motion_estimate;
 pub mod obstacle_memory;
 pub mod safety;
 

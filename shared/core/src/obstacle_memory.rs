@@ -16,10 +16,11 @@
 //! use detour_core::frames::{Pose, SensorFrames};
 //! use detour_core::obstacle_memory::{ARC_POINTS, BeamModel, MemoryConfig, Neighbourhood, ObstacleMemory};
 //! let mut memory = ObstacleMemory::default();
-//! let beams = BeamModel::new(&SensorFrames::new(0.1), &MemoryConfig::default());
+//! // Readings of 3 to 40 cm, every 10 ms.
+//! let beams = BeamModel::new(&SensorFrames::new(0.1), &MemoryConfig::default(), 0.03, 0.01);
 //! // S_3 sees something 0.2 m away, the others see nothing.
 //! let mut near = Neighbourhood::new(0.5);
-//! memory.observe(&[0.4, 0.4, 0.4, 0.2, 0.4, 0.4], &beams, &Pose::default(), 0.03, 0.01, &mut near);
+//! memory.observe(&[0.4, 0.4, 0.4, 0.2, 0.4, 0.4], &Pose::default(), &beams, &mut near);
 //! assert_eq!(memory.points().len(), ARC_POINTS);
 //! assert_eq!(near.offsets().len(), ARC_POINTS, "all within 0.5 m of the robot");
 //! ```
@@ -98,9 +99,20 @@ impl MemoryConfig {
     }
 }
 
-/// The beams as the memory sees them, derived once from the sensor frames and `[avoidance.memory]`
-/// (the controller holds it): their origins, the tangent of their half-angle, the arc's
-/// rotations across a beam, and the bearing windows of [`bearing_sectors`](crate::bearing_sectors).
+/// A relative margin far above the rounding of a few floating-point operations (about 1e-16
+/// each) and far below any distance that matters: bounds that spare exact tests are widened by
+/// it, so that they never spare a test that would pass.
+const ROUNDING_MARGIN: f64 = 1e-9;
+/// The absolute counterpart of [`ROUNDING_MARGIN`], metres, for bounds near zero.
+const ROUNDING_SLACK_M: f64 = 1e-12;
+/// The most hits a cycle stores: each beam's arc.
+const HIT_CAPACITY: usize = SENSOR_COUNT * ARC_POINTS;
+
+/// What the memory needs of the configuration, derived once (the controller holds it): the
+/// beams as the memory sees them (their origins, the tangent of their half-angle, the arc's
+/// rotations across a beam, and the bearing windows of
+/// [`bearing_sectors`](crate::bearing_sectors)), the sensor's shortest range and the age limit
+/// in cycles.
 ///
 /// Seen from the robot's centre, a beam's cone lies within its half-angle of its axis (the
 /// sensors sit on the ring and look outward along its radius, Table 4.1), and its hits are at
@@ -111,6 +123,10 @@ impl MemoryConfig {
 #[derive(Debug, Clone, PartialEq)]
 pub struct BeamModel {
     cfg: MemoryConfig,
+    /// At or below this reading (`ir.min_distance_m`) the surface may be anywhere closer.
+    shortest_reading_m: f64,
+    /// `max_age_s` in cycles, rounded up.
+    max_age_cycles: u64,
     /// o_{S_i}, robot frame.
     origins: [Point2<f64>; SENSOR_COUNT],
     /// The largest |o_{S_i}|, metres.
@@ -124,16 +140,30 @@ pub struct BeamModel {
     clearing_window: Window,
     /// The directions a point within the merge radius of a beam's hits can lie in.
     hit_window: Window,
+    /// The merge radius, squared.
+    merge_squared: f64,
+    /// The merge radius widened by the rounding margins (`Hits::may_merge`).
+    merge_reach_m: f64,
 }
 
 impl BeamModel {
-    pub fn new(frames: &SensorFrames, cfg: &MemoryConfig) -> Self {
+    /// The model of the beams of `frames` for a memory of `cfg`, whose readings have the
+    /// shortest range `shortest_reading_m` (`ir.min_distance_m`), observed every
+    /// `cycle_period_s` seconds.
+    pub fn new(
+        frames: &SensorFrames,
+        cfg: &MemoryConfig,
+        shortest_reading_m: f64,
+        cycle_period_s: f64,
+    ) -> Self {
         let half = cfg.beam_half_angle_deg.to_radians();
         let origins = std::array::from_fn(|i| frames.origin(i));
         let radii = origins.map(|o: Point2<f64>| o.coords.norm());
         let ring = radii.iter().copied().fold(f64::INFINITY, f64::min);
         Self {
             cfg: *cfg,
+            shortest_reading_m,
+            max_age_cycles: (cfg.max_age_s / cycle_period_s).ceil() as u64,
             origins,
             outer_ring_m: radii.iter().copied().fold(0.0, f64::max),
             tan_half: half.tan(),
@@ -145,9 +175,23 @@ impl BeamModel {
             }),
             clearing_window: Window::new(half),
             hit_window: Window::new(
-                half + subtended_rad(cfg.merge_radius_m * (1.0 + 1e-9), ring * (1.0 - 1e-9)),
+                half + subtended_rad(
+                    cfg.merge_radius_m * (1.0 + ROUNDING_MARGIN),
+                    ring * (1.0 - ROUNDING_MARGIN),
+                ),
             ),
+            merge_squared: cfg.merge_radius_m * cfg.merge_radius_m,
+            merge_reach_m: cfg.merge_radius_m * (1.0 + ROUNDING_MARGIN) + ROUNDING_SLACK_M,
         }
+    }
+
+    /// Each beam's origin and unit axis in the base frame, seen from `pose`.
+    fn beams_at(&self, pose: &Pose) -> [(Point2<f64>, Vector2<f64>); SENSOR_COUNT] {
+        let iso = pose.isometry();
+        std::array::from_fn(|i| {
+            let angle = pose.theta + SENSOR_ANGLES_RAD[i];
+            (iso * self.origins[i], Vector2::new(angle.cos(), angle.sin()))
+        })
     }
 }
 
@@ -208,127 +252,52 @@ impl ObstacleMemory {
         }
     }
 
-    /// One cycle of readings seen from `pose`: forgets old points, clears the ones the beams
-    /// pass through, refreshes or adds the hits, and lists in `near` the points it then holds
-    /// within `near`'s radius of the robot's centre (in the same pass: the strategy and the
-    /// safety layer need them every cycle). `nearest_reading_m` is the sensor's shortest range
-    /// (`ir.min_distance_m`), `cycle_period_s` turns the age limit into cycles.
+    /// One cycle of `distances` seen from `pose`: forgets the points too old or seen too far
+    /// back, clears the ones the beams pass through, refreshes those the hits fall on and adds
+    /// the other hits; and lists in `near` the points it then holds within `near`'s radius of
+    /// the robot's centre (in the same pass: the strategy and the safety layer need them every
+    /// cycle).
+    ///
+    /// Forgetting, clearing, refreshing and listing are one sweep over the memory, each point
+    /// decided by them in that order; a point beyond every beam's and hit's reach (and the
+    /// neighbourhood's) is only asked whether it is forgotten.
     pub fn observe(
         &mut self,
         distances: &Distances,
-        model: &BeamModel,
         pose: &Pose,
-        nearest_reading_m: f64,
-        cycle_period_s: f64,
+        model: &BeamModel,
         near: &mut Neighbourhood,
     ) {
-        let BeamModel {
-            cfg,
-            origins,
-            outer_ring_m,
-            tan_half,
-            secant_half,
-            spread,
-            clearing_window,
-            hit_window,
-        } = model;
-        // A point is too old once more than the age limit's cycles have passed since it was seen,
-        // that is, if it was last seen before cycle `seen_by`.
-        let seen_by = self.cycle.saturating_sub((cfg.max_age_s / cycle_period_s).ceil() as u64);
-        let iso = pose.isometry();
-        let centre = pose.position();
-        let tan_half = *tan_half;
-        let beams: [(Point2<f64>, Vector2<f64>); SENSOR_COUNT] = std::array::from_fn(|i| {
-            let angle = pose.theta + SENSOR_ANGLES_RAD[i];
-            (iso * origins[i], Vector2::new(angle.cos(), angle.sin()))
-        });
-        // The hits of this cycle, packed at the front: most cycles have none or a few.
-        let mut hits = [Point2::origin(); SENSOR_COUNT * ARC_POINTS];
-        let mut hit_count = 0;
-        // A live point is compared only with the hits of the beams whose windows (see
-        // `BeamModel`) hold its bearing sector.
-        let mut hit_sectors = SectorIndex::default();
-        for (i, &(origin, axis)) in beams.iter().enumerate() {
-            if distances[i] < cfg.max_hit_distance_m {
-                // At or below the sensor's shortest range the surface may be anywhere closer:
-                // it is stored on the sensor ring itself.
-                let d = if distances[i] <= nearest_reading_m { 0.0 } else { distances[i] };
-                let first = hit_count;
-                for rotation in spread {
-                    hits[hit_count] = origin + (rotation * axis) * d;
-                    hit_count += 1;
-                }
-                let beam_hits = (first..hit_count).fold(0, |set, k| set | 1 << k);
-                hit_sectors.add(beam_hits, hit_window.around(&axis));
-            }
-        }
-        let hits = &hits[..hit_count];
-        // A point farther than the merge radius (and a margin far above rounding) outside the
-        // hits' bounding box is farther than that from every hit, in the same floating-point
-        // differences the merge test takes (rounding is monotone): it skips the test.
-        let merge_reach = cfg.merge_radius_m * (1.0 + 1e-9) + 1e-12;
-        let (low, high) = hits.iter().fold(
-            (Point2::new(f64::INFINITY, f64::INFINITY), Point2::new(f64::NEG_INFINITY, f64::NEG_INFINITY)),
-            |(low, high), h| (low.inf(h), high.sup(h)),
-        );
-        let far_from_hits = |p: &Point2<f64>| {
-            low.x - p.x > merge_reach
-                || p.x - high.x > merge_reach
-                || low.y - p.y > merge_reach
-                || p.y - high.y > merge_reach
-        };
-        // A beam clears points up to `end` along it, and only those whose lateral offset is at
-        // most along·tan(half) − CLEAR_LATERAL_MARGIN_M: a beam whose end·tan(half) is below the
-        // margin clears nothing (a short reading), and is left out of the test. A point is tested
-        // only against the beams whose windows hold its bearing sector.
-        let mut clearing = [(Point2::origin(), Vector2::zeros(), 0.0); SENSOR_COUNT];
-        let mut clearing_count = 0;
-        let mut clearing_sectors = SectorIndex::default();
-        let mut longest_clearing = 0.0f64;
-        for (&(origin, axis), &d) in beams.iter().zip(distances) {
-            let end = d - cfg.clear_tolerance_m;
-            if end * tan_half >= CLEAR_LATERAL_MARGIN_M {
-                clearing[clearing_count] = (origin, axis, end);
-                clearing_sectors.add(1 << clearing_count, clearing_window.around(&axis));
-                clearing_count += 1;
-                longest_clearing = longest_clearing.max(end);
-            }
-        }
-        // Beyond `reach` of the robot's centre a point is in no clearing cone (a cone's points lie
-        // within its length over cos(half-angle) of its origin, on the ring), farther than the
-        // merge radius from every hit, and outside the neighbourhood: only its age and the
-        // distance travelled concern it. The margins, relative and growing with the centre's
-        // coordinates, are far above the rounding of the positions and of the tests they spare.
-        let farthest_hit = hits.iter().map(|h| (h - centre).norm_squared()).reduce(f64::max);
-        let cone_reach = outer_ring_m + longest_clearing * secant_half;
-        let hit_reach = farthest_hit.map_or(0.0, |r2| r2.sqrt() + cfg.merge_radius_m);
-        let slack = 1e-12 * (1.0 + centre.x.abs() + centre.y.abs());
-        let reach = cone_reach.max(hit_reach) * (1.0 + 1e-9) + slack;
-        let reach_squared = (reach * reach).max(near.radius_squared);
-        let cleared = |p: &Point2<f64>, candidates: u32| {
-            items(candidates).any(|j| {
-                let (origin, axis, end) = &clearing[j];
-                let w = p - origin;
-                let along = w.dot(axis);
-                let lateral = w.perp(axis).abs();
-                along > 0.0 && along < *end && lateral <= along * tan_half - CLEAR_LATERAL_MARGIN_M
-            })
-        };
+        let beams = model.beams_at(pose);
+        let mut hits = Hits::empty(model);
+        hits.fill(model, &beams, distances);
+        let mut clearing = ClearingBeams::empty();
+        clearing.fill(model, &beams, distances);
+        let sighting = Sighting::new(self, pose, model, &hits, &clearing, near.radius_squared);
         near.clear();
-        let mut merged = [false; SENSOR_COUNT * ARC_POINTS];
-        let merge = cfg.merge_radius_m * cfg.merge_radius_m;
+        let merged = self.sweep(&sighting, near);
+        self.add(&sighting, &merged, near);
+    }
+
+    /// The sweep of [`observe`](Self::observe) over every point: forgotten or cleared points
+    /// leave, the others stay in their slots, listed in `near` and refreshed by the hits that
+    /// fall on them. Returns which hits refreshed a point, and so are not added.
+    fn sweep(&mut self, sighting: &Sighting<'_>, near: &mut Neighbourhood) -> [bool; HIT_CAPACITY] {
+        let mut merged = [false; HIT_CAPACITY];
+        let (forgetting, centre, reach_squared) =
+            (sighting.forgetting, sighting.centre, sighting.reach_squared);
         let mut i = 0;
         while i < self.len {
             let p = self.points[i];
-            let stale = p.seen_cycle < seen_by || self.odometer_m - p.seen_odometer_m > cfg.max_travel_m;
+            let forgotten = forgetting.forgets(&p);
             let offset = p.position - centre;
-            if !stale && offset.norm_squared() > reach_squared {
+            if !forgotten && offset.norm_squared() > reach_squared {
                 // Beyond every beam, hit and the neighbourhood: kept as it is.
                 i += 1;
                 continue;
             }
             let bearing = sector(&offset);
-            if stale || cleared(&p.position, clearing_sectors.items_in(bearing)) {
+            if forgotten || sighting.clearing.clears(&p.position, bearing, sighting.model) {
                 self.len -= 1;
                 self.points[i] = self.points[self.len];
                 continue;
@@ -336,36 +305,44 @@ impl ObstacleMemory {
             // A point kept stays in this slot for the rest of the cycle: the slots are listed in
             // ascending order.
             near.push(i, offset);
-            let near_hits = hit_sectors.items_in(bearing);
-            if near_hits == 0 || far_from_hits(&p.position) {
-                i += 1;
-                continue;
-            }
-            for k in items(near_hits) {
-                let h = hits[k];
-                if !merged[k] && (h - p.position).norm_squared() <= merge {
-                    // Refresh the stamps but keep the position: moving it to the new hit would
-                    // let a point walk along a surface as the robot passes it.
-                    merged[k] = true;
-                    self.points[i] = self.stamp(p.position);
-                }
-            }
+            self.merge(i, sighting.hits, sighting.hits.may_merge(&p.position, bearing), &mut merged);
             i += 1;
         }
+        merged
+    }
+
+    /// Refreshes the point in `slot` if one of the `candidates` hits not yet `merged` lies
+    /// within the merge radius of it, and marks every such hit merged: the same surface seen
+    /// again is one point, not a new one each cycle.
+    fn merge(&mut self, slot: usize, hits: &Hits, candidates: u32, merged: &mut [bool; HIT_CAPACITY]) {
+        let position = self.points[slot].position;
+        for k in items(candidates) {
+            if !merged[k] && (hits.points[k] - position).norm_squared() <= hits.merge_squared {
+                // Refresh the stamps but keep the position: moving it to the new hit would let a
+                // point walk along a surface as the robot passes it.
+                merged[k] = true;
+                self.points[slot] = self.stamp(position);
+            }
+        }
+    }
+
+    /// Stores the hits no point took in (`merged`), each unless it lies within the merge radius
+    /// of one stored before it this cycle: the arc points of a short reading coincide, and two
+    /// beams may see the same spot. A full memory gives up its oldest points to them.
+    fn add(&mut self, sighting: &Sighting<'_>, merged: &[bool; HIT_CAPACITY], near: &mut Neighbourhood) {
+        let hits = sighting.hits;
         let first_new = self.len;
         let mut evictions = EvictionOrder::default();
-        for (h, _) in hits.iter().zip(merged).filter(|(_, m)| !m) {
-            if self.points[first_new.min(self.len)..self.len]
-                .iter()
-                .all(|p| (h - p.position).norm_squared() > merge)
-            {
+        for (h, _) in hits.points().iter().zip(merged).filter(|(_, m)| !**m) {
+            let stored_this_cycle = &self.points[first_new.min(self.len)..self.len];
+            if stored_this_cycle.iter().all(|p| (h - p.position).norm_squared() > hits.merge_squared) {
                 if self.len < MEMORY_CAPACITY {
-                    near.push(self.len, h - centre);
+                    near.push(self.len, h - sighting.centre);
                     self.insert(*h);
                 } else {
                     let slot = evictions.next(self);
                     self.points[slot] = self.stamp(*h);
-                    near.replace(slot, h - centre);
+                    near.replace(slot, h - sighting.centre);
                 }
             }
         }
@@ -393,6 +370,213 @@ impl ObstacleMemory {
     }
 }
 
+/// One cycle's readings as the sweep over the memory uses them, derived once per cycle.
+struct Sighting<'a> {
+    model: &'a BeamModel,
+    /// The robot's centre, base frame.
+    centre: Point2<f64>,
+    forgetting: Forgetting,
+    hits: &'a Hits,
+    clearing: &'a ClearingBeams,
+    /// Beyond this squared distance from the centre a point concerns no beam, no hit and no
+    /// neighbourhood: see [`untouched_beyond_m`].
+    reach_squared: f64,
+}
+
+impl<'a> Sighting<'a> {
+    fn new(
+        memory: &ObstacleMemory,
+        pose: &Pose,
+        model: &'a BeamModel,
+        hits: &'a Hits,
+        clearing: &'a ClearingBeams,
+        near_radius_squared: f64,
+    ) -> Self {
+        let centre = pose.position();
+        let reach = untouched_beyond_m(model, hits, clearing, &centre);
+        Self {
+            model,
+            centre,
+            forgetting: Forgetting {
+                seen_by: memory.cycle.saturating_sub(model.max_age_cycles),
+                odometer_m: memory.odometer_m,
+                max_travel_m: model.cfg.max_travel_m,
+            },
+            hits,
+            clearing,
+            reach_squared: (reach * reach).max(near_radius_squared),
+        }
+    }
+}
+
+/// What forgets a point: not seen for the age limit, or seen more than `max_travel_m` of
+/// travel ago (odometry drifts, so an old point's position is no longer trusted).
+#[derive(Clone, Copy)]
+struct Forgetting {
+    /// A point last seen before this cycle is too old: more than the age limit's cycles have
+    /// passed since.
+    seen_by: u64,
+    /// The memory's odometer this cycle, metres.
+    odometer_m: f64,
+    max_travel_m: f64,
+}
+
+impl Forgetting {
+    fn forgets(&self, p: &RememberedPoint) -> bool {
+        p.seen_cycle < self.seen_by || self.odometer_m - p.seen_odometer_m > self.max_travel_m
+    }
+}
+
+/// The distance from the robot's `centre` beyond which a point is in no clearing cone (a
+/// cone's points lie within its length over cos(half-angle) of its origin, on the ring) and
+/// farther than the merge radius from every hit: only its age and the distance travelled
+/// concern it, and the sweep skips the exact tests. The margins, relative and growing with the
+/// centre's coordinates, are far above the rounding of the positions and of the tests they
+/// spare.
+fn untouched_beyond_m(model: &BeamModel, hits: &Hits, clearing: &ClearingBeams, centre: &Point2<f64>) -> f64 {
+    let farthest_hit = hits.points().iter().map(|h| (h - centre).norm_squared()).reduce(f64::max);
+    let cone_reach = model.outer_ring_m + clearing.longest_m * model.secant_half;
+    let hit_reach = farthest_hit.map_or(0.0, |r2| r2.sqrt() + model.cfg.merge_radius_m);
+    let slack = ROUNDING_SLACK_M * (1.0 + centre.x.abs() + centre.y.abs());
+    cone_reach.max(hit_reach) * (1.0 + ROUNDING_MARGIN) + slack
+}
+
+/// A cycle's hits, packed at the front (most cycles have none or a few): each reading below
+/// `max_hit_distance_m` as its arc of [`ARC_POINTS`] across the beam.
+struct Hits {
+    points: [Point2<f64>; HIT_CAPACITY],
+    count: usize,
+    /// A point is compared only with the hits of the beams whose windows (see [`BeamModel`])
+    /// hold its bearing sector.
+    sectors: SectorIndex,
+    /// The hits' bounding box, lower and upper corners.
+    low: Point2<f64>,
+    high: Point2<f64>,
+    merge_squared: f64,
+    merge_reach_m: f64,
+}
+
+impl Hits {
+    /// None yet: [`fill`](Self::fill) stores them in place (built and then moved, the array
+    /// would be copied every cycle).
+    fn empty(model: &BeamModel) -> Self {
+        Self {
+            points: [Point2::origin(); HIT_CAPACITY],
+            count: 0,
+            sectors: SectorIndex::default(),
+            low: Point2::new(f64::INFINITY, f64::INFINITY),
+            high: Point2::new(f64::NEG_INFINITY, f64::NEG_INFINITY),
+            merge_squared: model.merge_squared,
+            merge_reach_m: model.merge_reach_m,
+        }
+    }
+
+    /// Stores the hits of `beams` reading `distances` in an empty set.
+    fn fill(
+        &mut self,
+        model: &BeamModel,
+        beams: &[(Point2<f64>, Vector2<f64>); SENSOR_COUNT],
+        distances: &Distances,
+    ) {
+        let hits = self;
+        for (i, &(origin, axis)) in beams.iter().enumerate() {
+            if distances[i] < model.cfg.max_hit_distance_m {
+                // At or below the sensor's shortest range the surface may be anywhere closer:
+                // it is stored on the sensor ring itself.
+                let d = if distances[i] <= model.shortest_reading_m { 0.0 } else { distances[i] };
+                let first = hits.count;
+                for rotation in &model.spread {
+                    hits.points[hits.count] = origin + (rotation * axis) * d;
+                    hits.count += 1;
+                }
+                let beam_hits = (first..hits.count).fold(0, |set, k| set | 1 << k);
+                hits.sectors.add(beam_hits, model.hit_window.around(&axis));
+            }
+        }
+        for k in 0..hits.count {
+            (hits.low, hits.high) = (hits.low.inf(&hits.points[k]), hits.high.sup(&hits.points[k]));
+        }
+    }
+
+    fn points(&self) -> &[Point2<f64>] {
+        &self.points[..self.count]
+    }
+
+    /// The hits that may lie within the merge radius of `p`, in bearing sector `bearing`: those
+    /// of the beams whose windows hold the sector, none if `p` is farther than the merge radius
+    /// (and a margin far above rounding) outside the hits' bounding box. Such a point is farther
+    /// than that from every hit in the same floating-point differences the merge test takes
+    /// (rounding is monotone): the filter spares tests, it decides nothing.
+    fn may_merge(&self, p: &Point2<f64>, bearing: usize) -> u32 {
+        let candidates = self.sectors.items_in(bearing);
+        if candidates == 0 || self.outside_reach(p) { 0 } else { candidates }
+    }
+
+    /// Whether `p` is farther than the merge reach outside the hits' bounding box.
+    fn outside_reach(&self, p: &Point2<f64>) -> bool {
+        let reach = self.merge_reach_m;
+        self.low.x - p.x > reach
+            || p.x - self.high.x > reach
+            || self.low.y - p.y > reach
+            || p.y - self.high.y > reach
+    }
+}
+
+/// The beams of a cycle that clear points: a beam clears points up to `end` along it, and only
+/// those whose lateral offset is at most along·tan(half) − [`CLEAR_LATERAL_MARGIN_M`]. A beam
+/// whose end·tan(half) is below the margin clears nothing (a short reading) and is left out.
+struct ClearingBeams {
+    /// Origin, unit axis and end of each clearing beam, packed at the front.
+    beams: [(Point2<f64>, Vector2<f64>, f64); SENSOR_COUNT],
+    /// A point is tested only against the beams whose windows hold its bearing sector.
+    sectors: SectorIndex,
+    /// The longest end, metres (0 with none).
+    longest_m: f64,
+}
+
+impl ClearingBeams {
+    /// None yet: [`fill`](Self::fill) stores them in place, as the hits are.
+    fn empty() -> Self {
+        Self {
+            beams: [(Point2::origin(), Vector2::zeros(), 0.0); SENSOR_COUNT],
+            sectors: SectorIndex::default(),
+            longest_m: 0.0,
+        }
+    }
+
+    /// Stores those of `beams` reading `distances` that clear anything, in an empty set.
+    fn fill(
+        &mut self,
+        model: &BeamModel,
+        beams: &[(Point2<f64>, Vector2<f64>); SENSOR_COUNT],
+        distances: &Distances,
+    ) {
+        let clearing = self;
+        let mut count = 0;
+        for (&(origin, axis), &d) in beams.iter().zip(distances) {
+            let end = d - model.cfg.clear_tolerance_m;
+            if end * model.tan_half >= CLEAR_LATERAL_MARGIN_M {
+                clearing.beams[count] = (origin, axis, end);
+                clearing.sectors.add(1 << count, model.clearing_window.around(&axis));
+                count += 1;
+                clearing.longest_m = clearing.longest_m.max(end);
+            }
+        }
+    }
+
+    /// Whether a beam clears `p`, in bearing sector `bearing`: a reading that passes through a
+    /// stored point says nothing is there any more (a noisy reading, or an earlier smeared hit),
+    /// and a phantom wall would block the way.
+    fn clears(&self, p: &Point2<f64>, bearing: usize, model: &BeamModel) -> bool {
+        items(self.sectors.items_in(bearing)).any(|j| {
+            let (origin, axis, end) = &self.beams[j];
+            let w = p - origin;
+            let along = w.dot(axis);
+            let lateral = w.perp(axis).abs();
+            along > 0.0 && along < *end && lateral <= along * model.tan_half - CLEAR_LATERAL_MARGIN_M
+        })
+    }
+}
 /// The slots a full memory gives up for a cycle's new hits, oldest first: what
 /// [`ObstacleMemory::insert`] would pick hit after hit, from one pass over the memory instead of
 /// one per hit.
@@ -404,7 +588,7 @@ impl ObstacleMemory {
 #[derive(Default)]
 struct EvictionOrder {
     /// (seen cycle, slot) of the oldest points, ascending; empty until first needed.
-    slots: [(u64, usize); SENSOR_COUNT * ARC_POINTS],
+    slots: [(u64, usize); HIT_CAPACITY],
     taken: usize,
     filled: bool,
 }
@@ -577,8 +761,8 @@ mod tests {
     }
 
     fn seen(memory: &mut ObstacleMemory, distances: Distances, pose: &Pose) {
-        let beams = BeamModel::new(&SensorFrames::new(0.1), &MemoryConfig::default());
-        memory.observe(&distances, &beams, pose, 0.03, 0.01, &mut Neighbourhood::new(0.5));
+        let beams = BeamModel::new(&SensorFrames::new(0.1), &MemoryConfig::default(), 0.03, 0.01);
+        memory.observe(&distances, pose, &beams, &mut Neighbourhood::new(0.5));
     }
 
     #[test]
@@ -663,6 +847,53 @@ mod tests {
         assert_eq!(memory.points().len(), ARC_POINTS);
     }
 
+    /// A memory of `count` points around `centre` (as `observe_lists_the_neighbourhood…` needs
+    /// them), stamped from `oldest` to `now`, left at cycle `now`.
+    fn random_memory(
+        next: &mut impl FnMut() -> f64,
+        count: usize,
+        centre: Point2<f64>,
+        radius: f64,
+        (oldest, now): (f64, u64),
+    ) -> ObstacleMemory {
+        let mut memory = ObstacleMemory::default();
+        for k in 0..count {
+            memory.cycle = (oldest + next() * (now as f64 + 1.0 - oldest)) as u64;
+            let offset = match k % 4 {
+                // Mirror images at the same squared distance, to the bit.
+                0 | 1 => {
+                    Vector2::new(if k % 4 == 0 { 0.1875 } else { -0.1875 }, 0.125 + (k / 4 % 8) as f64 / 64.0)
+                }
+                2 => Vector2::new(radius, 0.0),
+                _ => {
+                    let (r, a) = (0.23 + 0.5 * next(), 6.3 * next());
+                    Vector2::new(a.cos(), a.sin()) * r
+                }
+            };
+            memory.insert(centre + offset);
+        }
+        memory.cycle = now;
+        memory
+    }
+
+    /// What a neighbourhood of `memory` within `radius` of `centre` must list: its offsets in the
+    /// memory's order, and the first of the nearest.
+    fn expected_neighbourhood(
+        memory: &ObstacleMemory,
+        centre: &Point2<f64>,
+        radius: f64,
+    ) -> (Vec<Vector2<f64>>, Option<Vector2<f64>>) {
+        let listed: Vec<_> = memory
+            .points()
+            .iter()
+            .map(|p| p.position - centre)
+            .filter(|q| q.norm_squared() <= radius * radius)
+            .collect();
+        let nearest =
+            listed.iter().copied().reduce(|a, b| if b.norm_squared() < a.norm_squared() { b } else { a });
+        (listed, nearest)
+    }
+
     #[test]
     fn observe_lists_the_neighbourhood_of_the_memory_it_leaves() {
         // Memories from empty to full, and full but for a few slots (so that it fills in the
@@ -675,16 +906,14 @@ mod tests {
         // runs list a neighbourhood wider than any beam reaches. What observe lists must be the
         // memory it leaves, in order, within the radius, and the first of the nearest.
         let (frames, cfg) = (SensorFrames::new(0.1), MemoryConfig::default());
-        let model = BeamModel::new(&frames, &cfg);
+        let model = BeamModel::new(&frames, &cfg, 0.03, 0.01);
         let mut next = crate::test_random::uniform(0x2545_f491_4f6c_dd1d_u64);
-        let now = 700;
         let mut replacing = 0;
         for run in 0..400 {
             let radius = if run % 3 == 2 { 0.6 } else { 0.3 };
             let mut at_64th = || (next() * 64.0).floor() / 64.0 - 0.5;
             let centre = Point2::new(at_64th(), at_64th());
             let pose = Pose::new(centre.x, centre.y, 6.3 * next());
-            let mut memory = ObstacleMemory::default();
             let count = match run % 4 {
                 0 => MEMORY_CAPACITY,
                 1 => MEMORY_CAPACITY - (next() * 18.0) as usize,
@@ -692,41 +921,19 @@ mod tests {
             };
             // With the age limit of 500 cycles, stamps before 200 are stale.
             let oldest = if run % 2 == 0 { 300.0 } else { 0.0 };
-            for k in 0..count {
-                memory.cycle = (oldest + next() * (now as f64 + 1.0 - oldest)) as u64;
-                let offset = match k % 4 {
-                    0 | 1 => Vector2::new(
-                        if k % 4 == 0 { 0.1875 } else { -0.1875 },
-                        0.125 + (k / 4 % 8) as f64 / 64.0,
-                    ),
-                    2 => Vector2::new(radius, 0.0),
-                    _ => {
-                        let (r, a) = (0.23 + 0.5 * next(), 6.3 * next());
-                        Vector2::new(a.cos(), a.sin()) * r
-                    }
-                };
-                memory.insert(centre + offset);
-            }
-            memory.cycle = now;
+            let mut memory = random_memory(&mut next, count, centre, radius, (oldest, 700));
             let short = run % 8 == 0;
             let distances = std::array::from_fn(|_| {
                 if short { 0.04 } else { [0.04, 0.12, 0.25, FAR][(next() * 4.0) as usize] }
             });
             let before: Vec<_> = memory.points().iter().map(|p| p.position).collect();
             let mut near = Neighbourhood::new(radius);
-            memory.observe(&distances, &model, &pose, 0.03, 0.01, &mut near);
+            memory.observe(&distances, &pose, &model, &mut near);
             if short {
                 assert_eq!(memory.points().len(), MEMORY_CAPACITY);
                 replacing += usize::from(memory.points().iter().any(|p| !before.contains(&p.position)));
             }
-            let listed: Vec<_> = memory
-                .points()
-                .iter()
-                .map(|p| p.position - pose.position())
-                .filter(|q| q.norm_squared() <= radius * radius)
-                .collect();
-            let nearest =
-                listed.iter().copied().reduce(|a, b| if b.norm_squared() < a.norm_squared() { b } else { a });
+            let (listed, nearest) = expected_neighbourhood(&memory, &pose.position(), radius);
             assert_eq!(near.offsets(), listed, "run {run}");
             assert_eq!(near.nearest(), nearest, "run {run}");
             assert_eq!(near.nearest_distance_m(), nearest.map(|q| q.norm_squared().sqrt()), "run {run}");
@@ -801,6 +1008,70 @@ mod tests {
         }
     }
 
+    /// Each beam's origin and unit axis in the base frame, seen from `pose`, computed on their
+    /// own.
+    fn beams_seen_from(frames: &SensorFrames, pose: &Pose) -> Vec<(Point2<f64>, Vector2<f64>)> {
+        (0..SENSOR_COUNT)
+            .map(|i| {
+                let angle = pose.theta + SENSOR_ANGLES_RAD[i];
+                (pose.isometry() * frames.origin(i), Vector2::new(angle.cos(), angle.sin()))
+            })
+            .collect()
+    }
+
+    /// Whether a beam's exact test clears `p`, the beams reading `distances`.
+    fn exactly_cleared(beams: &[(Point2<f64>, Vector2<f64>)], distances: Distances, p: &Point2<f64>) -> bool {
+        let cfg = MemoryConfig::default();
+        let tan_half = cfg.beam_half_angle_deg.to_radians().tan();
+        beams.iter().zip(distances).any(|((origin, axis), d)| {
+            let end = d - cfg.clear_tolerance_m;
+            let w = p - origin;
+            let along = w.dot(axis);
+            end * tan_half >= CLEAR_LATERAL_MARGIN_M
+                && along > 0.0
+                && along < end
+                && w.perp(axis).abs() <= along * tan_half - CLEAR_LATERAL_MARGIN_M
+        })
+    }
+
+    /// The arcs of hits the beams reading `distances` store, computed on their own.
+    fn arc_hits(beams: &[(Point2<f64>, Vector2<f64>)], distances: Distances) -> Vec<Point2<f64>> {
+        let cfg = MemoryConfig::default();
+        let half = cfg.beam_half_angle_deg.to_radians();
+        beams
+            .iter()
+            .zip(distances)
+            .filter(|(_, d)| *d < cfg.max_hit_distance_m)
+            .flat_map(|(&(origin, axis), d)| {
+                let d = if d <= 0.03 { 0.0 } else { d };
+                (0..ARC_POINTS).map(move |k| {
+                    let across = 2.0 * k as f64 / (ARC_POINTS - 1) as f64 - 1.0;
+                    origin + (Rotation2::new(across * half) * axis) * d
+                })
+            })
+            .collect()
+    }
+
+    /// The points that lie farthest from `centre` for what they are, just inside: each cone's
+    /// far corners, and each hit's merge disc's far edge.
+    fn farthest_decided(
+        beams: &[(Point2<f64>, Vector2<f64>)],
+        distances: Distances,
+        hits: &[Point2<f64>],
+        centre: &Point2<f64>,
+    ) -> Vec<Point2<f64>> {
+        let cfg = MemoryConfig::default();
+        let tan_half = cfg.beam_half_angle_deg.to_radians().tan();
+        let far_corners = beams.iter().zip(distances).flat_map(|(&(origin, axis), d)| {
+            let along = (d - cfg.clear_tolerance_m) * (1.0 - 1e-6);
+            let lateral = along * tan_half - CLEAR_LATERAL_MARGIN_M * (1.0 + 1e-6);
+            [-1.0, 1.0].map(|side| origin + axis * along + Vector2::new(-axis.y, axis.x) * (side * lateral))
+        });
+        let merge_edges =
+            hits.iter().map(|h| h + (h - centre).normalize() * (cfg.merge_radius_m * (1.0 - 1e-6)));
+        far_corners.chain(merge_edges).collect()
+    }
+
     #[test]
     fn the_filters_spare_no_point_a_beam_clears_or_a_hit_refreshes() {
         // Points on a fine polar grid around a robot, out beyond every beam's reach, at headings
@@ -811,8 +1082,7 @@ mod tests {
         // is decided by the beams and hits alone: cleared exactly when a beam's exact test
         // clears it, refreshed exactly when a hit lies within the merge radius.
         let (frames, cfg) = (SensorFrames::new(0.1), MemoryConfig::default());
-        let model = BeamModel::new(&frames, &cfg);
-        let half = cfg.beam_half_angle_deg.to_radians();
+        let model = BeamModel::new(&frames, &cfg, 0.03, 0.01);
         let centre = Point2::new(0.3, -0.2);
         let grid: Vec<Point2<f64>> = (0..45)
             .flat_map(|r| (0..240).map(move |a| (0.09 + 0.011 * r as f64, a as f64 * PI / 120.0 + 0.3)))
@@ -821,56 +1091,22 @@ mod tests {
         let readings = [[FAR; 6], [0.2, FAR, 0.05, FAR, 0.25, 0.12], [0.03; 6], [0.29; 6], [0.2999; 6]];
         for (heading, distances) in (0..16).flat_map(|k| readings.map(|d| (k as f64 * 0.1, d))) {
             let pose = Pose::new(centre.x, centre.y, heading);
-            let beams: Vec<(Point2<f64>, Vector2<f64>)> = (0..SENSOR_COUNT)
-                .map(|i| {
-                    let angle = pose.theta + SENSOR_ANGLES_RAD[i];
-                    (pose.isometry() * frames.origin(i), Vector2::new(angle.cos(), angle.sin()))
-                })
-                .collect();
-            let cleared = |p: &Point2<f64>| {
-                beams.iter().zip(distances).any(|((origin, axis), d)| {
-                    let end = d - cfg.clear_tolerance_m;
-                    let (w, tan_half) = (p - origin, half.tan());
-                    let along = w.dot(axis);
-                    end * tan_half >= CLEAR_LATERAL_MARGIN_M
-                        && along > 0.0
-                        && along < end
-                        && w.perp(axis).abs() <= along * tan_half - CLEAR_LATERAL_MARGIN_M
-                })
-            };
-            let hits: Vec<Point2<f64>> = beams
-                .iter()
-                .zip(distances)
-                .filter(|(_, d)| *d < cfg.max_hit_distance_m)
-                .flat_map(|(&(origin, axis), d)| {
-                    let d = if d <= 0.03 { 0.0 } else { d };
-                    (0..ARC_POINTS).map(move |k| {
-                        let across = 2.0 * k as f64 / (ARC_POINTS - 1) as f64 - 1.0;
-                        origin + (Rotation2::new(across * half) * axis) * d
-                    })
-                })
-                .collect();
+            let beams = beams_seen_from(&frames, &pose);
+            let hits = arc_hits(&beams, distances);
             let hit = |p: &Point2<f64>| {
                 hits.iter().any(|h| (h - p).norm_squared() <= cfg.merge_radius_m * cfg.merge_radius_m)
             };
-            let far_corners = beams.iter().zip(distances).flat_map(|(&(origin, axis), d)| {
-                let along = (d - cfg.clear_tolerance_m) * (1.0 - 1e-6);
-                let lateral = along * half.tan() - CLEAR_LATERAL_MARGIN_M * (1.0 + 1e-6);
-                [-1.0, 1.0]
-                    .map(|side| origin + axis * along + Vector2::new(-axis.y, axis.x) * (side * lateral))
-            });
-            let merge_edges =
-                hits.iter().map(|h| h + (h - centre).normalize() * (cfg.merge_radius_m * (1.0 - 1e-6)));
-            let targeted: Vec<Point2<f64>> = far_corners.chain(merge_edges).collect();
+            let targeted = farthest_decided(&beams, distances, &hits, &centre);
             let (mut gone, mut refreshed) = (0, 0);
             for p in grid.iter().chain(&targeted) {
                 let mut memory = ObstacleMemory::default();
                 memory.insert(*p);
                 memory.advance(0.0);
                 // No neighbourhood to list: the beams' and hits' reach alone decide what is tested.
-                memory.observe(&distances, &model, &pose, 0.03, 0.01, &mut Neighbourhood::new(0.0));
+                memory.observe(&distances, &pose, &model, &mut Neighbourhood::new(0.0));
                 let kept = memory.points().iter().find(|q| q.position == *p);
-                assert_eq!(kept.is_none(), cleared(p), "{p} at heading {heading} with {distances:?}");
+                let cleared = exactly_cleared(&beams, distances, p);
+                assert_eq!(kept.is_none(), cleared, "{p} at heading {heading} with {distances:?}");
                 if let Some(kept) = kept {
                     let fresh = kept.seen_cycle == memory.cycle();
                     assert_eq!(fresh, hit(p), "{p} at heading {heading} with {distances:?}");

@@ -19,23 +19,28 @@
 //! zone is then c < c_stop + v_max/k (about 8 cm at 0.35 m/s with the defaults), the stop zone
 //! c ≤ c_stop.
 //!
+//! Motors whose acceleration is limited (`robot.max_wheel_accel_rad_s2`) also bound the speed by
+//! the stopping distance: at the deceleration a the wheels can always deliver,
+//! v_close ≤ √(2a·(c − c_stop)), so the robot can stop before the stop zone. Without a limit a
+//! is infinite and the lag law alone acts.
+//!
 //! ```
 //! use detour_core::safety::{SafetyConfig, limit};
 //! use nalgebra::Vector2;
 //! let cfg = SafetyConfig::default();
 //! // A point 0.15 m ahead of the centre: 5 cm of clearance for a 10 cm body.
 //! let points = [Vector2::new(0.15, 0.0)];
-//! let scale = limit(&points, &Vector2::new(0.3, 0.0), 0.10, &cfg);
+//! let scale = limit(&points, &Vector2::new(0.3, 0.0), 0.10, f64::INFINITY, &cfg);
 //! let allowed = cfg.approach_gain_per_s() * (0.05 - cfg.stop_margin_m);
 //! assert!((scale * 0.3 - allowed).abs() < 1e-12);
 //! // Moving away is never limited.
-//! assert_eq!(limit(&points, &Vector2::new(-0.3, 0.0), 0.10, &cfg), 1.0);
+//! assert_eq!(limit(&points, &Vector2::new(-0.3, 0.0), 0.10, f64::INFINITY, &cfg), 1.0);
 //! ```
 
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
-use crate::config::{ConfigError, require_positive_at_most};
+use crate::config::{ConfigError, require_positive_at_most, require_within};
 
 /// `[avoidance.safety]`: what the safety layer assumes about the robot's reaction.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -65,13 +70,7 @@ impl SafetyConfig {
         require_positive_at_most("avoidance.safety.stop_margin_m", self.stop_margin_m, 0.5)?;
         // A second between a reading and its command is far beyond any loop this layer can
         // keep safe (its slow-down zone would reach metres), and bounds every product of it.
-        if !(self.latency_s >= 0.0 && self.latency_s <= 1.0) {
-            return Err(ConfigError::new(
-                "avoidance.safety.latency_s",
-                format!("must be in [0, 1] seconds, got {}", self.latency_s),
-            ));
-        }
-        Ok(())
+        require_within("avoidance.safety.latency_s", self.latency_s, 0.0..=1.0, "s")
     }
 
     /// k = 1 / (4·(τ + T_L)): closing speed allowed per metre of clearance beyond the stop zone,
@@ -84,10 +83,20 @@ impl SafetyConfig {
     pub fn reach_m(&self, max_speed_m_s: f64) -> f64 {
         self.stop_margin_m + max_speed_m_s / self.approach_gain_per_s()
     }
+
+    /// The closing speed allowed at `clearance_m`, m/s (negative inside the stop zone): the
+    /// lag law k·(c − c_stop), and with a finite deceleration `decel_m_s2` at most the speed
+    /// that stops within c − c_stop.
+    pub fn allowed_closing_m_s(&self, clearance_m: f64, decel_m_s2: f64) -> f64 {
+        let beyond = clearance_m - self.stop_margin_m;
+        let lag = self.approach_gain_per_s() * beyond;
+        if decel_m_s2.is_finite() && beyond > 0.0 { lag.min((2.0 * decel_m_s2 * beyond).sqrt()) } else { lag }
+    }
 }
 
 /// Scales `velocity` so that its closing speed toward every point of `offsets` (obstacle points
-/// relative to the robot's centre) is at most k·(clearance − stop margin): returns the factor in
+/// relative to the robot's centre) is at most what [`SafetyConfig::allowed_closing_m_s`] allows
+/// at its clearance for a body that can decelerate at `decel_m_s2`: returns the factor in
 /// [0, 1] to apply to it.
 ///
 /// Most points cannot limit the speed: the robot moves away from them, or they are so far that
@@ -98,13 +107,16 @@ pub fn limit(
     offsets: &[Vector2<f64>],
     velocity: &Vector2<f64>,
     body_radius_m: f64,
+    decel_m_s2: f64,
     cfg: &SafetyConfig,
 ) -> f64 {
-    let k = cfg.approach_gain_per_s();
-    // Beyond `reach` a point allows at least |v| toward it, and its closing speed is at most
-    // |v|: it cannot lower the scale. The relative margin is far above any rounding of the
-    // comparison, so skipping such a point changes no bit of the result.
-    let reach = (body_radius_m + cfg.reach_m(velocity.norm())) * (1.0 + 1e-9) + 1e-12;
+    // Beyond `reach` a point allows at least |v| toward it (by both laws), and its closing
+    // speed is at most |v|: it cannot lower the scale. The relative margin is far above any
+    // rounding of the comparison, so skipping such a point changes no bit of the result.
+    let speed = velocity.norm();
+    let stopping_m = if decel_m_s2.is_finite() { speed * speed / (2.0 * decel_m_s2) } else { 0.0 };
+    let reach = body_radius_m + cfg.reach_m(speed).max(cfg.stop_margin_m + stopping_m);
+    let reach = reach * (1.0 + 1e-9) + 1e-12;
     let reach_squared = reach * reach;
     let mut scale = 1.0f64;
     for q in offsets {
@@ -122,7 +134,7 @@ pub fn limit(
         }
         let closing = toward / r;
         if closing > 0.0 {
-            let allowed = k * (r - body_radius_m - cfg.stop_margin_m);
+            let allowed = cfg.allowed_closing_m_s(r - body_radius_m, decel_m_s2);
             scale = scale.min((allowed / closing).max(0.0));
         }
     }
@@ -144,18 +156,33 @@ mod tests {
     fn inside_the_stop_zone_nothing_moves_toward_the_point() {
         let cfg = SafetyConfig::default();
         let points = [Vector2::new(0.105, 0.0)];
-        assert_eq!(limit(&points, &Vector2::new(0.2, 0.05), 0.1, &cfg), 0.0);
+        assert_eq!(limit(&points, &Vector2::new(0.2, 0.05), 0.1, f64::INFINITY, &cfg), 0.0);
         // Sliding past it, perpendicular to the point, is allowed.
-        assert_eq!(limit(&points, &Vector2::new(0.0, 0.2), 0.1, &cfg), 1.0);
+        assert_eq!(limit(&points, &Vector2::new(0.0, 0.2), 0.1, f64::INFINITY, &cfg), 1.0);
     }
 
     #[test]
     fn far_points_do_not_slow_the_robot() {
         let cfg = SafetyConfig::default();
-        let at = |r: f64| limit(&[Vector2::new(r, 0.0)], &Vector2::new(0.3, 0.0), 0.1, &cfg);
+        let at = |r: f64| limit(&[Vector2::new(r, 0.0)], &Vector2::new(0.3, 0.0), 0.1, f64::INFINITY, &cfg);
         assert_eq!(at(0.1 + cfg.reach_m(0.3) + 1e-6), 1.0);
         assert!(at(0.1 + cfg.reach_m(0.3) - 1e-6) < 1.0, "just inside the slow-down zone");
-        assert_eq!(limit(&[], &Vector2::new(0.3, 0.0), 0.1, &cfg), 1.0);
+        assert_eq!(limit(&[], &Vector2::new(0.3, 0.0), 0.1, f64::INFINITY, &cfg), 1.0);
+    }
+
+    #[test]
+    fn a_limited_deceleration_bounds_the_speed_by_the_stopping_distance() {
+        let cfg = SafetyConfig::default();
+        let at =
+            |r: f64, decel: f64| limit(&[Vector2::new(r, 0.0)], &Vector2::new(0.3, 0.0), 0.1, decel, &cfg);
+        // 10 cm of clearance: the lag law allows 0.45 m/s, 0.3 m/s² stops from √(2·0.3·0.09).
+        let stopping = (2.0 * 0.3 * 0.09f64).sqrt();
+        assert!((at(0.2, 0.3) * 0.3 - stopping).abs() < 1e-12);
+        assert_eq!(at(0.2, 100.0), 1.0, "a strong motor leaves the lag law");
+        // Beyond the stopping distance of the speed asked, no point slows the robot.
+        let beyond = 0.1 + cfg.stop_margin_m + 0.3 * 0.3 / (2.0 * 0.2);
+        assert_eq!(at(beyond + 1e-6, 0.2), 1.0);
+        assert!(at(beyond - 1e-6, 0.2) < 1.0);
     }
 
     #[test]

@@ -6,20 +6,27 @@ use common::{PHYSICS_DT_S, STEPS_PER_CYCLE, advance, clearance, readings, wall};
 use detour_core::config::CoreConfig;
 use detour_core::cycle::{Controller, ControllerState, Mode, step};
 use detour_core::frames::Pose;
+use detour_core::kinematics::{RobotGeometry, WheelSpeeds};
 use nalgebra::{Point2, Vector2};
 
-/// One closed-loop run: the pose and mode at every control cycle, and the closest approach.
+/// One closed-loop run: the pose and mode at every control cycle, the commands, and the closest
+/// approach.
 struct Run {
     trace: Vec<(Pose, Mode)>,
+    commands: Vec<WheelSpeeds>,
     min_clearance_m: f64,
 }
 
 fn run(points: &[Point2<f64>], start: Pose, goal: Point2<f64>, seconds: f64) -> Run {
-    let controller = Controller::new(CoreConfig::default()).unwrap();
+    run_with(CoreConfig::default(), points, start, goal, seconds)
+}
+
+fn run_with(config: CoreConfig, points: &[Point2<f64>], start: Pose, goal: Point2<f64>, seconds: f64) -> Run {
+    let controller = Controller::new(config).unwrap();
     let body = controller.config().robot.body_radius_m;
     let (mut state, mut pose, mut wheels, mut commanded) =
         (ControllerState::default(), start, [0.0; 3], [0.0; 3]);
-    let mut trace = Vec::new();
+    let (mut trace, mut commands) = (Vec::new(), Vec::new());
     let mut min_clearance_m = f64::INFINITY;
     for tick in 0..(seconds / PHYSICS_DT_S) as usize {
         if tick % STEPS_PER_CYCLE == 0 {
@@ -27,11 +34,12 @@ fn run(points: &[Point2<f64>], start: Pose, goal: Point2<f64>, seconds: f64) -> 
             let out = step(&controller, &mut state, &raw, &pose, Some(&goal));
             commanded = out.wheels;
             trace.push((pose, out.diagnostics.mode));
+            commands.push(out.wheels);
         }
         advance(&controller, &mut pose, &mut wheels, &commanded);
         min_clearance_m = min_clearance_m.min(clearance(points.iter(), &pose, body));
     }
-    Run { trace, min_clearance_m }
+    Run { trace, commands, min_clearance_m }
 }
 
 /// Whether the run ends held within ±1 cm of `goal` for its last `hold_s` seconds.
@@ -132,4 +140,19 @@ fn a_wall_end_a_few_centimetres_beside_the_way_is_seen_and_passed() {
         assert!(r.min_clearance_m > 0.0, "{beside} m beside: touched the wall's end, {}", r.min_clearance_m);
         assert!(held_at(&r, &goal, 1.0), "{beside} m beside: last pose {:?}", r.trace.last());
     }
+}
+
+#[test]
+fn with_an_acceleration_limit_no_command_changes_faster_and_the_gap_is_still_driven_through() {
+    // 40 rad/s² on a wheel of 2.4 cm: the body can always slow at 0.96 m/s².
+    let robot = RobotGeometry { max_wheel_accel_rad_s2: Some(40.0), ..Default::default() };
+    let (points, goal) = (gap(0.36), Point2::new(1.0, 0.0));
+    let r = run_with(CoreConfig { robot, ..Default::default() }, &points, Pose::default(), goal, 20.0);
+    let steps = std::iter::once([0.0; 3]).chain(r.commands.iter().copied()).collect::<Vec<_>>();
+    for pair in steps.windows(2) {
+        let change = (0..3).map(|i| (pair[1][i] - pair[0][i]).abs()).fold(0.0, f64::max);
+        assert!(change <= 40.0 * 0.01 + 1e-12, "a wheel changed by {change} rad/s in a cycle: {pair:?}");
+    }
+    assert!(r.min_clearance_m > 0.0, "touched a wall: {}", r.min_clearance_m);
+    assert!(held_at(&r, &goal, 1.0), "last pose {:?}", r.trace.last());
 }

@@ -21,9 +21,9 @@ use detour_core::frames::Pose;
 use detour_core::obstacle_memory::MEMORY_CAPACITY;
 use nalgebra::{Point2, Vector2};
 
-/// The hash of every cycle of every run, recorded at commit 32086e7, before the speed work of
-/// issue 11 item 7.
-const RECORDED: u64 = 0xd566_a6f9_50bd_353c;
+/// The hash of every cycle of every run: work on the strategy's speed keeps it; a change of
+/// what the strategy does or holds records it anew, and its commit says why.
+const RECORDED: u64 = 0xecf3_4f9a_c456_8625;
 
 /// FNV-1a over the `Debug` text of each cycle's output and the bits of every remembered point.
 struct Fnv {

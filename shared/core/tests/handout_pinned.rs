@@ -1,5 +1,5 @@
 //! The handout's strategy is kept bit for bit: 10 000 deterministic, varied cycles fed back
-//! through the state must hash to the value recorded before the guarded strategy existed.
+//! through the state must hash to the recorded value.
 //!
 //! The inputs come from a fixed xorshift sequence: raw IR readings from far-range to blocked,
 //! poses that follow the commanded wheel speeds (with occasional jumps), goals that change now
@@ -15,11 +15,11 @@ use detour_core::cycle::{Controller, ControllerState, Mode, Step, step};
 use detour_core::frames::Pose;
 use nalgebra::Point2;
 
-/// The hash of the 10 000 cycles. Recorded at commit 2a480f0, before the guarded strategy, as
-/// 0xcb8a_b9e1_3c20_b82b; re-recorded once, for issue 12's saturation fix alone: the old
-/// `w · (limit / peak)` could leave the largest wheel one rounding step above the limit
-/// (15.000000000000002 rad/s), which is now clamped to it. With that clamp taken out (and the
-/// final guard's limit widened by one rounding step) the old value is reproduced exactly.
+/// The hash of the 10 000 cycles. It differs from the lab's arithmetic in one place only: the
+/// saturation clamps the largest wheel to the limit, where `w · (limit / peak)` alone could
+/// leave it one rounding step above (15.000000000000002 rad/s). Without that clamp (and with
+/// the final guard's limit widened by one rounding step) the hash is 0xcb8a_b9e1_3c20_b82b,
+/// the value of commit 2a480f0.
 const RECORDED: u64 = 0xf466_4fde_b860_ee4a;
 
 struct Fnv(u64);
@@ -47,7 +47,7 @@ impl Fnv {
             self.f64(t.y);
         }
         let d = &out.diagnostics;
-        self.bytes(&(d.mode as u32).to_le_bytes());
+        self.bytes(&recorded_value(d.mode).to_le_bytes());
         d.distances.iter().for_each(|&x| self.f64(x));
         for x in [d.min_distance_m, d.error.rho, d.error.alpha, d.error.beta, d.goal_distance_m] {
             self.f64(x);
@@ -67,6 +67,21 @@ fn raw_reading(rng: &mut XorShift) -> u16 {
         4 => 1084 + (rng.next() % 400) as u16,
         5 => 4095,
         _ => (rng.next() % 4096) as u16,
+    }
+}
+
+/// The number each mode was hashed as when the hash was recorded: its value on the wire.
+fn recorded_value(mode: Mode) -> u32 {
+    match mode {
+        Mode::Waiting => 0,
+        Mode::GoToGoal => 1,
+        Mode::Avoid => 2,
+        Mode::Escape => 3,
+        Mode::GoalReached => 4,
+        Mode::InvalidInput => 6,
+        Mode::FollowBoundary => 9,
+        Mode::Scan => 10,
+        Mode::Arrive => 11,
     }
 }
 

@@ -86,7 +86,7 @@ proptest! {
         for tick in 0..(SECONDS / PHYSICS_DT_S) as usize {
             if tick % STEPS_PER_CYCLE == 0 {
                 let offsets: Vec<Vector2<f64>> = points.iter().map(|p| p - pose.position()).collect();
-                let velocity = wanted * limit(&offsets, &wanted, body, &cfg);
+                let velocity = wanted * limit(&offsets, &wanted, body, f64::INFINITY, &cfg);
                 let robot = nalgebra::Rotation2::new(-pose.theta) * velocity;
                 commanded = k.saturate(k.robot_wheels(robot.x, robot.y, turn));
             }

@@ -80,7 +80,7 @@ pub struct WheelCommand {
     /// Sequence number and timestamp of the pose sample this command was computed from (0: none).
     pub pose_seq: u64,
     pub pose_timestamp_ns: u64,
-    /// [`Mode`](detour_core::cycle::Mode) as its wire value.
+    /// [`Mode`](crate::mode::Mode) as its wire value.
     pub mode: u32,
     pub reserved: u32,
 }
@@ -112,7 +112,7 @@ pub struct DurationStats {
 pub struct DaemonStatus {
     pub seq: u64,
     pub timestamp_ns: u64,
-    /// [`Mode`](detour_core::cycle::Mode) of the last cycle, as its wire value.
+    /// [`Mode`](crate::mode::Mode) of the last cycle, as its wire value.
     pub mode: u32,
     /// 1 when a goal is set, 0 otherwise (then `goal_x`, `goal_y` are 0).
     pub has_goal: u32,

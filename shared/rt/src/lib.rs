@@ -6,10 +6,12 @@
 //! - this module: CLOCK_MONOTONIC, absolute sleeps, scheduling policy, CPU affinity, timer
 //!   slack, memory locking, stack prefaulting;
 //! - [`process`]: process set-up shared by the binaries (logging, SIGINT/SIGTERM).
+//! - [`child`]: a child process that is always stopped and reaped ([`child::Reaped`]).
 //! - [`heap`]: a counting allocator for tests that prove a path allocation-free.
 
 use std::io;
 
+pub mod child;
 pub mod heap;
 pub mod process;
 
@@ -43,9 +45,50 @@ pub fn sleep_until_ns(deadline_ns: u64) -> io::Result<()> {
     }
 }
 
+/// Sleeps until `fd` is readable or the absolute CLOCK_MONOTONIC time `deadline_ns`, whichever
+/// comes first (`ppoll`, whose timeout the kernel keeps to the nanosecond on an hrtimer, within
+/// the thread's timer slack); returns whether `fd` is readable. Retries after signals.
+pub fn wait_readable_until_ns(fd: std::os::fd::BorrowedFd<'_>, deadline_ns: u64) -> io::Result<bool> {
+    use std::os::fd::AsRawFd;
+    let mut poll = libc::pollfd { fd: fd.as_raw_fd(), events: libc::POLLIN, revents: 0 };
+    loop {
+        let left = deadline_ns.saturating_sub(monotonic_now_ns());
+        if left == 0 {
+            return Ok(false);
+        }
+        let ts = libc::timespec {
+            tv_sec: (left / 1_000_000_000) as libc::time_t,
+            tv_nsec: (left % 1_000_000_000) as libc::c_long,
+        };
+        // SAFETY: `poll` is one valid pollfd whose descriptor `fd` keeps open for the call;
+        // `ts` is a valid timespec; a null signal mask leaves the thread's mask as it is.
+        let rc = unsafe { libc::ppoll(&mut poll, 1, &ts, std::ptr::null()) };
+        match rc {
+            1.. => return Ok(true),
+            0 => continue, // the timeout: ends at the check above once the clock has passed it
+            _ => match io::Error::last_os_error() {
+                e if e.kind() == io::ErrorKind::Interrupted => continue,
+                e => return Err(e),
+            },
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn waiting_for_a_descriptor_ends_when_it_is_readable_or_at_the_deadline() {
+        use std::io::Write;
+        use std::os::fd::AsFd;
+        let (reader, mut writer) = std::io::pipe().unwrap();
+        let now = monotonic_now_ns();
+        assert!(!wait_readable_until_ns(reader.as_fd(), now + 1_000_000).unwrap());
+        assert!(monotonic_now_ns() >= now + 1_000_000, "not before the deadline");
+        writer.write_all(b"x").unwrap();
+        assert!(wait_readable_until_ns(reader.as_fd(), monotonic_now_ns() + 60_000_000_000).unwrap());
+    }
 
     #[test]
     fn sleeping_until_a_past_deadline_returns_at_once_and_the_clock_advances() {

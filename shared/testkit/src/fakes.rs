@@ -5,9 +5,10 @@
 use std::cell::{Cell, RefCell};
 use std::collections::VecDeque;
 
-use detour_control::control_loop::{Clock, Ports};
+use detour_control::clock::Clock;
 use detour_control::memory_ports::MemoryPorts;
-use detour_interface::ipc::IpcError;
+use detour_control::ports::{PortError, Ports};
+
 use detour_interface::messages::{DaemonStatus, Goal, IrSample, PoseSample, WheelCommand};
 
 /// A clock that jumps to each deadline the loop sleeps until, and charges each cycle a cost.
@@ -90,25 +91,25 @@ impl<F: FnMut(u64, &mut MemoryPorts)> ScriptedPorts<F> {
 }
 
 impl<F: FnMut(u64, &mut MemoryPorts)> Ports for ScriptedPorts<F> {
-    fn receive_ir(&mut self, accept: &mut dyn FnMut(IrSample)) -> Result<(), IpcError> {
+    fn receive_ir(&mut self, accept: &mut dyn FnMut(IrSample)) -> Result<(), PortError> {
         (self.script)(self.cycle, &mut self.ports);
         self.cycle += 1;
         self.ports.receive_ir(accept)
     }
-    fn pending_ir_ns(&mut self) -> Option<u64> {
+    fn pending_ir_ns(&mut self) -> Result<Option<u64>, PortError> {
         self.ports.pending_ir_ns()
     }
-    fn receive_pose(&mut self, accept: &mut dyn FnMut(PoseSample)) -> Result<(), IpcError> {
+    fn receive_pose(&mut self, accept: &mut dyn FnMut(PoseSample)) -> Result<(), PortError> {
         self.ports.receive_pose(accept)
     }
-    fn receive_goal(&mut self, accept: &mut dyn FnMut(Goal)) -> Result<(), IpcError> {
+    fn receive_goal(&mut self, accept: &mut dyn FnMut(Goal)) -> Result<(), PortError> {
         self.ports.receive_goal(accept)
     }
-    fn publish_command(&mut self, command: &WheelCommand) -> Result<(), IpcError> {
+    fn publish_command(&mut self, command: &WheelCommand) -> Result<(), PortError> {
         self.commands.push(*command);
         self.ports.publish_command(command)
     }
-    fn publish_status(&mut self, status: &DaemonStatus) -> Result<(), IpcError> {
+    fn publish_status(&mut self, status: &DaemonStatus) -> Result<(), PortError> {
         self.ports.publish_status(status)
     }
 }

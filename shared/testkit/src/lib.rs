@@ -2,10 +2,11 @@
 //!
 //! # Layout
 //! - [`process`]: the real binaries as child processes, built from the current source, each
-//!   test in its own iceoryx2 sandbox ([`process::Sandbox`]), every child reaped.
+//!   test in its own iceoryx2 sandbox ([`process::Sandbox`], started with
+//!   [`process::TestSandbox`]), every child reaped ([`process::Reaped`]).
 //! - [`other_user`]: a second local user (`setpriv`), for tests of what other users can do.
-//! - [`fakes`]: a [`Clock`](detour_control::control_loop::Clock) the test moves and scripted
-//!   [`Ports`](detour_control::control_loop::Ports), to drive `ControlLoop::run` without time
+//! - [`fakes`]: a [`Clock`](detour_control::clock::Clock) the test moves and scripted
+//!   [`Ports`](detour_control::ports::Ports), to drive `ControlLoop::run` without time
 //!   or IPC.
 
 pub mod fakes;

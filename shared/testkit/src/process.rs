@@ -6,22 +6,27 @@ use std::process::{Child, Command, ExitStatus, Output, Stdio};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-use detour_interface::ipc::{Link, Subscriber};
 use detour_interface::messages::{DaemonStatus, WheelCommand};
-use nix::sys::signal::{Signal, kill};
-use nix::unistd::Pid;
+use detour_link::{Link, Subscriber};
 
 /// The workspace's binaries, which the end-to-end tests start as child processes.
-const BINARIES: [&str; 4] = ["detourd", "detourctl", "detour-sim", "detour-bridge"];
+const BINARIES: [&str; 5] = ["detourd", "detourctl", "detour-sim", "detour-bench", "detour-bridge"];
 
 /// The path of a workspace binary, built from the current source in the profile of the
 /// running test. The first call builds the workspace's test targets, and with them every
 /// binary, as `cargo test --workspace` does (a no-op right after it, and the same features, so
-/// nothing is rebuilt), so a test never starts a stale binary left in `target/`.
+/// nothing is rebuilt), so a test never starts a stale binary left in `target/`. Cargo builds a
+/// package's binaries for its integration tests only: each binary's package has at least one.
 pub fn binary(name: &str) -> PathBuf {
     assert!(BINARIES.contains(&name), "{name} is not one of the workspace's binaries {BINARIES:?}");
     static BUILT: OnceLock<PathBuf> = OnceLock::new();
-    BUILT.get_or_init(build_binaries).join(name)
+    let path = BUILT.get_or_init(build_binaries).join(name);
+    assert!(
+        path.is_file(),
+        "`cargo test --no-run` built no {}: give its package an integration test (tests/*.rs)",
+        path.display()
+    );
+    path
 }
 
 /// Builds the workspace's tests and binaries with the profile and target directory of the
@@ -38,9 +43,31 @@ fn build_binaries() -> PathBuf {
     let mut build = Command::new(cargo);
     build.current_dir(repo_root()).args(["test", "--workspace", "--no-run", "--quiet", "--profile", profile]);
     build.arg("--target-dir").arg(target_dir);
+    // Cargo gives a test the variables of its package (CARGO_MANIFEST_DIR, CARGO_PKG_*, …). Left
+    // in, they reach build scripts that track them (ring's, through cc, tracks
+    // CARGO_MANIFEST_DIR): ring, rustls and Zenoh's TLS link would be rebuilt here, and again by
+    // the next `cargo build` or `cargo test` from a shell.
+    for (name, _) in std::env::vars_os() {
+        if name.to_str().is_some_and(is_test_package_variable) {
+            build.env_remove(name);
+        }
+    }
     let status = build.status().expect("cargo runs");
     assert!(status.success(), "building {BINARIES:?} from the current source failed: {status}");
     profile_dir.to_path_buf()
+}
+
+/// Whether `name` is one of the variables cargo sets for a test of a package, not for cargo.
+fn is_test_package_variable(name: &str) -> bool {
+    const SET_FOR_THE_TEST: [&str; 6] = [
+        "CARGO_MANIFEST_",
+        "CARGO_PKG_",
+        "CARGO_CRATE_NAME",
+        "CARGO_BIN_",
+        "CARGO_PRIMARY_PACKAGE",
+        "CARGO_TARGET_TMPDIR",
+    ];
+    SET_FOR_THE_TEST.iter().any(|prefix| name.starts_with(prefix))
 }
 
 /// The repository's top directory.
@@ -51,116 +78,62 @@ pub fn repo_root() -> PathBuf {
         .expect("shared/testkit is inside the repository")
 }
 
-/// A private iceoryx2 world for one test: root directory, shm prefix, namespace.
-pub struct Sandbox {
-    pub namespace: String,
-    inner: detour_interface::sandbox::Sandbox,
-}
+/// The sandbox of one test (its root directory, shm prefix and namespace): the workspace's one
+/// sandbox type, with [`TestSandbox`] to start the workspace's binaries inside it.
+pub use detour_link::sandbox::Sandbox;
 
-impl std::ops::Deref for Sandbox {
-    type Target = detour_interface::sandbox::Sandbox;
-    fn deref(&self) -> &Self::Target {
-        &self.inner
-    }
-}
+/// The child process type of every test: always reaped, killed when dropped.
+pub use detour_rt::child::Reaped;
 
-impl Sandbox {
-    pub fn new(test: &str) -> Self {
-        Self {
-            namespace: test.replace(|c: char| !c.is_ascii_alphanumeric(), "-"),
-            inner: detour_interface::sandbox::Sandbox::new("dt"),
-        }
-    }
-
+/// What a test does in its [`Sandbox`]: start the workspace's binaries, attach itself.
+pub trait TestSandbox {
     /// A command for a workspace binary with this sandbox's environment.
-    pub fn command(&self, binary_name: &str) -> Command {
+    fn command(&self, binary_name: &str) -> Command;
+
+    /// Starts `detourd` on this sandbox's namespace with extra arguments.
+    fn daemon(&self, args: &[&str]) -> Reaped;
+
+    /// Starts `detour-sim run SCENARIO --json` on this sandbox's namespace.
+    fn sim(&self, scenario: &Path) -> Reaped;
+
+    /// Attaches the test process to the namespace.
+    fn link(&self, node: &str) -> Link;
+}
+
+impl TestSandbox for Sandbox {
+    fn command(&self, binary_name: &str) -> Command {
         let mut c = Command::new(binary(binary_name));
-        self.inner.apply(&mut c);
+        self.apply(&mut c);
         c.stdin(Stdio::null());
         c
     }
 
-    /// Starts `detourd` on this sandbox's namespace with extra arguments.
-    pub fn daemon(&self, args: &[&str]) -> Process {
+    fn daemon(&self, args: &[&str]) -> Reaped {
         let mut c = self.command("detourd");
         c.arg("--namespace").arg(&self.namespace).args(args).stdout(Stdio::piped()).stderr(Stdio::piped());
-        Process::spawn(c)
+        spawn(c)
     }
 
-    /// Starts `detour-sim run SCENARIO --json` on this sandbox's namespace.
-    pub fn sim(&self, scenario: &Path) -> Process {
+    fn sim(&self, scenario: &Path) -> Reaped {
         let mut c = self.command("detour-sim");
         c.arg("run").arg(scenario).arg("--namespace").arg(&self.namespace).arg("--json");
         c.stdout(Stdio::piped()).stderr(Stdio::piped());
-        Process::spawn(c)
+        spawn(c)
     }
 
-    /// Attaches the test process to the namespace.
-    pub fn link(&self, node: &str) -> Link {
+    fn link(&self, node: &str) -> Link {
         Link::attach(&self.ipc(), &self.namespace, node).expect("the test attaches to its sandbox")
     }
 }
 
-/// A child process that is always reaped: killed and waited for when dropped.
-pub struct Process {
-    child: Option<Child>,
+/// Starts a test's child: killed when the test drops it.
+pub fn spawn(mut command: Command) -> Reaped {
+    Reaped::spawn(&mut command).expect("the binary starts").killed_on_drop()
 }
 
-impl Process {
-    fn spawn(mut command: Command) -> Self {
-        Self::from_child(command.spawn().expect("the binary starts"))
-    }
-
-    /// Takes charge of a child started elsewhere.
-    pub fn from_child(child: Child) -> Self {
-        Self { child: Some(child) }
-    }
-
-    pub fn pid(&self) -> Pid {
-        Pid::from_raw(self.child.as_ref().expect("running").id() as i32)
-    }
-
-    pub fn signal(&self, signal: Signal) {
-        kill(self.pid(), signal).expect("the child can be signalled");
-    }
-
-    /// Whether the process is still running.
-    pub fn is_running(&mut self) -> bool {
-        self.child.as_mut().expect("not yet reaped").try_wait().expect("try_wait works").is_none()
-    }
-
-    /// Waits up to `timeout` for the exit and returns status and output.
-    pub fn wait_with_timeout(mut self, timeout: Duration) -> Output {
-        let deadline = Instant::now() + timeout;
-        let mut child = self.child.take().expect("not yet reaped");
-        while child.try_wait().expect("try_wait works").is_none() {
-            if Instant::now() > deadline {
-                let _ = child.kill();
-                let output = child.wait_with_output().expect("output of the killed child");
-                panic!(
-                    "child did not exit within {timeout:?}; stderr:\n{}",
-                    String::from_utf8_lossy(&output.stderr)
-                );
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        child.wait_with_output().expect("output of the exited child")
-    }
-
-    /// SIGTERM, then the exit status and output.
-    pub fn stop(self) -> Output {
-        self.signal(Signal::SIGTERM);
-        self.wait_with_timeout(Duration::from_secs(10))
-    }
-}
-
-impl Drop for Process {
-    fn drop(&mut self) {
-        if let Some(mut child) = self.child.take() {
-            let _ = child.kill();
-            let _ = child.wait();
-        }
-    }
+/// Takes charge of a child started elsewhere: killed when the test drops it.
+pub fn take_charge(child: Child) -> Reaped {
+    Reaped::from_child(child).killed_on_drop()
 }
 
 /// The exit code of a finished process (panics on death by signal).

@@ -19,10 +19,10 @@
 
 use detour_core::avoidance::Strategy;
 use detour_core::boundary_following::Side;
-use detour_core::cycle::Mode;
 use detour_core::frames::{Pose, SENSOR_ANGLES_RAD, SENSOR_COUNT};
 use detour_core::kinematics::RobotGeometry;
 use detour_interface::messages::{DaemonStatus, side_name};
+use detour_interface::mode::Mode;
 use serde_json::{Value, json};
 
 /// The topics: (topic, schema name).
