@@ -1,5 +1,5 @@
 //! Figure 2c: the floor of any shared-memory transport on this machine. Two threads, pinned and
-//! scheduled as the ping-pong's two ends ([`super::ipc_pingpong::pin_to`]), hand one cache line
+//! scheduled as the ping-pong's two ends (`ipc_pingpong::pin_to`), hand one cache line
 //! back and forth: the pinging thread stores a sequence number into its line, the echo spins
 //! until it sees it and stores it into the other line, and so on; timed as the ping-pong is
 //! ([`super::round_trip`]). A shared-memory message cannot reach the other CPU faster than one

@@ -12,7 +12,7 @@ pub struct Cli {
     /// Configuration file (TOML). Without one, the built-in defaults (Demo 4.1) apply.
     #[arg(long, short)]
     pub config: Option<PathBuf>,
-    /// Robot namespace: the channels are detour/<NAMESPACE>/… (overrides ipc.namespace).
+    /// Robot namespace: the channels are detour/NAMESPACE/… (overrides ipc.namespace).
     #[arg(long, short)]
     pub namespace: Option<String>,
     /// Validate the configuration and exit (0 when valid, 78 when not).

@@ -51,7 +51,7 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Fit Eq. (4.15) to a measured IR table (CSV: V_raw,d in metres) and print the [ir] section.
+    /// Fit Eq. (4.15) to a measured IR table (CSV: V_raw,d in metres) and print the `[ir]` section.
     Calibrate {
         /// The table, e.g. shared/core/data/table_4_2.csv.
         table: PathBuf,

@@ -2,7 +2,7 @@
 //!
 //! iceoryx2 connects a port to new peers inside `send` and `receive`, on the loop's thread,
 //! each time the peer list changes, and retries then every peer it could not connect. A
-//! real-time link lets it wait for no peer ([`REALTIME_PEER_TIMEOUT`](crate::ipc::REALTIME_PEER_TIMEOUT)),
+//! real-time link lets it wait for no peer ([`REALTIME_PEER_TIMEOUT`](crate::link::REALTIME_PEER_TIMEOUT)),
 //! so a peer whose memory cannot be mapped costs one failed `open` per change. A legitimate peer
 //! can fail too, when it is caught while still initialising its memory, and iceoryx2 would not
 //! try it again until the list changes for another reason. [`PeerRetry`] changes it: at most
