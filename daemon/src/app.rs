@@ -11,10 +11,14 @@ use detour_interface::exit::ExitCode;
 use detour_interface::ipc::Channel;
 use detour_link::peer_retry::PeerRetry;
 use detour_link::{AnnouncementError, IpcError, Link};
+use detour_record::record::ResumedGoal;
 use nalgebra::Point2;
 
 use crate::goal_file::{GoalFile, GoalSaver};
 use crate::ports::IpcPorts;
+use crate::record_ring::RecordRing;
+use crate::record_writer::RecordWriter;
+use crate::recording_ports::{RecordingPorts, cycle_record};
 use crate::runtime_watch::RuntimeWatch;
 use crate::supervisor::{Heartbeat, Supervisor};
 
@@ -51,19 +55,24 @@ pub fn run(config: &DaemonConfig, namespace: &str, shutdown: &AtomicBool) -> Res
     // ports could not connect are retried on another (both started here, before the loop takes
     // its real-time settings).
     let link = Link::attach_realtime(&config.ipc, namespace, "detourd")?;
-    let (mut ports, goal_intake) = IpcPorts::open(&link, &config.ipc)?;
+    let (ports, goal_intake) = IpcPorts::open(&link, &config.ipc)?;
+    let ring = config.record.enabled.then(|| Arc::new(RecordRing::new(RecordRing::CAPACITY)));
+    let mut ports = RecordingPorts::new(ports, ring.clone());
     let peer_retry = PeerRetry::start(&config.ipc, namespace, link.failed_connections())?;
     let announcement = link.announcement(Channel::WheelCmd)?;
     std::thread::scope(|scope| {
         // Threads started from here on inherit the loop's real-time settings: start the
-        // supervisor, the watcher and the goal saver first, so they never compete with the loop
-        // at its priority or on its pinned CPU.
+        // supervisor, the watcher, the goal saver and the record's writer first, so they never
+        // compete with the loop at its priority or on its pinned CPU.
         let heartbeat = Arc::new(Heartbeat::default());
         let supervisor = Supervisor::start(Arc::clone(&heartbeat));
         let watch = RuntimeWatch::start(scope, announcement, shutdown);
         let goal_file = GoalFile::of(&link);
         let saved = goal_file.load();
         let mut goal_saver = GoalSaver::start(goal_file.clone(), saved);
+        let resumed = saved.map(|(goal, timestamp_ns)| ResumedGoal::new(goal.x, goal.y, timestamp_ns));
+        let recorder =
+            ring.as_ref().map(|ring| RecordWriter::start(config, namespace, resumed, Arc::clone(ring)));
         let end = config.realtime.apply().map_err(RunError::from).map(|()| {
             let settings = LoopSettings::from_config(config);
             let goal = config.goal.map(|g| Point2::new(g.x, g.y));
@@ -82,8 +91,14 @@ pub fn run(config: &DaemonConfig, namespace: &str, shutdown: &AtomicBool) -> Res
             control.run(&MonotonicClock, &mut ports, shutdown, |c| {
                 heartbeat.beat(c);
                 goal_saver.offer(c.stamped_goal());
+                if let Some(ring) = &ring {
+                    ring.offer(cycle_record(c));
+                }
             })
         });
+        if let Some(recorder) = recorder {
+            recorder.stop();
+        }
         goal_saver.stop();
         goal_intake.stop();
         peer_retry.stop();

@@ -151,13 +151,14 @@ class DurationStats(_Payload):
 
 
 class DaemonStatus(_Payload):
-    """The daemon's state and loop health, published at the status rate (336 bytes).
+    """The daemon's state and loop health, published at the status rate (352 bytes).
 
-    Version 2 appends what the strategy is doing (``strategy`` … ``vy_m_s``); the fields of
-    version 1 keep their offsets.
+    Version 2 appends what the strategy is doing (``strategy`` … ``vy_m_s``), version 3 the
+    state of the daemon's record (``record_state``, ``record_dropped``); earlier fields keep
+    their offsets.
     """
 
-    _type_name_ = "detour::DaemonStatus::v2"
+    _type_name_ = "detour::DaemonStatus::v3"
     _fields_ = [
         ("seq", ctypes.c_uint64),
         ("timestamp_ns", ctypes.c_uint64),
@@ -194,6 +195,9 @@ class DaemonStatus(_Payload):
         ("speed_scale", ctypes.c_double),  # (guarded) safety layer's speed factor, [0, 1]
         ("vx_m_s", ctypes.c_double),  # commanded translation, robot frame: forward
         ("vy_m_s", ctypes.c_double),  # and to the left, m/s
+        ("record_state", ctypes.c_uint32),  # RecordState wire value
+        ("reserved", ctypes.c_uint32),  # always 0
+        ("record_dropped", ctypes.c_uint64),  # record items dropped
     ]
 
 
@@ -213,7 +217,7 @@ EXPECTED_SIZES = {
     Goal: 32,
     WheelCommand: 80,
     DurationStats: 48,
-    DaemonStatus: 336,
+    DaemonStatus: 352,
 }
 """Sizes pinned by ``docs/interface.md``; checked when this module is imported."""
 
@@ -281,6 +285,14 @@ class FollowSide(enum.IntEnum):
     NONE = 0  # not following a boundary
     LEFT = 1  # the boundary is on the robot's left
     RIGHT = 2  # the boundary is on the robot's right
+
+
+class RecordState(enum.IntEnum):
+    """The state of the daemon's record (``DaemonStatus.record_state``)."""
+
+    OFF = 0  # [record] enabled = false
+    ON = 1  # recording
+    STOPPED = 2  # recording stopped (disk full or failing: see the daemon's log); the loop runs on
 
 
 # ---------------------------------------------------------------------------------------------
@@ -663,11 +675,11 @@ def _main(argv: list[str]) -> int:
         "--channels", action="store_true", help="print the channels, type names and QoS as JSON"
     )
     parser.add_argument(
-        "--enums", action="store_true", help="print the wire values of Mode, Strategy, FollowSide as JSON"
+        "--enums", action="store_true", help="print the wire values of Mode, Strategy, FollowSide, RecordState as JSON"
     )
     args = parser.parse_args(argv)
     if args.enums:
-        print(json.dumps({e.__name__: {m.name: m.value for m in e} for e in (Mode, Strategy, FollowSide)}))
+        print(json.dumps({e.__name__: {m.name: m.value for m in e} for e in (Mode, Strategy, FollowSide, RecordState)}))
         return 0
     if args.channels:
         table = {

@@ -13,6 +13,8 @@
 //! - [`sweep`]: randomised scenarios in-process, in parallel, each reproducible from its seed.
 //! - [`record`] and [`plot`]: the recorded path as CSV and as SVG; [`mcap_export`]: as MCAP;
 //!   [`shadow`]: a live run's obstacle memory, from the samples the driver sent.
+//! - [`replay`]: `detour-sim replay`, a daemon's record fed back through the loop and compared
+//!   command by command.
 //! - [`live`]: the real-time runner against `detourd` over iceoryx2; [`demo`]: Demo 4.1 in
 //!   one command.
 
@@ -25,6 +27,7 @@ pub mod physics;
 pub mod play;
 pub mod plot;
 pub mod record;
+pub mod replay;
 pub mod scenario;
 pub mod sensors;
 pub mod shadow;

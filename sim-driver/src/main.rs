@@ -10,6 +10,7 @@ use detour_core::avoidance::Strategy;
 use detour_interface::exit::ExitCode as Exit;
 use detour_sim::demo::{passed, run_demo, table};
 use detour_sim::play::Play;
+use detour_sim::replay::{ReplayOptions, ReplayReport, replay};
 use detour_sim::simulation::Report;
 use detour_sim::sweep::{Summary, SweepConfig, render, summary::Strategies, sweep_strategies};
 
@@ -76,6 +77,26 @@ enum Command {
         #[arg(long, value_delimiter = ',', value_parser = parse_strategy)]
         strategy: Vec<Strategy>,
     },
+    /// Replay a daemon's record (a segment, or the record directory) through the control loop
+    /// and compare every command with the recorded one, bit for bit. Exits 0 when all are
+    /// equal, 5 when one differs (the first divergent cycle is named with both commands).
+    Replay {
+        /// A segment (detour-*.mcap) or a directory of them, e.g. /var/lib/detour/record.
+        record: PathBuf,
+        /// Replay with this configuration instead of the recorded one (a what-if): where and
+        /// how the commands would have differed.
+        #[arg(long, short)]
+        config: Option<PathBuf>,
+        /// Compare only the cycles from this many seconds after the run's first.
+        #[arg(long)]
+        from: Option<f64>,
+        /// Compare only the cycles up to this many seconds after the run's first.
+        #[arg(long)]
+        to: Option<f64>,
+        /// Print the result as one JSON object on the last line of stdout.
+        #[arg(long)]
+        json: bool,
+    },
     /// Demo 4.1: start detourd, run the free scenario, and the obstacle scenario with both
     /// strategies; draw every path. Exits 0 when every run but the handout's obstacle run
     /// (the lab's reproduction, reported whatever its outcome) reached its goal.
@@ -95,7 +116,8 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     // The sweep runs the daemon's loop in-process: its per-run logs would drown the table.
-    let quiet = matches!(cli.command, Command::Sweep { .. });
+    // So does a replay's, once per recorded mode change.
+    let quiet = matches!(cli.command, Command::Sweep { .. } | Command::Replay { .. });
     let _log = detour_rt::process::init_logging(if quiet { "warn" } else { "info" });
     let shutdown = match detour_rt::process::shutdown_on_signals() {
         Ok(flag) => flag,
@@ -123,6 +145,9 @@ fn main() -> ExitCode {
         Command::Sweep { runs, sweep, config, json, out, emit, strategy } => {
             let paths = SweepPaths { sweep: sweep.as_deref(), config: config.as_deref(), out: &out };
             run_sweep(runs, paths, json, emit, &strategy, &shutdown)
+        }
+        Command::Replay { record, config, from, to, json } => {
+            run_replay(&record, config.as_deref(), (from, to), json)
         }
         Command::Demo { out, daemon, config } => {
             let daemon = daemon.unwrap_or_else(|| {
@@ -185,6 +210,34 @@ fn parse_strategy(name: &str) -> Result<Strategy, UnknownStrategy> {
         .into_iter()
         .find(|s| s.name() == name)
         .ok_or_else(|| UnknownStrategy(name.to_owned()))
+}
+
+fn run_replay(
+    record: &Path,
+    config: Option<&Path>,
+    (from_s, to_s): (Option<f64>, Option<f64>),
+    json: bool,
+) -> ExitCode {
+    let what_if = match config.map(DaemonConfig::load).transpose() {
+        Ok(c) => c,
+        Err(e) => return fail(Exit::Config, &e.to_string()),
+    };
+    let options = ReplayOptions { what_if: what_if.as_ref(), from_s, to_s };
+    match replay(record, options) {
+        Ok(report) if json => {
+            println!("{}", serde_json::to_string(&report).expect("reports serialise"));
+            replay_exit(&report)
+        }
+        Ok(report) => {
+            print!("{}", report.render());
+            replay_exit(&report)
+        }
+        Err(e) => fail(e.exit_code(), &e.to_string()),
+    }
+}
+
+fn replay_exit(report: &ReplayReport) -> ExitCode {
+    if report.equal { ExitCode::SUCCESS } else { Exit::Diverged.into() }
 }
 
 /// The files a sweep reads and the directory it writes.

@@ -201,6 +201,7 @@ pub fn render(namespace: &str, s: &DaemonStatus) -> String {
             format!("IR {}, pose {}, goal {}", s.rejected_ir, s.rejected_pose, s.rejected_goal),
         ),
         ("Stale events", s.stale_events.to_string()),
+        ("Record", format!("{}, {} items dropped", s.record_state_name(), s.record_dropped)),
     ];
     rows.iter().map(|(k, v)| format!("{k:<18}: {v}\n")).collect()
 }
@@ -243,5 +244,7 @@ pub fn to_json(namespace: &str, s: &DaemonStatus) -> serde_json::Value {
         "rejected_pose": s.rejected_pose,
         "rejected_goal": s.rejected_goal,
         "stale_events": s.stale_events,
+        "record": s.record_state_name(),
+        "record_dropped": s.record_dropped,
     })
 }

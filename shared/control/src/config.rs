@@ -48,6 +48,8 @@ pub struct DaemonConfig {
     pub robot: RobotGeometry,
     /// `[ir]`: the Eq. (4.15) calibration (see `detourd calibrate`).
     pub ir: IrCalibration,
+    /// `[record]`: the black box: where the record of every cycle goes, and how much of it.
+    pub record: RecordConfig,
 }
 
 /// `[loop]`.
@@ -149,6 +151,50 @@ pub struct GoalConfig {
     /// Metres, base frame; |x|, |y| ≤ 10 000 (the goal channel's limit).
     pub x: f64,
     pub y: f64,
+}
+
+/// `[record]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecordConfig {
+    /// Record every sample, cycle, status and event (default true).
+    pub enabled: bool,
+    /// The directory of the segments (default `/var/lib/detour/record`, under the unit's
+    /// `StateDirectory=`); `DETOUR_RECORD_DIR` overrides it. Created when missing.
+    pub directory: String,
+    /// The segments together stay below this size, MiB (default 1024; 1 to 1 000 000): the
+    /// oldest go first.
+    pub max_total_mib: f64,
+    /// A segment ends after this long, s (default 600; 1 to 86 400), or at a fifth of
+    /// `max_total_mib`, whichever comes first.
+    pub segment_s: f64,
+}
+
+impl Default for RecordConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            directory: "/var/lib/detour/record".into(),
+            max_total_mib: 1024.0,
+            segment_s: 600.0,
+        }
+    }
+}
+
+impl RecordConfig {
+    /// The directory in force: `DETOUR_RECORD_DIR` if set, else `directory`.
+    pub fn resolved_directory(&self) -> std::path::PathBuf {
+        std::env::var_os(detour_interface::ipc::RECORD_DIR_ENV)
+            .map_or_else(|| self.directory.clone().into(), Into::into)
+    }
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        if self.directory.is_empty() {
+            return Err(ConfigError::new("record.directory", "must name a directory"));
+        }
+        require_within("record.max_total_mib", self.max_total_mib, 1.0..=1e6, "MiB")?;
+        require_within("record.segment_s", self.segment_s, 1.0..=86_400.0, "s")
+    }
 }
 
 /// The largest configuration file read, bytes: a real one is a few KiB, and `--config
@@ -290,6 +336,7 @@ impl DaemonConfig {
         self.ipc.validate()?;
         self.realtime.validate(self.deadline_ns())?;
         self.monitor.validate()?;
+        self.record.validate()?;
         self.controller().map(|_| ())
     }
 }
@@ -434,6 +481,9 @@ mod tests {
             ("[realtime]\ntimer_slack_ns = 0\n", "realtime.timer_slack_ns"),
             ("[realtime]\nprefault_stack_kib = 100000000\n", "realtime.prefault_stack_kib"),
             ("[realtime]\ncpu_affinity = [1023]\n", "realtime.cpu_affinity"),
+            ("[record]\nmax_total_mib = 0.5\n", "record.max_total_mib"),
+            ("[record]\nsegment_s = nan\n", "record.segment_s"),
+            ("[record]\ndirectory = \"\"\n", "record.directory"),
         ];
         for (text, key) in cases {
             assert_eq!(key_of(text), key, "{text}");

@@ -109,6 +109,20 @@ impl LoopSettings {
     }
 }
 
+/// When one cycle ran: what the deadline monitor measures it by. A recording keeps it, so a
+/// replay accounts each cycle exactly as the run did ([`ControlLoop::account`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct CycleTiming {
+    /// The release the cycle counts from.
+    pub release_ns: u64,
+    /// When the cycle started: the `now_ns` of [`ControlLoop::cycle`].
+    pub wake_ns: u64,
+    /// When the cycle had published its command.
+    pub done_ns: u64,
+    /// Releases that passed while the cycle ran (an overrun).
+    pub skipped: u64,
+}
+
 /// Why [`ControlLoop::run`] returned.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LoopEnd {
@@ -148,6 +162,8 @@ pub struct ControlLoop {
     status_seq: u64,
     first_release_ns: u64,
     last_release_ns: u64,
+    /// The last cycle's timing, as given to the deadline monitor.
+    timing: CycleTiming,
     ages_ns: (u64, u64),
 }
 
@@ -175,6 +191,7 @@ impl ControlLoop {
             status_seq: 0,
             first_release_ns: 0,
             last_release_ns: 0,
+            timing: CycleTiming::default(),
             ages_ns: (u64::MAX, u64::MAX),
         }
     }
@@ -196,6 +213,11 @@ impl ControlLoop {
     /// among it), as of the last step.
     pub fn state(&self) -> &ControllerState {
         &self.state
+    }
+
+    /// The last cycle's timing, as given to the deadline monitor.
+    pub fn last_timing(&self) -> CycleTiming {
+        self.timing
     }
 
     /// The goal being pursued, if any.
@@ -236,9 +258,9 @@ impl ControlLoop {
             let newest_before = self.newest_ir_ns();
             self.cycle(wakeup.at_ns, ports);
             let done = clock.now_ns();
-            let released = releaser.finish(&wakeup, newest_before, self.newest_ir_ns(), done);
-            self.last_release_ns = released.release_ns;
-            self.monitor_cycle(released, wakeup.at_ns, done);
+            let Released { release_ns, skipped } =
+                releaser.finish(&wakeup, newest_before, self.newest_ir_ns(), done);
+            self.account(CycleTiming { release_ns, wake_ns: wakeup.at_ns, done_ns: done, skipped });
             if self.monitor.cycles.is_multiple_of(self.settings.status_every) {
                 let status = self.status(done);
                 let sent = ports.publish_status(&status);
@@ -262,15 +284,20 @@ impl ControlLoop {
         self.ir.latest.map(|s| s.timestamp_ns)
     }
 
-    /// Reports a cycle that started at `wake` and finished at `done` to the deadline monitor.
-    fn monitor_cycle(&mut self, released: Released, wake: u64, done: u64) {
-        let verdict = self.monitor.record(released.release_ns, wake, done, released.skipped);
+    /// Reports the cycle just run to the deadline monitor, whose verdict holds the next cycles
+    /// after sustained misses. [`ControlLoop::run`] calls it after each cycle; a replay calls it
+    /// with the recorded timing.
+    pub fn account(&mut self, timing: CycleTiming) {
+        let CycleTiming { release_ns, wake_ns: wake, done_ns: done, skipped } = timing;
+        self.timing = timing;
+        self.last_release_ns = release_ns;
+        let verdict = self.monitor.record(release_ns, wake, done, skipped);
         if let Verdict::Missed { warn: Some(misses) } = verdict {
             tracing::warn!(
                 misses_since_last_warning = misses,
                 total = self.monitor.deadline_misses,
                 execution_us = (done - wake) / 1000,
-                lateness_us = wake.saturating_sub(released.release_ns) / 1000,
+                lateness_us = wake.saturating_sub(release_ns) / 1000,
                 deadline_us = self.settings.deadline_ns / 1000,
                 "deadline missed"
             );
@@ -437,6 +464,10 @@ impl ControlLoop {
             speed_scale: d.map_or(1.0, |d| d.speed_scale),
             vx_m_s: velocity.x,
             vy_m_s: velocity.y,
+            // The record is the daemon's, not the loop's: its ports fill these in.
+            record_state: 0,
+            reserved: 0,
+            record_dropped: 0,
         }
     }
 

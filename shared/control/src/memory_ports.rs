@@ -1,7 +1,9 @@
 //! Ports in memory: what an in-process simulation and the loop's tests plug into
 //! [`ControlLoop`](crate::control_loop::ControlLoop) instead of iceoryx2. Each inbox behaves
 //! like a subscriber of its channel: it holds at most the channel's buffer size, and a full
-//! inbox drops its oldest sample (iceoryx2's safe overflow). Buffers are allocated once.
+//! inbox drops its oldest sample (iceoryx2's safe overflow). Buffers are allocated once. A
+//! replay's inboxes ([`MemoryPorts::unbounded`]) keep every sample: each cycle gets exactly
+//! the samples the record says the daemon received in it.
 
 use std::collections::VecDeque;
 
@@ -21,6 +23,10 @@ impl<T> Inbox<T> {
     fn for_channel(channel: Channel) -> Self {
         let capacity = channel.qos().subscriber_buffer_size;
         Self { buffer: VecDeque::with_capacity(capacity), capacity }
+    }
+
+    fn unbounded() -> Self {
+        Self { buffer: VecDeque::new(), capacity: usize::MAX }
     }
 
     /// Delivers a sample, dropping the oldest waiting one when the inbox is full.
@@ -73,6 +79,19 @@ impl Default for MemoryPorts {
             ir: Inbox::for_channel(Channel::Ir),
             pose: Inbox::for_channel(Channel::Pose),
             goal: Inbox::for_channel(Channel::Goal),
+            commands: Outbox::default(),
+            status: Outbox::default(),
+        }
+    }
+}
+
+impl MemoryPorts {
+    /// Ports whose inboxes never drop a sample (and allocate as they grow): a replay's.
+    pub fn unbounded() -> Self {
+        Self {
+            ir: Inbox::unbounded(),
+            pose: Inbox::unbounded(),
+            goal: Inbox::unbounded(),
             commands: Outbox::default(),
             status: Outbox::default(),
         }

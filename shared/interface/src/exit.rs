@@ -11,6 +11,8 @@ pub enum ExitCode {
     Collision = 3,
     /// `detour-sim run`: the goal was not reached in the scenario's time.
     Timeout = 4,
+    /// `detour-sim replay`: a replayed command differs from the recorded one.
+    Diverged = 5,
     /// A command-line argument is invalid (EX_USAGE).
     Usage = 64,
     /// An input file's data is unusable, e.g. a calibration table (EX_DATAERR).

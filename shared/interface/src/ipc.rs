@@ -16,6 +16,9 @@ use serde::{Deserialize, Serialize};
 pub const ROOT_ENV: &str = "DETOUR_IPC_ROOT";
 /// Environment variable that overrides `ipc.prefix` for every Detour process.
 pub const PREFIX_ENV: &str = "DETOUR_IPC_PREFIX";
+/// Environment variable that overrides `detourd`'s `[record] directory` (tests and demos point
+/// it into their sandbox).
+pub const RECORD_DIR_ENV: &str = "DETOUR_RECORD_DIR";
 /// The runtime directory systemd creates for the unit (`RuntimeDirectory=detour`): the default
 /// root path of the user it belongs to, since only root can create entries in `/run`.
 pub const SERVICE_ROOT: &str = "/run/detour/";

@@ -103,12 +103,13 @@ pub struct DurationStats {
 /// The daemon's state and loop health, published at the status rate.
 ///
 /// Version 2 appends what the strategy is doing (`strategy` … `vy_m_s`) to version 1's fields,
-/// which keep their offsets.
+/// version 3 the state of the daemon's record (`record_state`, `record_dropped`); earlier
+/// fields keep their offsets.
 #[derive(
     Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable, KnownLayout,
 )]
 #[repr(C)]
-#[type_name("detour::DaemonStatus::v2")]
+#[type_name("detour::DaemonStatus::v3")]
 pub struct DaemonStatus {
     pub seq: u64,
     pub timestamp_ns: u64,
@@ -176,7 +177,21 @@ pub struct DaemonStatus {
     /// y_R (to the left). The guarded strategy translates sideways; the handout's never does.
     pub vx_m_s: f64,
     pub vy_m_s: f64,
+    /// The daemon's record: [`RECORD_OFF`], [`RECORD_ON`] or [`RECORD_STOPPED`].
+    pub record_state: u32,
+    /// Always 0.
+    pub reserved: u32,
+    /// Record items dropped: the writer fell behind, or recording stopped.
+    pub record_dropped: u64,
 }
+
+/// [`DaemonStatus::record_state`]: recording is off (`[record] enabled = false`).
+pub const RECORD_OFF: u32 = 0;
+/// [`DaemonStatus::record_state`]: recording.
+pub const RECORD_ON: u32 = 1;
+/// [`DaemonStatus::record_state`]: recording stopped (the disk is full or failing, or the record
+/// directory cannot be created; the daemon's log says which); the loop runs on.
+pub const RECORD_STOPPED: u32 = 2;
 
 /// [`DaemonStatus::follow_side`]: not following a boundary.
 pub const FOLLOW_SIDE_NONE: u32 = 0;
@@ -223,6 +238,17 @@ impl DaemonStatus {
     pub fn clearance(&self) -> Option<f64> {
         (self.has_clearance == 1).then_some(self.clearance_m)
     }
+
+    /// The record's state as `detourctl status` names it (`unknown` for a value this version
+    /// does not know).
+    pub fn record_state_name(&self) -> &'static str {
+        match self.record_state {
+            RECORD_OFF => "off",
+            RECORD_ON => "recording",
+            RECORD_STOPPED => "stopped",
+            _ => "unknown",
+        }
+    }
 }
 
 /// The iceoryx2 type name of a payload (e.g. `detour::Goal::v1`): the network encoding tag of
@@ -263,7 +289,7 @@ mod tests {
             [16, 40, 48, 56, 64, 72, 76]
         );
         assert_eq!(size_of::<DurationStats>(), 48);
-        assert_eq!(size_of::<DaemonStatus>(), 336);
+        assert_eq!(size_of::<DaemonStatus>(), 352);
         assert_eq!(
             [
                 offset_of!(DaemonStatus, mode),
@@ -300,8 +326,11 @@ mod tests {
                 offset_of!(DaemonStatus, speed_scale),
                 offset_of!(DaemonStatus, vx_m_s),
                 offset_of!(DaemonStatus, vy_m_s),
+                offset_of!(DaemonStatus, record_state),
+                offset_of!(DaemonStatus, reserved),
+                offset_of!(DaemonStatus, record_dropped),
             ],
-            [288, 292, 296, 300, 304, 312, 320, 328]
+            [288, 292, 296, 300, 304, 312, 320, 328, 336, 340, 344]
         );
     }
 
@@ -316,7 +345,9 @@ mod tests {
             + 2 * size_of::<DurationStats>()
             + 6 * size_of::<u64>()
             + 4 * size_of::<u32>()
-            + 4 * size_of::<f64>();
+            + 4 * size_of::<f64>()
+            + 2 * size_of::<u32>()
+            + size_of::<u64>();
         assert_eq!(fields, size_of_val(&s));
         assert_eq!(size_of::<DurationStats>(), 6 * size_of::<u64>());
     }
@@ -333,6 +364,9 @@ mod tests {
             let wire = DaemonStatus::follow_side_wire(side);
             assert_eq!(DaemonStatus { follow_side: wire, ..Default::default() }.follow_side(), side);
         }
+        let names = [RECORD_OFF, RECORD_ON, RECORD_STOPPED, 3]
+            .map(|record_state| DaemonStatus { record_state, ..Default::default() }.record_state_name());
+        assert_eq!(names, ["off", "recording", "stopped", "unknown"]);
     }
 
     #[test]
@@ -349,7 +383,7 @@ mod tests {
             ]
         };
         for name in names {
-            let version = if name.starts_with("detour::DaemonStatus::") { "::v2" } else { "::v1" };
+            let version = if name.starts_with("detour::DaemonStatus::") { "::v3" } else { "::v1" };
             assert!(name.starts_with("detour::") && name.ends_with(version), "{name}");
         }
     }

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use detour_interface::ipc::{IpcConfig, PREFIX_ENV, ROOT_ENV, current_uid};
+use detour_interface::ipc::{IpcConfig, PREFIX_ENV, RECORD_DIR_ENV, ROOT_ENV, current_uid};
 
 use crate::link::{IpcError, Link};
 
@@ -63,9 +63,17 @@ impl Sandbox {
         Link::attach_at(&self.root.display().to_string(), &self.prefix, namespace, node_name)
     }
 
-    /// Points a child process at this sandbox.
+    /// Points a child process at this sandbox, its daemons' records at [`Sandbox::record_dir`].
     pub fn apply(&self, command: &mut Command) {
-        command.env(ROOT_ENV, &self.root).env(PREFIX_ENV, &self.prefix);
+        command
+            .env(ROOT_ENV, &self.root)
+            .env(PREFIX_ENV, &self.prefix)
+            .env(RECORD_DIR_ENV, self.record_dir());
+    }
+
+    /// Where the daemons this sandbox starts keep their record.
+    pub fn record_dir(&self) -> PathBuf {
+        self.root.join(RECORD_SUBDIR)
     }
 
     /// Shared-memory objects of this sandbox, apart from iceoryx2's node-counter segment (one
@@ -75,12 +83,14 @@ impl Sandbox {
     }
 
     /// Files (not directories) under the root path, apart from the daemons' saved goals
-    /// (`<namespace>.goal`, kept across restarts by design).
+    /// (`<namespace>.goal`) and records ([`RECORD_SUBDIR`]), kept across restarts by design.
     pub fn runtime_files(&self) -> Vec<PathBuf> {
         fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
             for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
                 let path = entry.path();
-                if path.is_dir() {
+                if path.file_name().is_some_and(|n| n == RECORD_SUBDIR) {
+                    continue;
+                } else if path.is_dir() {
                     walk(&path, out)
                 } else if path.extension().is_none_or(|e| e != "goal") {
                     out.push(path)
@@ -92,6 +102,9 @@ impl Sandbox {
         files
     }
 }
+
+/// The directory under a sandbox's root that holds its daemons' records.
+pub const RECORD_SUBDIR: &str = "record";
 
 /// The root directory, shared-memory prefix and lock file of the sandbox `id`.
 fn layout(id: &str) -> (PathBuf, String, PathBuf) {
