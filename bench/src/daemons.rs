@@ -13,6 +13,8 @@ use detour_rt::{monotonic_now_ns, sleep_until_ns};
 use serde::Serialize;
 
 use super::stats::Distribution;
+use detourd::record_writer::THREAD_NAME;
+
 use super::{Figure, Sandbox, machine, sibling};
 
 /// A `detourd` child at a given rate, on its own namespace; stopped and reaped when dropped.
@@ -40,12 +42,23 @@ impl Daemon {
     /// CPU time of all its threads so far, ns (the scheduler's own accounting, from
     /// `/proc/<pid>/task/*/schedstat`, which resolves nanoseconds where `stat` has 10 ms ticks).
     fn cpu_ns(&self) -> u64 {
+        self.threads_cpu_ns(|_| true)
+    }
+
+    /// CPU time so far of its threads named `name`, ns.
+    fn thread_cpu_ns(&self, name: &str) -> u64 {
+        self.threads_cpu_ns(|task| std::fs::read_to_string(task.join("comm")).is_ok_and(|c| c.trim() == name))
+    }
+
+    fn threads_cpu_ns(&self, counted: impl Fn(&std::path::Path) -> bool) -> u64 {
         let tasks = std::fs::read_dir(format!("/proc/{}/task", self.process.id()));
         tasks
             .into_iter()
             .flatten()
             .flatten()
-            .filter_map(|task| std::fs::read_to_string(task.path().join("schedstat")).ok())
+            .map(|task| task.path())
+            .filter(|task| counted(task))
+            .filter_map(|task| std::fs::read_to_string(task.join("schedstat")).ok())
             .filter_map(|line| line.split_whitespace().next().and_then(|ns| ns.parse::<u64>().ok()))
             .sum()
     }
@@ -478,6 +491,23 @@ pub struct Cost {
     pub cycles: u64,
 }
 
+/// Publishes from each of `drivers` at min(rate, 100 Hz), like a robot's sensors, for
+/// `seconds`, then waits for one more status message; returns the time it took, ns.
+fn feed_for(drivers: &mut [Driver], rate_hz: f64, seconds: f64, stop: &AtomicBool) -> f64 {
+    let (start, period) = (monotonic_now_ns(), (1e9 / rate_hz.min(100.0)) as u64);
+    let mut next = start;
+    while monotonic_now_ns() - start < (seconds * 1e9) as u64 && !stop.load(Ordering::Relaxed) {
+        next += period;
+        let _ = sleep_until_ns(next);
+        for d in drivers.iter_mut() {
+            d.publish();
+            let _ = d.commands.latest();
+        }
+    }
+    std::thread::sleep(Duration::from_millis(150));
+    (monotonic_now_ns() - start) as f64
+}
+
 /// CPU time per cycle and resident memory of `daemons` daemons at `rate_hz`, each fed as
 /// `feed` says: at min(rate, 100 Hz) like a robot's sensors, or not at all.
 pub fn cost(
@@ -502,18 +532,8 @@ pub fn cost(
     }
     let cpu_before: Vec<u64> = running.iter().map(Daemon::cpu_ns).collect();
     let status_before: Vec<Option<DaemonStatus>> = drivers.iter().map(Driver::latest_status).collect();
-    let (start, period) = (monotonic_now_ns(), (1e9 / rate_hz.min(100.0)) as u64);
-    let mut next = start;
-    while monotonic_now_ns() - start < (seconds * 1e9) as u64 && !stop.load(Ordering::Relaxed) {
-        next += period;
-        let _ = sleep_until_ns(next);
-        for d in drivers.iter_mut().filter(|_| feed != Feed::Idle) {
-            d.publish();
-            let _ = d.commands.latest();
-        }
-    }
-    std::thread::sleep(Duration::from_millis(150)); // one more status message
-    let elapsed = (monotonic_now_ns() - start) as f64;
+    let fed = if feed == Feed::Idle { &mut [][..] } else { &mut drivers[..] };
+    let elapsed = feed_for(fed, rate_hz, seconds, stop);
     let mut total = (0u64, 0u64, 0u64, 0u64); // cpu, cycles, rss, misses
     for (i, daemon) in running.iter().enumerate() {
         let after = drivers[i].latest_status().unwrap_or_default();
@@ -533,4 +553,56 @@ pub fn cost(
         deadline_misses: total.3,
         cycles: total.1,
     }
+}
+
+/// One row of the record's cost: the real daemon at `rate_hz`, recording (its default), fed at
+/// min(rate, 100 Hz).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RecordCost {
+    pub rate_hz: f64,
+    /// CPU time of the record's writer thread over the wall-clock time, percent of one CPU.
+    pub writer_cpu_percent: f64,
+    /// CPU time of all the daemon's threads per cycle, ns.
+    pub cpu_ns_per_cycle: f64,
+    /// The size of the record it wrote, per hour of running.
+    pub bytes_per_hour: f64,
+    /// Record items it dropped (the status's `record_dropped`).
+    pub items_dropped: u64,
+}
+
+/// The record's cost in the real daemon at `rate_hz` over `seconds`.
+pub fn record_cost(sandbox: &Sandbox, rate_hz: f64, seconds: f64, stop: &AtomicBool) -> RecordCost {
+    let name = format!("record-{}", rate_hz as u64);
+    let daemon = Daemon::start(sandbox, &name, rate_hz);
+    let mut driver = Driver::attach(sandbox, &name, false);
+    driver.wait_for_daemon(&name);
+    let (cpu_before, writer_before) = (daemon.cpu_ns(), daemon.thread_cpu_ns(THREAD_NAME));
+    let status_before = driver.latest_status();
+    let elapsed = feed_for(std::slice::from_mut(&mut driver), rate_hz, seconds, stop);
+    let writer_ns = daemon.thread_cpu_ns(THREAD_NAME) - writer_before;
+    let cpu_ns = daemon.cpu_ns() - cpu_before;
+    let status = driver.latest_status().unwrap_or_default();
+    let cycles = status.cycles.saturating_sub(status_before.unwrap_or_default().cycles);
+    let pid = daemon.process.id();
+    let _ = daemon.process.stop();
+    // The record covers the daemon's whole run, start-up included: its uptime.
+    let bytes = record_bytes(&sandbox.record_dir(), pid);
+    RecordCost {
+        rate_hz,
+        writer_cpu_percent: writer_ns as f64 / elapsed * 100.0,
+        cpu_ns_per_cycle: cpu_ns as f64 / cycles.max(1) as f64,
+        bytes_per_hour: bytes as f64 / (status.uptime_ns.max(1) as f64 / 1e9) * 3600.0,
+        items_dropped: status.record_dropped,
+    }
+}
+
+/// The size of the segments the daemon `pid` wrote into `dir` (named `detour-<ms>-<pid>-<n>.mcap`).
+fn record_bytes(dir: &std::path::Path, pid: u32) -> u64 {
+    let ours = format!("-{pid}-");
+    let entries = std::fs::read_dir(dir).into_iter().flatten().flatten();
+    entries
+        .filter(|e| e.file_name().to_string_lossy().contains(&ours))
+        .filter_map(|e| e.metadata().ok())
+        .map(|m| m.len())
+        .sum()
 }

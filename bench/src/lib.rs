@@ -7,7 +7,11 @@
 //! 3. timing of the real daemon loop, free and phase-locked, against cyclictest, or a built-in
 //!    bare sleep loop where cyclictest is not installed ([`loop_timing`], [`sleep_loop`]);
 //! 4. end-to-end sensor-to-actuator latency, free, phase-locked and woken by samples, and
-//!    5. cost as work grows ([`daemons`]). `--only` picks stages ([`Stage`]).
+//!    5. cost as work grows ([`daemons`]);
+//! 6. the record's cost: the loop thread's time per cycle recording and not ([`record_cost`]),
+//!    the daemon's writer CPU and the record's bytes per hour ([`daemons::record_cost`]).
+//!
+//! `--only` picks stages ([`Stage`]).
 
 pub mod compute;
 pub mod daemons;
@@ -17,6 +21,7 @@ pub mod ipc_pingpong;
 pub mod loop_timing;
 pub mod machine;
 pub mod plot;
+pub mod record_cost;
 pub mod round_trip;
 pub mod sleep_loop;
 pub mod stats;
@@ -161,11 +166,13 @@ pub enum Stage {
     Loop,
     E2e,
     Cost,
+    Record,
 }
 
 impl Stage {
     /// Every stage, in the order a run takes them.
-    pub const ALL: [Stage; 5] = [Stage::Compute, Stage::Ipc, Stage::Loop, Stage::E2e, Stage::Cost];
+    pub const ALL: [Stage; 6] =
+        [Stage::Compute, Stage::Ipc, Stage::Loop, Stage::E2e, Stage::Cost, Stage::Record];
 }
 
 /// Sample counts and durations of a run.
@@ -184,6 +191,8 @@ pub struct Plan {
     /// 200 periods; the lock slews 1 % of a period per cycle).
     pub e2e_settle_seconds: f64,
     pub cost_seconds: f64,
+    /// How long each rate of the record's cost runs, s.
+    pub record_seconds: f64,
 }
 
 impl Plan {
@@ -199,6 +208,7 @@ impl Plan {
                 e2e_seconds: 1.0,
                 e2e_settle_seconds: 0.5,
                 cost_seconds: 1.0,
+                record_seconds: 1.0,
             }
         } else {
             Self {
@@ -211,6 +221,7 @@ impl Plan {
                 e2e_seconds: 20.0,
                 e2e_settle_seconds: 3.0,
                 cost_seconds: 10.0,
+                record_seconds: 20.0,
             }
         }
     }
@@ -224,6 +235,7 @@ pub struct Results {
     pub command: String,
     pub figures: Vec<Figure>,
     pub cost: Vec<daemons::Cost>,
+    pub record: Vec<daemons::RecordCost>,
 }
 
 /// Runs every benchmark, logging progress to stderr. Returns `None` when `stop` was set
@@ -236,19 +248,19 @@ pub fn run(plan: Plan, stop: &AtomicBool) -> Option<Results> {
     let mut figures = Vec::new();
     let runs = |stage| plan.stages.contains(&stage);
     if runs(Stage::Compute) {
-        eprintln!("bench: 1/5 compute time of step");
+        eprintln!("bench: 1/6 compute time of step");
         figures.extend(compute::measure(plan.compute_samples));
         for strategy in [Strategy::Guarded, Strategy::Handout] {
             figures.push(compute::along_clutter_sweep(plan.compute_sweep_runs, strategy));
         }
     }
     if runs(Stage::Ipc) {
-        eprintln!("bench: 2/5 IPC latency");
+        eprintln!("bench: 2/6 IPC latency");
         figures.extend(ipc_latency::measure(&sandbox, plan.ipc_samples, stop));
     }
     if runs(Stage::Loop) {
         eprintln!(
-            "bench: 3/5 loop timing against {}",
+            "bench: 3/6 loop timing against {}",
             if machine.cyclictest.is_some() {
                 "cyclictest"
             } else {
@@ -265,7 +277,7 @@ pub fn run(plan: Plan, stop: &AtomicBool) -> Option<Results> {
         ));
     }
     if runs(Stage::E2e) {
-        eprintln!("bench: 4/5 end-to-end latency");
+        eprintln!("bench: 4/6 end-to-end latency");
         let fifo = if machine.sched_fifo_permitted { vec![false, true] } else { vec![false] };
         for rate in [100.0, 1000.0] {
             for &fifo in &fifo {
@@ -278,7 +290,7 @@ pub fn run(plan: Plan, stop: &AtomicBool) -> Option<Results> {
     }
     let mut cost = Vec::new();
     if runs(Stage::Cost) {
-        eprintln!("bench: 5/5 cost as work grows");
+        eprintln!("bench: 5/6 cost as work grows");
         use daemons::Feed::{Idle, Notifying, Polled};
         let rows = [(100.0, 1), (1000.0, 1), (2000.0, 1)]
             .into_iter()
@@ -289,11 +301,20 @@ pub fn run(plan: Plan, stop: &AtomicBool) -> Option<Results> {
             cost.push(daemons::cost(&sandbox, rate, n, feed, plan.cost_seconds, stop));
         }
     }
+    let mut record = Vec::new();
+    if runs(Stage::Record) {
+        eprintln!("bench: 6/6 the record's cost");
+        for rate in [100.0, 1000.0] {
+            let cycles = ((rate * plan.record_seconds) as u64).max(50);
+            figures.push(record_cost::loop_figure(rate, cycles, &sandbox.root.join("loop-record"), stop));
+            record.push(daemons::record_cost(&sandbox, rate, plan.record_seconds, stop));
+        }
+    }
     if stopped() {
         return None;
     }
     let command = std::env::args().collect::<Vec<_>>().join(" ");
-    Some(Results { machine, plan, command, figures, cost })
+    Some(Results { machine, plan, command, figures, cost, record })
 }
 
 /// The results as a text table.
@@ -303,7 +324,7 @@ pub fn table(r: &Results) -> String {
     let header: Vec<&str> = PERCENTILES.iter().map(|(n, _)| *n).collect();
     let mut section = "";
     let mut figures: Vec<&Figure> = r.figures.iter().collect();
-    let order = ["compute", "ipc", "loop", "period", "e2e"];
+    let order = ["compute", "ipc", "loop", "period", "e2e", "record"];
     figures.sort_by_key(|f| order.iter().position(|s| *s == f.section)); // stable: keeps run order within
     for f in figures {
         if f.section != section {
@@ -359,6 +380,20 @@ pub fn table(r: &Results) -> String {
             c.deadline_misses
         );
     }
+    out += &format!(
+        "\nrecord (the real daemon, fed at min(rate, 100 Hz))\n{:>10} {:>18} {:>16} {:>14} {:>14}\n",
+        "rate Hz", "writer CPU %", "CPU ns/cycle", "MiB/hour", "items dropped"
+    );
+    for r in &r.record {
+        out += &format!(
+            "{:>10} {:>18.3} {:>16.0} {:>14.1} {:>14}\n",
+            r.rate_hz,
+            r.writer_cpu_percent,
+            r.cpu_ns_per_cycle,
+            r.bytes_per_hour / (1024.0 * 1024.0),
+            r.items_dropped
+        );
+    }
     out
 }
 
@@ -382,7 +417,7 @@ pub fn write_outputs(r: &Results, out_dir: &Path) -> Result<Vec<PathBuf>, Output
     std::fs::write(&json_path, serde_json::to_string_pretty(r).expect("results serialise"))
         .map_err(write_error(&json_path))?;
     let mut written = vec![json_path];
-    for section in ["compute", "ipc", "loop", "period", "e2e"] {
+    for section in ["compute", "ipc", "loop", "period", "e2e", "record"] {
         let figures: Vec<&Figure> = r.figures.iter().filter(|f| f.section == section).collect();
         let path = out_dir.join(format!("bench-{section}.svg"));
         plot::cdf(&path, section, &figures)?;

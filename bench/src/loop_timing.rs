@@ -39,7 +39,7 @@ impl Clock for RecordingClock {
 /// received. Locked: from a virtual driver at exactly the loop's period, on the phase half a
 /// period away from the loop's first wake-up (the farthest the lock has to move), stamped
 /// at its own instants.
-struct FreshPorts {
+pub struct FreshPorts {
     seq: u64,
     driver_period_ns: Option<u64>,
     grid_start_ns: Option<u64>,
@@ -47,7 +47,7 @@ struct FreshPorts {
 }
 
 impl FreshPorts {
-    fn new(driver_period_ns: Option<u64>) -> Self {
+    pub fn new(driver_period_ns: Option<u64>) -> Self {
         Self { seq: 0, driver_period_ns, grid_start_ns: None, last_ns: 0 }
     }
 

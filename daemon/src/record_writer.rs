@@ -18,6 +18,8 @@ use detour_record::segment::{SegmentWriter, WriteError};
 
 use crate::record_ring::RecordRing;
 
+/// The writer thread's name (as `/proc/<pid>/task/*/comm` shows it).
+pub const THREAD_NAME: &str = "detourd-record";
 /// How often the writer looks at the ring: at 1 kHz about 50 items wait each time.
 const POLL: Duration = Duration::from_millis(10);
 /// How often a chunk ends: a crash loses at most this much of the record.
@@ -67,7 +69,7 @@ impl RecordWriter {
         let stop = Arc::new(AtomicBool::new(false));
         let stopping = Arc::clone(&stop);
         let thread = std::thread::Builder::new()
-            .name("detourd-record".into())
+            .name(THREAD_NAME.into())
             .spawn(move || writer.run(&stopping))
             .expect("the record's writer thread starts");
         Self { stop, thread }

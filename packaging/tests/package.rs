@@ -250,7 +250,8 @@ fn check_installed_files() {
     }
 }
 
-/// The system user and group `detour`, and `/run/detour` as systemd-tmpfiles makes it.
+/// The system user and group `detour`, and `/run/detour` and `/var/lib/detour` as
+/// systemd-tmpfiles makes them.
 fn check_user_and_runtime_directory() {
     let user = user_detour();
     assert!(user.uid < 1000, "detour is a system user: {user:?}");
@@ -259,9 +260,16 @@ fn check_user_and_runtime_directory() {
     let group = checked(Command::new("getent").args(["group", "detour"]));
     let gid: u32 = String::from_utf8_lossy(&group.stdout).split(':').nth(2).unwrap().parse().unwrap();
     assert_eq!(gid, user.gid, "detour's primary group is detour");
-    let run = std::fs::symlink_metadata("/run/detour").expect("/run/detour exists after installation");
-    assert!(run.is_dir());
-    assert_eq!((run.uid(), run.gid(), run.permissions().mode() & 0o7777), (user.uid, user.gid, 0o750));
+    for path in ["/run/detour", "/var/lib/detour"] {
+        let dir =
+            std::fs::symlink_metadata(path).unwrap_or_else(|_| panic!("{path} exists after installation"));
+        assert!(dir.is_dir(), "{path}");
+        assert_eq!(
+            (dir.uid(), dir.gid(), dir.permissions().mode() & 0o7777),
+            (user.uid, user.gid, 0o750),
+            "{path}"
+        );
+    }
 }
 
 /// detourd.service enabled, detour-bridge.service not, the units naming the installed programs.
@@ -316,7 +324,7 @@ fn check_purged(user: &User) {
     for (path, _) in FILES {
         assert!(!Path::new(path).exists(), "{path} is left after a purge");
     }
-    for path in ["/etc/detour", "/run/detour", &format!("/tmp/detour-{}", user.uid)] {
+    for path in ["/etc/detour", "/run/detour", "/var/lib/detour", &format!("/tmp/detour-{}", user.uid)] {
         assert!(!Path::new(path).exists(), "{path} is left after a purge");
     }
     assert_eq!(shm_objects(user), Vec::<String>::new(), "shared memory left after a purge");
@@ -332,7 +340,7 @@ fn check_purged(user: &User) {
 }
 
 /// Starts the installed daemon as `detour` on its default paths, asks it for its status as
-/// `detour`, and stops it.
+/// `detour`, and stops it: it recorded into `/var/lib/detour/record`.
 fn run_daemon_as_detour() {
     let mut daemon = as_detour("/usr/bin/detourd");
     daemon.args(["--config", "/etc/detour/detourd.toml"]).stdout(Stdio::null()).stderr(Stdio::piped());
@@ -346,6 +354,8 @@ fn run_daemon_as_detour() {
     daemon.signal(Signal::SIGTERM).unwrap();
     let output = daemon.wait_with_timeout(Duration::from_secs(10)).unwrap();
     assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    let record = Path::new("/var/lib/detour/record").read_dir().expect("detourd made its record directory");
+    assert!(record.flatten().any(|e| e.file_name().to_string_lossy().ends_with(".mcap")), "a segment");
 }
 
 #[derive(Debug)]

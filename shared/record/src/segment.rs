@@ -23,10 +23,19 @@ const CHUNK_BYTES: u64 = 4 * 1024 * 1024;
 pub enum WriteError {
     #[error("cannot create {path}: {source}; check that its directory exists and is writable")]
     Create { path: PathBuf, source: std::io::Error },
-    #[error("cannot write {path}: {source}")]
+    #[error("cannot write {path}: {}; check the disk's free space and that it is writable", cause(.source))]
     Write { path: PathBuf, source: mcap::McapError },
     #[error("cannot sync {path} to disk: {source}")]
     Sync { path: PathBuf, source: std::io::Error },
+}
+
+/// What went wrong beneath an MCAP error: the system's own words for an I/O error (a full
+/// disk, a read-only file system), which the MCAP error's message leaves out.
+fn cause(error: &mcap::McapError) -> String {
+    match error {
+        mcap::McapError::Io(io) => io.to_string(),
+        other => other.to_string(),
+    }
 }
 
 /// An open segment.

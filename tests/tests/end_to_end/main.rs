@@ -7,6 +7,7 @@ mod faults;
 mod goals;
 mod hostile_host;
 mod python_driver;
+mod record;
 mod restarts;
 mod service;
 mod sweep_and_recording;

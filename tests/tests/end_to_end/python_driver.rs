@@ -31,7 +31,8 @@ fn rust_layout() -> Value {
             seq, timestamp_ns, mode, has_goal, goal_x, goal_y, target_x, target_y, rho, alpha, goal_distance_m, v, omega,
             min_distance_m, period_ns, cycles, uptime_ns, missed_releases, deadline_misses, lateness, execution,
             ir_age_ns, pose_age_ns, rejected_ir, rejected_pose, rejected_goal, stale_events, strategy, follow_side,
-            remembered_points, has_clearance, clearance_m, speed_scale, vx_m_s, vy_m_s
+            remembered_points, has_clearance, clearance_m, speed_scale, vx_m_s, vy_m_s, record_state, reserved,
+            record_dropped
         }),
     })
 }
@@ -51,7 +52,9 @@ fn python_structs_match_the_rust_layout_byte_for_byte() {
 #[test]
 fn python_enums_carry_the_rust_wire_values() {
     use detour_core::avoidance::Strategy;
-    use detour_interface::messages::{FOLLOW_SIDE_LEFT, FOLLOW_SIDE_NONE, FOLLOW_SIDE_RIGHT};
+    use detour_interface::messages::{
+        FOLLOW_SIDE_LEFT, FOLLOW_SIDE_NONE, FOLLOW_SIDE_RIGHT, RECORD_OFF, RECORD_ON, RECORD_STOPPED,
+    };
     use detour_interface::mode::Mode;
     let output = Command::new("python3")
         .arg(repo_root().join("examples/python/detour_messages.py"))
@@ -66,7 +69,11 @@ fn python_enums_carry_the_rust_wire_values() {
     let strategies: serde_json::Map<String, Value> =
         Strategy::ALL.iter().map(|s| (upper(s.name()), json!(*s as u32))).collect();
     let sides = json!({"NONE": FOLLOW_SIDE_NONE, "LEFT": FOLLOW_SIDE_LEFT, "RIGHT": FOLLOW_SIDE_RIGHT});
-    assert_eq!(python, json!({"Mode": modes, "Strategy": strategies, "FollowSide": sides}));
+    let record = json!({"OFF": RECORD_OFF, "ON": RECORD_ON, "STOPPED": RECORD_STOPPED});
+    assert_eq!(
+        python,
+        json!({"Mode": modes, "Strategy": strategies, "FollowSide": sides, "RecordState": record})
+    );
 }
 
 #[test]
@@ -107,7 +114,8 @@ fn python_channels_carry_the_rust_service_names_and_qos() {
     }
 }
 
-/// A virtual environment with the iceoryx2 Python package, made once under `target/`.
+/// A virtual environment with the iceoryx2 Python package and PyPI's `mcap` (a reader of the
+/// daemon's record, and no dependency of the driver), made once under `target/`.
 fn python_with_iceoryx2() -> PathBuf {
     static MADE: Mutex<()> = Mutex::new(());
     let _once = MADE.lock().unwrap();
@@ -116,7 +124,10 @@ fn python_with_iceoryx2() -> PathBuf {
     let venv = target.join("py-venv");
     let python = venv.join("bin/python");
     let ready = |python: &PathBuf| {
-        Command::new(python).args(["-c", "import iceoryx2"]).status().is_ok_and(|s| s.success())
+        Command::new(python)
+            .args(["-c", "import iceoryx2, mcap, zstandard"])
+            .status()
+            .is_ok_and(|s| s.success())
     };
     if !ready(&python) {
         let made =
@@ -128,8 +139,13 @@ fn python_with_iceoryx2() -> PathBuf {
             .status()
             .expect("pip runs");
         assert!(installed.success(), "pip could not install examples/python/requirements.txt");
+        let installed = Command::new(venv.join("bin/pip"))
+            .args(["install", "--quiet", "mcap==1.6.0", "zstandard==0.26.0"])
+            .status()
+            .expect("pip runs");
+        assert!(installed.success(), "pip could not install mcap and zstandard");
     }
-    assert!(ready(&python), "iceoryx2 does not import in {}", venv.display());
+    assert!(ready(&python), "iceoryx2, mcap or zstandard does not import in {}", venv.display());
     python
 }
 
@@ -138,7 +154,7 @@ fn the_python_driver_reaches_the_demo_goal_through_the_real_daemon() {
     let python = python_with_iceoryx2();
     let sandbox = Sandbox::new("python-driver");
     let daemon = sandbox.daemon(&[]);
-    let mut command = Command::new(python);
+    let mut command = Command::new(&python);
     command
         .arg(repo_root().join("examples/python/driver.py"))
         .args(["--namespace", &sandbox.namespace, "--json"])
@@ -156,4 +172,36 @@ fn the_python_driver_reaches_the_demo_goal_through_the_real_daemon() {
     assert!((x - 0.7).abs() <= 0.01 && (y - 1.0).abs() <= 0.01, "according to the Python side: {report}");
     assert_eq!(exit_code(daemon.stop().unwrap().status), 0);
     assert_eq!(sandbox.shm_objects(), Vec::<String>::new());
+
+    // The daemon's record of the run replays equal, and PyPI's `mcap` reads it.
+    let replay =
+        sandbox.command("detour-sim").arg("replay").arg(sandbox.record_dir()).arg("--json").output().unwrap();
+    let replayed = last_json_line(&replay);
+    assert_eq!(exit_code(replay.status), 0, "{replayed}");
+    let cycles = replayed["cycles_compared"].as_u64().unwrap();
+    assert!(cycles > 100, "{replayed}");
+    let topics = topics_read_by_pypi_mcap(&python, &sandbox.record_dir());
+    assert_eq!(topics["/record/cycle"], json!(cycles), "{topics}");
+    for topic in ["/record/start", "/record/ir", "/record/pose", "/tf", "/wheel_cmd", "/cycle", "/events"] {
+        assert!(topics[topic].as_u64().unwrap() > 0, "{topic}: {topics}");
+    }
+}
+
+/// The message count of each topic of the segments in `dir`, as PyPI's `mcap` reads them.
+fn topics_read_by_pypi_mcap(python: &std::path::Path, dir: &std::path::Path) -> Value {
+    const COUNT: &str = r#"
+import json, sys
+from mcap.reader import make_reader
+counts = {}
+for path in sys.argv[1:]:
+    with open(path, "rb") as f:
+        for _, channel, _ in make_reader(f).iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+print(json.dumps(counts))
+"#;
+    let mut segments: Vec<PathBuf> = std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().path()).collect();
+    segments.sort();
+    let output = Command::new(python).args(["-c", COUNT]).args(&segments).output().expect("python runs");
+    assert!(output.status.success(), "{}", String::from_utf8_lossy(&output.stderr));
+    serde_json::from_slice(&output.stdout).expect("the counts are JSON")
 }
