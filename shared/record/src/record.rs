@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 /// One item of the record, in the order the loop saw it: a cycle's samples, then its command,
 /// then (every `status_every` cycles) its status, then the cycle itself.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[expect(clippy::large_enum_variant, reason = "a boxed status would allocate on the loop thread")]
 pub enum Record {
     /// An IR sample the ports handed to the loop at `received_ns`, valid or not.
     Ir {
