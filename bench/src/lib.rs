@@ -304,6 +304,8 @@ pub fn run(plan: Plan, stop: &AtomicBool) -> Option<Results> {
     let mut record = Vec::new();
     if runs(Stage::Record) {
         eprintln!("bench: 6/6 the record's cost");
+        let copies = ((1000.0 * plan.record_seconds) as u64).max(50);
+        figures.push(record_cost::copies_figure(copies, &sandbox.root.join("copies-record")));
         for rate in [100.0, 1000.0] {
             let cycles = ((rate * plan.record_seconds) as u64).max(50);
             figures.push(record_cost::loop_figure(rate, cycles, &sandbox.root.join("loop-record"), stop));

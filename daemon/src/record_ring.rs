@@ -20,7 +20,7 @@ pub struct RecordRing {
 }
 
 impl RecordRing {
-    /// Three seconds of a 1 kHz loop (about five items a cycle), written out every 10 ms.
+    /// Three seconds of a 1 kHz loop (about five items a cycle), written out every 50 ms.
     pub const CAPACITY: usize = 16 * 1024;
 
     /// A ring of `capacity` items, every slot allocated now.

@@ -20,8 +20,9 @@ use crate::record_ring::RecordRing;
 
 /// The writer thread's name (as `/proc/<pid>/task/*/comm` shows it).
 pub const THREAD_NAME: &str = "detourd-record";
-/// How often the writer looks at the ring: at 1 kHz about 50 items wait each time.
-const POLL: Duration = Duration::from_millis(10);
+/// How often the writer looks at the ring: at 1 kHz about 250 items wait each time, and the
+/// ring holds over three seconds' worth.
+const POLL: Duration = Duration::from_millis(50);
 /// How often a chunk ends: a crash loses at most this much of the record.
 const CHUNK_NS: u64 = 1_000_000_000;
 
