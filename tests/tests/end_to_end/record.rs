@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use detour_interface::ipc::RECORD_DIR_ENV;
-use detour_interface::messages::RECORD_STOPPED;
+use detour_interface::messages::{RECORD_OFF, RECORD_STOPPED};
 use detour_interface::mode::Mode;
 use detour_testkit::process::{
     Observer, Reaped, Sandbox, TestSandbox, exit_code, repo_root, spawn, wait_for,
@@ -254,4 +254,27 @@ fn a_full_disk_stops_the_record_with_its_reason_and_count_while_commands_flow() 
     assert_eq!(exit_code(output.status), 0, "{stderr}");
     assert!(stderr.contains("recording stopped") && stderr.contains("No space left on device"), "{stderr}");
     assert!(stderr.contains("records dropped") && stderr.contains("dropped_not_written"), "{stderr}");
+}
+
+#[test]
+fn a_record_turned_off_or_without_a_directory_leaves_the_loop_running_and_says_so() {
+    let sandbox = Sandbox::new("record-off");
+    let observer = Observer::new(&sandbox);
+    let off = daemon(&sandbox, &config(&sandbox, "off.toml", "[record]\nenabled = false\n"));
+    let status = observer.status_where(Duration::from_secs(20), |s| s.cycles > 10).expect("the loop runs");
+    assert_eq!(status.record_state, RECORD_OFF);
+    assert_eq!(exit_code(off.stop().unwrap().status), 0);
+    assert!(!sandbox.record_dir().exists(), "nothing recorded");
+
+    // /proc takes no new directory: the record stops, the loop does not.
+    let mut command = sandbox.command("detourd");
+    command.arg("--namespace").arg(&sandbox.namespace).env(RECORD_DIR_ENV, "/proc/detour-record");
+    command.stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped());
+    let nowhere = spawn(command);
+    let status = observer.status_where(Duration::from_secs(20), |s| s.record_state == RECORD_STOPPED);
+    assert!(status.is_some_and(|s| s.cycles > 0), "the loop runs without its record");
+    let output = nowhere.stop().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(exit_code(output.status), 0, "{stderr}");
+    assert!(stderr.contains("recording stopped") && stderr.contains("/proc/detour-record"), "{stderr}");
 }
