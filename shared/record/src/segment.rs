@@ -53,7 +53,8 @@ impl SegmentWriter {
     /// Creates the segment `path`, which begins with `start` at `start_ns` (CLOCK_MONOTONIC).
     pub fn create(path: &Path, start: &Start, start_ns: u64) -> Result<Self, WriteError> {
         let create = |source| WriteError::Create { path: path.to_path_buf(), source };
-        let file = File::create(path).map_err(create)?;
+        // A new file, never an existing one or a planted link's target: names are unique per run.
+        let file = File::options().write(true).create_new(true).open(path).map_err(create)?;
         let handle = file.try_clone().map_err(create)?;
         let options = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
