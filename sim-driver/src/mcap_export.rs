@@ -18,6 +18,7 @@ use std::path::{Path, PathBuf};
 
 use detour_core::kinematics::RobotGeometry;
 use detour_interface::mode::Mode;
+use detour_record::json_channel;
 use detour_viz::{RobotScene, TOPICS, at, colour, entity, goal_entity, line, point, schema};
 use serde_json::{Value, json};
 
@@ -120,12 +121,7 @@ fn write_to<W: Write + Seek>(
     let mut writer = mcap::Writer::new(out)?;
     let mut channels = BTreeMap::new();
     for (topic, name) in TOPICS {
-        let schema_id =
-            writer.add_schema(name, detour_viz::SCHEMA_ENCODING, schema(name).to_string().as_bytes())?;
-        channels.insert(
-            topic,
-            writer.add_channel(schema_id, topic, detour_viz::MESSAGE_ENCODING, &BTreeMap::new())?,
-        );
+        channels.insert(topic, json_channel::add(&mut writer, topic, name, &schema(name))?);
     }
     let contacts_schema = json!({"type": "object", "properties": {
         "contacts_at_fault": {"type": "integer"}, "contacts_struck": {"type": "integer"}}});
@@ -134,22 +130,12 @@ fn write_to<W: Write + Seek>(
         (CONTACTS_TOPIC, CONTACTS_SCHEMA, contacts_schema),
     ];
     for (topic, name, body) in extra {
-        let schema_id = writer.add_schema(name, detour_viz::SCHEMA_ENCODING, body.to_string().as_bytes())?;
-        channels.insert(
-            topic,
-            writer.add_channel(schema_id, topic, detour_viz::MESSAGE_ENCODING, &BTreeMap::new())?,
-        );
+        channels.insert(topic, json_channel::add(&mut writer, topic, name, &body)?);
     }
     let mut sequence = 0u32;
     let mut emit = |writer: &mut mcap::Writer<W>, topic: &str, t_ns: u64, message: Value| {
         sequence += 1;
-        let header = mcap::records::MessageHeader {
-            channel_id: channels[topic],
-            sequence,
-            log_time: t_ns,
-            publish_time: t_ns,
-        };
-        writer.write_to_known_channel(&header, message.to_string().as_bytes())
+        json_channel::write(writer, channels[topic], sequence, t_ns, message.to_string().as_bytes())
     };
     emit(&mut writer, "/world", 0, world_scene(scenario))?;
     let mut last_report: Option<f64> = None;

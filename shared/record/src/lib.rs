@@ -9,12 +9,14 @@
 //! - [`raw`]: their exact bytes on the record's raw channels.
 //! - [`view`]: the Foxglove channels beside them.
 //! - [`events`]: the events told from the items.
+//! - [`json_channel`]: a Foxglove JSON channel, written alike by the simulator's recordings.
 //! - [`segment`]: writing one segment, chunk by chunk.
 //! - [`directory`]: segment names and rotation.
 //! - [`reader`]: reading segments back into runs.
 
 pub mod directory;
 pub mod events;
+pub mod json_channel;
 pub mod raw;
 pub mod reader;
 pub mod record;

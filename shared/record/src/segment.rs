@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use serde_json::Value;
 
 use crate::events::Event;
+use crate::json_channel;
 use crate::raw::{self, RAW_ENCODING, START_TOPIC};
 use crate::record::{Record, Start};
 use crate::view::{self, EVENTS_TOPIC};
@@ -89,23 +90,15 @@ impl SegmentWriter {
             self.channels.insert(topic, self.writer.add_channel(0, topic, RAW_ENCODING, &metadata)?);
         }
         for (topic, name, schema) in view::topics() {
-            let schema_id =
-                self.writer.add_schema(name, detour_viz::SCHEMA_ENCODING, schema.to_string().as_bytes())?;
-            let id = self.writer.add_channel(schema_id, topic, detour_viz::MESSAGE_ENCODING, &no_metadata)?;
-            self.channels.insert(topic, id);
+            self.channels.insert(topic, json_channel::add(&mut self.writer, topic, name, &schema)?);
         }
         Ok(())
     }
 
     fn put(&mut self, topic: &str, log_ns: u64, data: &[u8]) -> Result<(), WriteError> {
         self.sequence = self.sequence.wrapping_add(1);
-        let header = mcap::records::MessageHeader {
-            channel_id: self.channels[topic],
-            sequence: self.sequence,
-            log_time: log_ns,
-            publish_time: log_ns,
-        };
-        self.writer.write_to_known_channel(&header, data).map_err(|e| Self::error(&self.path, e))
+        json_channel::write(&mut self.writer, self.channels[topic], self.sequence, log_ns, data)
+            .map_err(|e| Self::error(&self.path, e))
     }
 
     fn put_json(&mut self, topic: &str, log_ns: u64, message: &Value) -> Result<(), WriteError> {
