@@ -2,6 +2,7 @@
 //! `DETOUR_GIT_COMMIT` when set (a package build from a tarball), else `git rev-parse HEAD` when
 //! built in a git checkout, else nothing (the record says "unknown").
 
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 fn main() {
@@ -12,10 +13,18 @@ fn main() {
     let Some(commit) = git(&["rev-parse", "HEAD"]) else { return };
     println!("cargo:rustc-env=DETOUR_GIT_COMMIT={commit}");
     // Built again when HEAD moves: a checkout (HEAD itself) or a commit (the branch it names).
+    // A path that does not exist would build it again every time: a branch packed into
+    // packed-refs has no file of its own until its next commit, which adds one to its directory.
     let branch = git(&["rev-parse", "--symbolic-full-name", "HEAD"]).filter(|b| b.starts_with("refs/"));
-    for name in ["HEAD"].into_iter().map(str::to_owned).chain(branch) {
-        if let Some(path) = git(&["rev-parse", "--git-path", &name]) {
-            println!("cargo:rerun-if-changed={path}");
+    for name in ["HEAD", "packed-refs"].into_iter().map(str::to_owned).chain(branch) {
+        let Some(path) = git(&["rev-parse", "--git-path", &name]).map(PathBuf::from) else { continue };
+        let watched = if path.exists() || name == "packed-refs" {
+            path
+        } else {
+            path.parent().map(Path::to_path_buf).unwrap_or(path)
+        };
+        if watched.exists() {
+            println!("cargo:rerun-if-changed={}", watched.display());
         }
     }
 }

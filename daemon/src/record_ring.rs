@@ -46,6 +46,11 @@ impl RecordRing {
         self.queue.pop()
     }
 
+    /// How many items wait for the writer.
+    pub fn waiting(&self) -> usize {
+        self.queue.len()
+    }
+
     /// Counts an item taken but not written.
     pub fn unwritten(&self) {
         self.unwritten.fetch_add(1, Ordering::Relaxed);

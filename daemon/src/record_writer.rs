@@ -4,6 +4,7 @@
 //! When the disk fails (full, read-only) it stops recording, says why, and counts what it
 //! drops; the loop never waits for it.
 
+use std::os::unix::fs::DirBuilderExt;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -14,7 +15,7 @@ use detour_control::config::DaemonConfig;
 use detour_record::directory;
 use detour_record::events::Events;
 use detour_record::record::{Record, ResumedGoal, Start};
-use detour_record::segment::{SegmentWriter, WriteError};
+use detour_record::segment::{RECORD_DIR_MODE, SegmentWriter, WriteError};
 
 use crate::record_ring::RecordRing;
 
@@ -113,7 +114,10 @@ impl Writer {
         let mut last_chunk_ns = detour_rt::monotonic_now_ns();
         loop {
             let stopping = stop.load(Ordering::Relaxed);
-            while let Some(record) = self.ring.take() {
+            // At most what waits now: a writer slower than the loop still ends its chunks and
+            // segments, and drops what it cannot keep up with rather than fall further behind.
+            let ring = Arc::clone(&self.ring);
+            for record in std::iter::from_fn(|| ring.take()).take(ring.waiting()) {
                 self.write(&record);
             }
             let now = detour_rt::monotonic_now_ns();
@@ -135,7 +139,10 @@ impl Writer {
     fn open(&mut self) {
         let now = detour_rt::monotonic_now_ns();
         let path = directory::segment_path(&self.dir, &self.start.run, self.start.segment);
-        let opened = std::fs::create_dir_all(&self.dir)
+        let opened = std::fs::DirBuilder::new()
+            .recursive(true)
+            .mode(RECORD_DIR_MODE)
+            .create(&self.dir)
             .map_err(|source| WriteError::Create { path: self.dir.clone(), source })
             .and_then(|()| SegmentWriter::create(&path, &self.start, now));
         match opened {

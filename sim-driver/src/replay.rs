@@ -32,6 +32,11 @@ pub enum ReplayError {
         .0.display()
     )]
     NoRun(PathBuf),
+    #[error(
+        "{}: no cycle to compare (none recorded, or none within --from/--to): nothing is shown equal",
+        .0.display()
+    )]
+    NothingCompared(PathBuf),
 }
 
 impl ReplayError {
@@ -111,6 +116,8 @@ pub struct ReplayReport {
     pub runs: Vec<RunReplay>,
     /// Segments whose run started in a segment rotated out: not replayed.
     pub not_replayed: Vec<PathBuf>,
+    /// Segments that are not a record, with why (a daemon killed before its first chunk).
+    pub unreadable: Vec<(PathBuf, String)>,
     pub cycles_compared: u64,
     pub equal: bool,
 }
@@ -123,16 +130,21 @@ pub fn replay(path: &Path, options: ReplayOptions<'_>) -> Result<ReplayReport, R
     }
     let runs = record.runs.iter().map(|run| replay_run(run, options)).collect::<Result<Vec<_>, _>>()?;
     let cycles_compared = runs.iter().map(|r| r.cycles_compared).sum();
+    if cycles_compared == 0 {
+        return Err(ReplayError::NothingCompared(path.to_path_buf()));
+    }
     let equal = runs.iter().all(|r| r.cycles_differing == 0);
-    Ok(ReplayReport { runs, not_replayed: record.orphans, cycles_compared, equal })
+    Ok(ReplayReport {
+        runs,
+        not_replayed: record.orphans,
+        unreadable: record.unreadable,
+        cycles_compared,
+        equal,
+    })
 }
 
 fn replay_run(run: &Run, options: ReplayOptions<'_>) -> Result<RunReplay, ReplayError> {
-    let recorded = || {
-        DaemonConfig::parse(&run.start.config_toml, "recorded")
-            .map_err(|source| ReplayError::RecordedConfig { run: run.start.run.clone(), source })
-    };
-    let config = options.what_if.map_or_else(recorded, |c| Ok(c.clone()))?;
+    let config = options.what_if.map_or_else(|| recorded_config(run), |c| Ok(c.clone()))?;
     let goal = config.goal.map(|g| Point2::new(g.x, g.y));
     let controller = config.controller().expect("validated when the configuration was loaded");
     let mut control = ControlLoop::new(controller, LoopSettings::from_config(&config), goal);
@@ -160,6 +172,19 @@ fn replay_run(run: &Run, options: ReplayOptions<'_>) -> Result<RunReplay, Replay
         }
     }
     Ok(report)
+}
+
+/// The run's recorded configuration without its `[realtime]` section: those settings are the
+/// recording host's (its CPUs, its stack limit), checked against this one they could refuse a
+/// robot's record on a laptop, and none of them changes a command.
+fn recorded_config(run: &Run) -> Result<DaemonConfig, ReplayError> {
+    let text = &run.start.config_toml;
+    let without_realtime = text.parse::<toml::Table>().ok().map(|mut table| {
+        table.remove("realtime");
+        table.to_string()
+    });
+    DaemonConfig::parse(without_realtime.as_deref().unwrap_or(text), "recorded")
+        .map_err(|source| ReplayError::RecordedConfig { run: run.start.run.clone(), source })
 }
 
 /// The cycles of one run as they are replayed: the samples and command of the cycle being
@@ -254,6 +279,9 @@ impl ReplayReport {
         for path in &self.not_replayed {
             text +=
                 &format!("not replayed (its run starts in a segment no longer there): {}\n", path.display());
+        }
+        for (path, why) in &self.unreadable {
+            text += &format!("not a record, skipped ({why}): {}\n", path.display());
         }
         let verdict = if self.equal { "equal, bit for bit" } else { "DIFFERENT" };
         text + &format!("{} cycles compared: {verdict}\n", self.cycles_compared)

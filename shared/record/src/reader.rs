@@ -77,6 +77,9 @@ pub fn read_segment(path: &Path) -> Result<Segment, ReadError> {
 pub struct Runs {
     pub runs: Vec<Run>,
     pub orphans: Vec<PathBuf>,
+    /// In a directory, the segments that are not a record (no start: cut before its first
+    /// chunk, or another file), with why; the others are read all the same.
+    pub unreadable: Vec<(PathBuf, String)>,
 }
 
 /// The runs of a segment or of a directory of segments, in the order they started.
@@ -93,9 +96,15 @@ pub fn read_runs(path: &Path) -> Result<Runs, ReadError> {
         vec![path.to_path_buf()]
     };
     let mut runs: Vec<Run> = Vec::new();
-    let mut orphans = Vec::new();
+    let (mut orphans, mut unreadable) = (Vec::new(), Vec::new());
     for path in paths {
-        let segment = read_segment(&path)?;
+        let segment = match read_segment(&path) {
+            Err(ReadError::NotARecord { reason, .. }) if is_dir => {
+                unreadable.push((path, reason));
+                continue;
+            }
+            read => read?,
+        };
         let continues = runs.last_mut().filter(|run| {
             run.start.run == segment.start.run && run.segments.len() as u32 == segment.start.segment
         });
@@ -121,5 +130,5 @@ pub fn read_runs(path: &Path) -> Result<Runs, ReadError> {
             }
         }
     }
-    Ok(Runs { runs, orphans })
+    Ok(Runs { runs, orphans, unreadable })
 }

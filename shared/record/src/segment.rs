@@ -5,6 +5,7 @@
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufWriter, Write};
+use std::os::unix::fs::OpenOptionsExt;
 use std::path::{Path, PathBuf};
 
 use serde_json::Value;
@@ -50,12 +51,19 @@ pub struct SegmentWriter {
     buffer: Vec<u8>,
 }
 
+/// A segment's mode: the daemon's user writes it, its group reads it, no one else.
+pub const RECORD_FILE_MODE: u32 = 0o640;
+/// The record directory's mode, when the daemon creates it.
+pub const RECORD_DIR_MODE: u32 = 0o750;
+
 impl SegmentWriter {
     /// Creates the segment `path`, which begins with `start` at `start_ns` (CLOCK_MONOTONIC).
     pub fn create(path: &Path, start: &Start, start_ns: u64) -> Result<Self, WriteError> {
         let create = |source| WriteError::Create { path: path.to_path_buf(), source };
         // A new file, never an existing one or a planted link's target: names are unique per run.
-        let file = File::options().write(true).create_new(true).open(path).map_err(create)?;
+        // Readable by the daemon's group only: the record holds the configuration and the run.
+        let file =
+            File::options().write(true).create_new(true).mode(RECORD_FILE_MODE).open(path).map_err(create)?;
         let handle = file.try_clone().map_err(create)?;
         let options = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
@@ -74,6 +82,9 @@ impl SegmentWriter {
         segment.add_channels().map_err(|e| Self::error(path, e))?;
         segment.put(START_TOPIC, start_ns, &raw::encode_start(start))?;
         segment.event(&(start_ns, view::Level::Info, started(start)))?;
+        // On disk at once: a daemon killed in its first second leaves a segment that says whose
+        // run it was, not an empty file.
+        segment.finish_chunk()?;
         Ok(segment)
     }
 
