@@ -6,36 +6,24 @@
 //! drive the same robot. Recreating the files behind iceoryx2's back is not possible, so the
 //! daemon stops cleanly instead: the watcher asks the loop to shut down (the loop sends its
 //! final zero command), and `detourd` exits with [`ExitCode::RuntimeDirLost`] so systemd starts
-//! a fresh daemon that announces itself again.
-//!
-//! The thread sleeps until inotify reports a change to the directory or to its `services`
-//! directory (an entry deleted or moved, the directory itself deleted, moved or its mode
-//! changed), and only then checks the announcement (an `lstat` and a service lookup): idle, it
-//! costs next to nothing. It checks every [`WATCHED_INTERVAL`] too, for what inotify cannot see
-//! (a file system mounted over the directory), and every [`UNWATCHED_INTERVAL`] where inotify
-//! cannot watch the directory.
+//! a fresh daemon that announces itself again. The check (an `lstat` and a file lookup every
+//! [`WATCH_INTERVAL`]) runs off the loop thread.
 //!
 //! [`ExitCode::RuntimeDirLost`]: detour_interface::exit::ExitCode::RuntimeDirLost
 
-use std::os::fd::{AsFd, OwnedFd};
-use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{self, RecvTimeoutError, Sender};
 use std::thread::{Scope, ScopedJoinHandle};
 use std::time::Duration;
 
 use detour_link::{Announcement, AnnouncementError};
-use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
-use nix::sys::inotify::{AddWatchFlags, InitFlags, Inotify};
 
-/// How often the announcement is checked without a change reported.
-pub const WATCHED_INTERVAL: Duration = Duration::from_secs(30);
-/// How often it is checked where inotify cannot watch the directory.
-pub const UNWATCHED_INTERVAL: Duration = Duration::from_millis(500);
+/// How often the runtime directory and the announcement are checked.
+pub const WATCH_INTERVAL: Duration = Duration::from_millis(500);
 
 /// The watcher thread; [`RuntimeWatch::stop`] ends it and reports what it found.
 pub struct RuntimeWatch<'scope> {
-    /// The write end of a pipe the thread polls: dropping it wakes the thread to stop.
-    stop: OwnedFd,
+    stop: Sender<()>,
     thread: ScopedJoinHandle<'scope, Option<AnnouncementError>>,
 }
 
@@ -46,14 +34,11 @@ impl<'scope> RuntimeWatch<'scope> {
         announcement: Announcement,
         shutdown: &'scope AtomicBool,
     ) -> Self {
-        let (stopped, stop) = nix::unistd::pipe().expect("a pipe for the runtime-watch thread");
-        let changes = watch(announcement.root());
-        let interval = if changes.is_some() { WATCHED_INTERVAL } else { UNWATCHED_INTERVAL };
-        let timeout = PollTimeout::try_from(interval).expect("the interval fits a poll timeout");
+        let (stop, stopped) = mpsc::channel();
         let thread = std::thread::Builder::new()
             .name("runtime-watch".into())
             .spawn_scoped(scope, move || {
-                while wait(changes.as_ref(), &stopped, timeout) {
+                while let Err(RecvTimeoutError::Timeout) = stopped.recv_timeout(WATCH_INTERVAL) {
                     if let Err(e) = announcement.verify() {
                         tracing::error!("{e}: stopping so that a restarted daemon announces itself again");
                         shutdown.store(true, Ordering::Relaxed);
@@ -71,48 +56,4 @@ impl<'scope> RuntimeWatch<'scope> {
         drop(self.stop);
         self.thread.join().unwrap_or(None)
     }
-}
-
-/// Inotify watches on `root` and its `services` directory, or `None` (logged) where inotify
-/// cannot watch them.
-fn watch(root: &Path) -> Option<Inotify> {
-    let changes = AddWatchFlags::IN_DELETE
-        | AddWatchFlags::IN_MOVED_FROM
-        | AddWatchFlags::IN_DELETE_SELF
-        | AddWatchFlags::IN_MOVE_SELF
-        | AddWatchFlags::IN_ATTRIB
-        | AddWatchFlags::IN_DONT_FOLLOW
-        | AddWatchFlags::IN_ONLYDIR;
-    let watched = Inotify::init(InitFlags::IN_CLOEXEC | InitFlags::IN_NONBLOCK).and_then(|inotify| {
-        inotify.add_watch(root, changes)?;
-        inotify.add_watch(&root.join("services"), changes)?;
-        Ok(inotify)
-    });
-    watched
-        .inspect_err(|e| {
-            tracing::warn!(
-                root = %root.display(),
-                error = %e,
-                interval_ms = UNWATCHED_INTERVAL.as_millis(),
-                "cannot watch the runtime directory for changes: checking it at the interval instead"
-            );
-        })
-        .ok()
-}
-
-/// Sleeps until `changes` reports something or `timeout` passes; false once the write end of
-/// `stopped` is dropped.
-fn wait(changes: Option<&Inotify>, stopped: &OwnedFd, timeout: PollTimeout) -> bool {
-    let mut fds = vec![PollFd::new(stopped.as_fd(), PollFlags::POLLIN)];
-    fds.extend(changes.map(|inotify| PollFd::new(inotify.as_fd(), PollFlags::POLLIN)));
-    // An interrupted or failed poll only brings the next check forward.
-    let _ = poll(&mut fds, timeout);
-    if fds[0].any().unwrap_or(true) {
-        return false;
-    }
-    if let Some(inotify) = changes {
-        // Drained so that the next poll sleeps; what changed does not matter, the check decides.
-        let _ = inotify.read_events();
-    }
-    true
 }
