@@ -154,11 +154,11 @@ class DaemonStatus(_Payload):
     """The daemon's state and loop health, published at the status rate (352 bytes).
 
     Version 2 appends what the strategy is doing (``strategy`` … ``vy_m_s``), version 3 the
-    state of the daemon's record (``record_state``, ``record_dropped``); earlier fields keep
-    their offsets.
+    state of the daemon's record (``record_state``, ``record_dropped``), version 4 the sensors
+    found dead or stuck in version 3's spare bytes; earlier fields keep their offsets.
     """
 
-    _type_name_ = "detour::DaemonStatus::v3"
+    _type_name_ = "detour::DaemonStatus::v4"
     _fields_ = [
         ("seq", ctypes.c_uint64),
         ("timestamp_ns", ctypes.c_uint64),
@@ -196,7 +196,8 @@ class DaemonStatus(_Payload):
         ("vx_m_s", ctypes.c_double),  # commanded translation, robot frame: forward
         ("vy_m_s", ctypes.c_double),  # and to the left, m/s
         ("record_state", ctypes.c_uint32),  # RecordState wire value
-        ("reserved", ctypes.c_uint32),  # always 0
+        ("dead_sensors", ctypes.c_uint16),  # (guarded) bit i: S_i found dead
+        ("stuck_sensors", ctypes.c_uint16),  # (guarded) bit i: S_i found stuck
         ("record_dropped", ctypes.c_uint64),  # record items dropped
     ]
 

@@ -151,7 +151,8 @@ impl Recorder {
     /// odometry `odom_x_m,odom_y_m,odom_theta_rad`, the contacts so far
     /// `contacts_at_fault,contacts_struck`, for each moving obstacle `obstacle<i>_x_m,
     /// obstacle<i>_y_m` (i its index in the scenario), then what the controller reported:
-    /// `strategy,follow_side,remembered_points,clearance_m,speed_scale,vx_m_s,vy_m_s` and, last,
+    /// `strategy,follow_side,remembered_points,clearance_m,speed_scale,vx_m_s,vy_m_s`, the sensors
+    /// found faulty `dead_sensors,stuck_sensors` (bit i for S_i) and, last,
     /// `reported_age_s`, how long before the row it did (empty before a live run's first
     /// status; `clearance_m` empty with no point near).
     pub fn write_csv(&self, mut out: impl Write) -> std::io::Result<()> {
@@ -165,7 +166,7 @@ impl Recorder {
         }
         writeln!(
             out,
-            "strategy,follow_side,remembered_points,clearance_m,speed_scale,vx_m_s,vy_m_s,reported_age_s"
+            "strategy,follow_side,remembered_points,clearance_m,speed_scale,vx_m_s,vy_m_s,dead_sensors,stuck_sensors,reported_age_s"
         )?;
         for (k, r) in self.rows.iter().enumerate() {
             let [w0, w1, w2] = r.wheels;
@@ -197,7 +198,7 @@ impl Recorder {
             match &r.controller {
                 Some(Reported { view: c, at_s, .. }) => writeln!(
                     out,
-                    "{},{},{},{},{:.3},{:.4},{:.4},{:.4}",
+                    "{},{},{},{},{:.3},{:.4},{:.4},{},{},{:.4}",
                     c.strategy.name(),
                     side_name(c.follow_side),
                     c.remembered_points,
@@ -205,9 +206,11 @@ impl Recorder {
                     c.speed_scale,
                     c.vx_m_s,
                     c.vy_m_s,
+                    c.sensor_faults.dead.bits(),
+                    c.sensor_faults.stuck.bits(),
                     r.time_s - at_s
                 )?,
-                None => writeln!(out, ",,,,,,,")?,
+                None => writeln!(out, ",,,,,,,,,")?,
             }
         }
         Ok(())
@@ -219,6 +222,7 @@ mod tests {
     use super::*;
     use detour_core::avoidance::Strategy;
     use detour_core::boundary_following::Side;
+    use detour_core::sensor_health::{SensorFaults, SensorSet};
 
     fn row(controller: Option<Reported>) -> Row {
         Row {
@@ -247,6 +251,7 @@ mod tests {
             vx_m_s: 0.1,
             vy_m_s: -0.05,
             omega_rad_s: 0.0,
+            sensor_faults: SensorFaults { dead: SensorSet::EMPTY.with(4), stuck: SensorSet::EMPTY },
         };
         let mut recorder = Recorder { moving: vec![3], ..Recorder::default() };
         recorder.push(row(Some(Reported { view, loop_stats: None, at_s: 0.94 })));
@@ -269,6 +274,10 @@ mod tests {
         assert_eq!(value(lines[1], "clearance_m"), "0.0310");
         assert_eq!(value(lines[1], "vy_m_s"), "-0.0500");
         assert_eq!(value(lines[1], "reported_age_s"), "0.0600");
+        assert_eq!(
+            (value(lines[1], "dead_sensors"), value(lines[1], "stuck_sensors")),
+            ("16".into(), "0".into())
+        );
         assert!(lines.iter().all(|l| l.split(',').count() == header.len()), "{csv}");
         assert_eq!(value(lines[2], "strategy"), "");
         assert_eq!(value(lines[1], "odom_x_m"), "0.010000");

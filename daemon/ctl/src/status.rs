@@ -202,6 +202,7 @@ pub fn render(namespace: &str, s: &DaemonStatus) -> String {
         ),
         ("Stale events", s.stale_events.to_string()),
         ("Record", format!("{}, {} items dropped", s.record_state_name(), s.record_dropped)),
+        ("IR sensors", s.sensor_faults().to_string()),
     ];
     rows.iter().map(|(k, v)| format!("{k:<18}: {v}\n")).collect()
 }
@@ -246,5 +247,7 @@ pub fn to_json(namespace: &str, s: &DaemonStatus) -> serde_json::Value {
         "stale_events": s.stale_events,
         "record": s.record_state_name(),
         "record_dropped": s.record_dropped,
+        "dead_sensors": s.sensor_faults().dead.iter().collect::<Vec<_>>(),
+        "stuck_sensors": s.sensor_faults().stuck.iter().collect::<Vec<_>>(),
     })
 }

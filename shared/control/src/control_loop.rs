@@ -466,7 +466,8 @@ impl ControlLoop {
             vy_m_s: velocity.y,
             // The record is the daemon's, not the loop's: its ports fill these in.
             record_state: 0,
-            reserved: 0,
+            dead_sensors: d.map_or(0, |d| u16::from(d.sensor_faults.dead.bits())),
+            stuck_sensors: d.map_or(0, |d| u16::from(d.sensor_faults.stuck.bits())),
             record_dropped: 0,
         }
     }

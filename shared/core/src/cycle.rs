@@ -31,6 +31,7 @@ use crate::frames::{Pose, SENSOR_ANGLES_RAD, SENSOR_COUNT, SensorFrames, wrap_an
 use crate::guarded::{GuardedState, SearchSteps};
 use crate::kinematics::{Kinematics, WheelSpeeds};
 use crate::obstacle_memory::{BeamModel, ObstacleMemory};
+use crate::sensor_health::{HealthLimits, SensorFaults};
 
 /// What the step chose to do this cycle. The daemon's loop reports it with modes of its own
 /// (stale inputs, overruns, shutdown): the wire enum is the contract's (`detour-interface`).
@@ -108,6 +109,9 @@ pub struct Diagnostics {
     /// (Guarded) the factor in [0, 1] the safety layer applied to the requested velocity (1 when
     /// it did not act, and always with the handout's strategy).
     pub speed_scale: f64,
+    /// (Guarded) the sensors found dead or stuck ([`sensor_health`](crate::sensor_health)),
+    /// whose readings this cycle ignored (none with the handout's strategy).
+    pub sensor_faults: SensorFaults,
 }
 
 /// One cycle's result (the state it advanced is the caller's).
@@ -135,6 +139,7 @@ impl Step {
                 free_sensors: 0,
                 clearance_m: None,
                 speed_scale: 1.0,
+                sensor_faults: SensorFaults::default(),
             },
         }
     }
@@ -148,6 +153,7 @@ pub struct Controller {
     config: CoreConfig,
     frames: SensorFrames,
     beams: BeamModel,
+    health_limits: HealthLimits,
     search_steps: SearchSteps,
     kinematics: Kinematics,
 }
@@ -185,6 +191,10 @@ impl Controller {
                 config.ir.min_distance_m,
                 config.avoidance.guarded.cycle_period_s,
             ),
+            health_limits: HealthLimits::new(
+                config.avoidance.memory.max_hit_distance_m,
+                config.avoidance.guarded.cycle_period_s,
+            ),
             search_steps: SearchSteps::default(),
             frames,
             kinematics: Kinematics::new(config.robot)?,
@@ -203,6 +213,11 @@ impl Controller {
     /// The beams as the obstacle memory sees them.
     pub fn beams(&self) -> &BeamModel {
         &self.beams
+    }
+
+    /// What the sensor check needs of the configuration.
+    pub fn health_limits(&self) -> &HealthLimits {
+        &self.health_limits
     }
 
     /// The guarded strategy's direction-search steps.
@@ -255,6 +270,7 @@ pub fn step(
         free_sensors: distances.iter().filter(|&&d| d >= cfg.avoidance.d_free_m).count() as u8,
         clearance_m: None,
         speed_scale: 1.0,
+        sensor_faults: SensorFaults::default(),
     };
     let step = match cfg.avoidance.strategy {
         Strategy::Handout => handout_step(controller, state, &distances, diagnostics, pose),

@@ -43,6 +43,7 @@ use crate::kinematics::WheelSpeeds;
 use crate::motion_estimate::{PoseFilter, VelocityEstimator};
 use crate::obstacle_memory::Neighbourhood;
 use crate::safety::limit;
+use crate::sensor_health::{SensorHealth, SensorSet};
 
 /// The sensor kept on the direction of travel in the open: S_3, the middle of the three
 /// 30°-spaced beams S_2, S_3, S_4.
@@ -66,13 +67,22 @@ pub enum Lead {
 }
 
 impl Lead {
+    /// The leading sensor: this lead's, or with it `faulty`, the first working one of its
+    /// neighbours (toward the obstacle's side first), so that a working sensor always looks
+    /// where the robot goes.
+    pub fn sensor(self, faulty: SensorSet) -> usize {
+        let order = match self {
+            Lead::Middle => [LEAD_SENSOR, LEAD_SENSOR_OBSTACLE_RIGHT, LEAD_SENSOR_OBSTACLE_LEFT],
+            // S_5 and S_1 are the next beams beyond S_4 and S_2, 60° on.
+            Lead::ObstacleLeft => [LEAD_SENSOR_OBSTACLE_LEFT, LEAD_SENSOR, 5],
+            Lead::ObstacleRight => [LEAD_SENSOR_OBSTACLE_RIGHT, LEAD_SENSOR, 1],
+        };
+        order.into_iter().find(|&i| !faulty.contains(i)).unwrap_or(order[0])
+    }
+
     /// θ_{S_i} of the leading sensor (Table 4.1), radians.
-    pub fn sensor_angle_rad(self) -> f64 {
-        SENSOR_ANGLES_RAD[match self {
-            Lead::Middle => LEAD_SENSOR,
-            Lead::ObstacleLeft => LEAD_SENSOR_OBSTACLE_LEFT,
-            Lead::ObstacleRight => LEAD_SENSOR_OBSTACLE_RIGHT,
-        }]
+    pub fn sensor_angle_rad(self, faulty: SensorSet) -> f64 {
+        SENSOR_ANGLES_RAD[self.sensor(faulty)]
     }
 }
 /// An obstacle point within this distance of the centre decides which sensor leads, metres.
@@ -290,6 +300,8 @@ pub struct GuardedState {
     pub deflection_side: Side,
     /// The sensor kept on the direction of travel.
     pub lead: Lead,
+    /// Which sensors are dead or stuck.
+    pub health: SensorHealth,
     /// The last command sent, rad/s: the next differs by `robot.max_wheel_accel_rad_s2` per
     /// second at most ([`ControllerState::sent`]).
     pub sent: WheelSpeeds,
@@ -326,6 +338,8 @@ struct Situation<'a> {
     nearest: Option<Vector2<f64>>,
     /// This cycle's readings.
     distances: &'a Distances,
+    /// The sensors whose readings are ignored.
+    faulty: SensorSet,
     /// The heading sway to add this cycle.
     sway: Sway,
     /// The pose, with the estimated position.
@@ -370,10 +384,21 @@ pub fn step(
     let here = Pose::new(position.x, position.y, pose.theta);
     state.memory.advance(s.velocity_estimate.travelled_m(dt));
     let mut near = Neighbourhood::new(neighbourhood_radius_m(controller));
-    state.memory.observe(distances, &here, controller.beams(), &mut near);
+    let faulty = s.health.check_readings(distances, &here, controller.health_limits()).any();
+    let contradicting = state.memory.observe(distances, faulty, &here, controller.beams(), &mut near);
+    let sensor_faults = s.health.contradicted(contradicting, controller.health_limits());
 
     let sway = Sway::at(g, state.memory.cycle() as f64 * dt);
-    let at = Situation { near: near.offsets(), nearest: near.nearest(), distances, sway, pose: &here, goal };
+    let faulty = sensor_faults.any();
+    let at = Situation {
+        near: near.offsets(),
+        nearest: near.nearest(),
+        distances,
+        faulty,
+        sway,
+        pose: &here,
+        goal,
+    };
     let intent = plan(controller, s, &at);
     s.last_theta = Some(pose.theta);
     let command = command(controller, s, &near, &intent, pose.theta);
@@ -386,6 +411,7 @@ pub fn step(
         omega: intent.omega,
         clearance_m: near.nearest_distance_m().map(|r| r - cfg.robot.body_radius_m),
         speed_scale: command.speed_scale,
+        sensor_faults,
         ..diagnostics
     };
     Step { wheels: command.wheels, diagnostics }
@@ -488,7 +514,7 @@ fn scan(g: &GuardedConfig, s: &mut GuardedState, at: &Situation<'_>, goal_rad: f
     }
     if s.scan_turned_rad < g.cold_start_scan_rad {
         if s.scan_sign == 0.0 {
-            let toward = wrap_angle(goal_rad - s.lead.sensor_angle_rad() - at.pose.theta);
+            let toward = wrap_angle(goal_rad - s.lead.sensor_angle_rad(at.faulty) - at.pose.theta);
             s.scan_sign = if toward < 0.0 { -1.0 } else { 1.0 };
         }
         let omega = s.scan_sign * g.max_turn_rate_rad_s;
@@ -665,7 +691,13 @@ impl<'a> Ways<'a> {
         let deviation = way.map_or(PI, |w| w.deviation_rad);
         // A narrow way is taken only while a beam sees through it (`seen_open`): with no beam
         // reading that far, whatever the search found would be refused, so it does not run.
-        if deviation <= SQUEEZE_GAIN_RAD || !self.at.distances.iter().any(|&d| d >= self.open_m) {
+        let sees_open = self
+            .at
+            .distances
+            .iter()
+            .enumerate()
+            .any(|(i, &d)| d >= self.open_m && !self.at.faulty.contains(i));
+        if deviation <= SQUEEZE_GAIN_RAD || !sees_open {
             return way;
         }
         self.narrow(preferred, deviation).or(way)
@@ -733,12 +765,14 @@ impl<'a> Ways<'a> {
     }
 }
 
-/// Whether a beam within [`SQUEEZE_SEEN_RAD`] of `angle` (base frame) reads beyond `range_m`
-/// this cycle: a narrow way is taken only while the robot sees through it, so the mouth of a
-/// pocket whose far side is in view is not mistaken for a gap.
+/// Whether a working beam within [`SQUEEZE_SEEN_RAD`] of `angle` (base frame) reads beyond
+/// `range_m` this cycle: a narrow way is taken only while the robot sees through it, so the
+/// mouth of a pocket whose far side is in view is not mistaken for a gap.
 fn seen_open(at: &Situation<'_>, angle: f64, range_m: f64) -> bool {
-    SENSOR_ANGLES_RAD.iter().zip(at.distances).any(|(sensor, &d)| {
-        d >= range_m && wrap_angle(at.pose.theta + sensor - angle).abs() <= SQUEEZE_SEEN_RAD
+    SENSOR_ANGLES_RAD.iter().zip(at.distances).enumerate().any(|(i, (sensor, &d))| {
+        d >= range_m
+            && !at.faulty.contains(i)
+            && wrap_angle(at.pose.theta + sensor - angle).abs() <= SQUEEZE_SEEN_RAD
     })
 }
 
@@ -763,7 +797,7 @@ fn travel(
     let g = &controller.config().avoidance.guarded;
     s.travel_rad = angle;
     s.lead = lead(at.nearest, angle, s.lead);
-    let heading_error = wrap_angle(angle - s.lead.sensor_angle_rad() - at.pose.theta);
+    let heading_error = wrap_angle(angle - s.lead.sensor_angle_rad(at.faulty) - at.pose.theta);
     let swayed = heading_error + at.sway.offset_rad;
     // The sway's own rate is fed forward: through the heading gain alone the heading would lag
     // the sway and swing through about half of it.

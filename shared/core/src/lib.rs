@@ -10,7 +10,8 @@
 //! - [`guarded`]: the default strategy, beyond the handout: scan, go to goal, follow boundary,
 //!   arrive, over [`obstacle_memory`] (remembered hit points, filtered by [`bearing_sectors`]),
 //!   [`boundary_following`] (free directions for the body's width) and [`safety`] (speed
-//!   limited by clearance), with [`motion_estimate`] (position and velocity estimates).
+//!   limited by clearance), with [`motion_estimate`] (position and velocity estimates) and
+//!   [`sensor_health`] (dead and stuck sensors).
 //! - [`controller`]: the exponentially stabilising controller (Eq. 4.1–4.3, 4.12–4.13).
 //! - [`kinematics`]: 3WD inverse and forward kinematics, wheel-speed saturation.
 //! - [`cycle`]: the whole control cycle, `step`, and its modes and diagnostics.
@@ -35,6 +36,7 @@ pub mod kinematics;
 pub mod motion_estimate;
 pub mod obstacle_memory;
 pub mod safety;
+pub mod sensor_health;
 
 #[cfg(test)]
 mod test_random;

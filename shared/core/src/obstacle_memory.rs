@@ -15,12 +15,13 @@
 //! ```
 //! use detour_core::frames::{Pose, SensorFrames};
 //! use detour_core::obstacle_memory::{ARC_POINTS, BeamModel, MemoryConfig, Neighbourhood, ObstacleMemory};
+//! use detour_core::sensor_health::SensorSet;
 //! let mut memory = ObstacleMemory::default();
 //! // Readings of 3 to 40 cm, every 10 ms.
 //! let beams = BeamModel::new(&SensorFrames::new(0.1), &MemoryConfig::default(), 0.03, 0.01);
 //! // S_3 sees something 0.2 m away, the others see nothing.
 //! let mut near = Neighbourhood::new(0.5);
-//! memory.observe(&[0.4, 0.4, 0.4, 0.2, 0.4, 0.4], &Pose::default(), &beams, &mut near);
+//! memory.observe(&[0.4, 0.4, 0.4, 0.2, 0.4, 0.4], SensorSet::EMPTY, &Pose::default(), &beams, &mut near);
 //! assert_eq!(memory.points().len(), ARC_POINTS);
 //! assert_eq!(near.offsets().len(), ARC_POINTS, "all within 0.5 m of the robot");
 //! ```
@@ -33,6 +34,7 @@ use crate::avoidance::Distances;
 use crate::bearing_sectors::{SectorIndex, Window, items, sector, subtended_rad};
 use crate::config::{ConfigError, require_positive_at_most};
 use crate::frames::{Pose, SENSOR_ANGLES_RAD, SENSOR_COUNT, SensorFrames};
+use crate::sensor_health::SensorSet;
 
 /// How many points the memory holds. When full, a new hit replaces the oldest point.
 pub const MEMORY_CAPACITY: usize = 256;
@@ -45,6 +47,15 @@ pub const ARC_POINTS: usize = 3;
 /// outside the cone. Close to the robot, where the cone is narrower than twice this, nothing is
 /// cleared (points there go by age and distance travelled).
 pub const CLEAR_LATERAL_MARGIN_M: f64 = 0.01;
+/// A point seen this recently is fresh, seconds: a reading of open space through the core of
+/// its cone does not clear it (see [`ObstacleMemory::observe`]).
+pub const FRESH_S: f64 = 0.1;
+/// The core of a beam's cone: within this fraction of its half-angle of its axis. Beams are
+/// 8° to 12° wide where the configuration says 10°: the core is inside the cone whatever it is.
+pub const CORE_FRACTION: f64 = 0.5;
+/// A reading this far beyond `max_hit_distance_m` reads open space, metres: far beyond the
+/// noise of a surface at the stored range (a few centimetres at most there, Table 4.2).
+pub const OPEN_BEYOND_M: f64 = 0.06;
 
 /// `[avoidance.memory]`: what is stored, and for how long.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -127,11 +138,15 @@ pub struct BeamModel {
     shortest_reading_m: f64,
     /// `max_age_s` in cycles, rounded up.
     max_age_cycles: u64,
+    /// [`FRESH_S`] in cycles, rounded up.
+    fresh_cycles: u64,
     /// o_{S_i}, robot frame.
     origins: [Point2<f64>; SENSOR_COUNT],
     /// The largest |o_{S_i}|, metres.
     outer_ring_m: f64,
     tan_half: f64,
+    /// tan([`CORE_FRACTION`] · half-angle).
+    tan_core: f64,
     /// 1 / cos(half-angle): a cone of length l holds points up to l times this from its origin.
     secant_half: f64,
     /// The arc's spread across a beam, the same for every beam: one rotation per arc point.
@@ -164,9 +179,11 @@ impl BeamModel {
             cfg: *cfg,
             shortest_reading_m,
             max_age_cycles: (cfg.max_age_s / cycle_period_s).ceil() as u64,
+            fresh_cycles: (FRESH_S / cycle_period_s).ceil() as u64,
             origins,
             outer_ring_m: radii.iter().copied().fold(0.0, f64::max),
             tan_half: half.tan(),
+            tan_core: (CORE_FRACTION * half).tan(),
             secant_half: 1.0 / half.cos(),
             spread: std::array::from_fn(|k| {
                 let across =
@@ -204,6 +221,9 @@ pub struct RememberedPoint {
     pub seen_cycle: u64,
     /// The memory's odometer when it was last seen, metres.
     pub seen_odometer_m: f64,
+    /// The sensors whose hits last saw it (empty for a point [`insert`](ObstacleMemory::insert)ed
+    /// by hand): only another sensor's reading can contradict it.
+    pub seen_by: SensorSet,
 }
 
 /// The fixed-capacity store. Live points are `points[..len]`, in no particular order.
@@ -256,7 +276,11 @@ impl ObstacleMemory {
     /// back, clears the ones the beams pass through, refreshes those the hits fall on and adds
     /// the other hits; and lists in `near` the points it then holds within `near`'s radius of
     /// the robot's centre (in the same pass: the strategy and the safety layer need them every
-    /// cycle).
+    /// cycle). The readings of the sensors in `ignored` (found faulty) are left out.
+    ///
+    /// A point seen within [`FRESH_S`] is not cleared by a reading of open space whose cone's
+    /// core passes through it: one sensor's "nothing there" does not erase what another saw
+    /// moments ago (a dead sensor reads open space). Returns the sensors that read so.
     ///
     /// Forgetting, clearing, refreshing and listing are one sweep over the memory, each point
     /// decided by them in that order; a point beyond every beam's and hit's reach (and the
@@ -264,26 +288,34 @@ impl ObstacleMemory {
     pub fn observe(
         &mut self,
         distances: &Distances,
+        ignored: SensorSet,
         pose: &Pose,
         model: &BeamModel,
         near: &mut Neighbourhood,
-    ) {
+    ) -> SensorSet {
         let beams = model.beams_at(pose);
         let mut hits = Hits::empty(model);
-        hits.fill(model, &beams, distances);
+        hits.fill(model, &beams, distances, ignored);
         let mut clearing = ClearingBeams::empty();
-        clearing.fill(model, &beams, distances);
+        clearing.fill(model, &beams, distances, ignored);
         let sighting = Sighting::new(self, pose, model, &hits, &clearing, near.radius_squared);
         near.clear();
-        let merged = self.sweep(&sighting, near);
+        let (merged, contradicting) = self.sweep(&sighting, near);
         self.add(&sighting, &merged, near);
+        contradicting
     }
 
     /// The sweep of [`observe`](Self::observe) over every point: forgotten or cleared points
     /// leave, the others stay in their slots, listed in `near` and refreshed by the hits that
-    /// fall on them. Returns which hits refreshed a point, and so are not added.
-    fn sweep(&mut self, sighting: &Sighting<'_>, near: &mut Neighbourhood) -> [bool; HIT_CAPACITY] {
+    /// fall on them. Returns which hits refreshed a point, and so are not added, and the
+    /// sensors that read open space through a fresh point.
+    fn sweep(
+        &mut self,
+        sighting: &Sighting<'_>,
+        near: &mut Neighbourhood,
+    ) -> ([bool; HIT_CAPACITY], SensorSet) {
         let mut merged = [false; HIT_CAPACITY];
+        let mut contradicting = SensorSet::EMPTY;
         let (forgetting, centre, reach_squared) =
             (sighting.forgetting, sighting.centre, sighting.reach_squared);
         let mut i = 0;
@@ -297,7 +329,13 @@ impl ObstacleMemory {
                 continue;
             }
             let bearing = sector(&offset);
-            if forgotten || sighting.clearing.clears(&p.position, bearing, sighting.model) {
+            let cleared = !forgotten && {
+                let fresh = p.seen_cycle >= sighting.fresh_since;
+                let verdict = sighting.clearing.verdict(&p, bearing, sighting.model, fresh);
+                contradicting = contradicting.union(verdict.contradicting);
+                verdict.cleared
+            };
+            if forgotten || cleared {
                 self.len -= 1;
                 self.points[i] = self.points[self.len];
                 continue;
@@ -308,7 +346,7 @@ impl ObstacleMemory {
             self.merge(i, sighting.hits, sighting.hits.may_merge(&p.position, bearing), &mut merged);
             i += 1;
         }
-        merged
+        (merged, contradicting)
     }
 
     /// Refreshes the point in `slot` if one of the `candidates` hits not yet `merged` lies
@@ -321,7 +359,9 @@ impl ObstacleMemory {
                 // Refresh the stamps but keep the position: moving it to the new hit would let a
                 // point walk along a surface as the robot passes it.
                 merged[k] = true;
-                self.points[slot] = self.stamp(position);
+                let point = &self.points[slot];
+                let before = if point.seen_cycle == self.cycle { point.seen_by } else { SensorSet::EMPTY };
+                self.points[slot] = self.stamp(position, before.with(hits.sensors[k]));
             }
         }
     }
@@ -333,28 +373,30 @@ impl ObstacleMemory {
         let hits = sighting.hits;
         let first_new = self.len;
         let mut evictions = EvictionOrder::default();
-        for (h, _) in hits.points().iter().zip(merged).filter(|(_, m)| !**m) {
+        for (k, h) in hits.points().iter().enumerate().filter(|&(k, _)| !merged[k]) {
             let stored_this_cycle = &self.points[first_new.min(self.len)..self.len];
             if stored_this_cycle.iter().all(|p| (h - p.position).norm_squared() > hits.merge_squared) {
+                let point = self.stamp(*h, SensorSet::EMPTY.with(hits.sensors[k]));
                 if self.len < MEMORY_CAPACITY {
                     near.push(self.len, h - sighting.centre);
-                    self.insert(*h);
+                    self.points[self.len] = point;
+                    self.len += 1;
                 } else {
                     let slot = evictions.next(self);
-                    self.points[slot] = self.stamp(*h);
+                    self.points[slot] = point;
                     near.replace(slot, h - sighting.centre);
                 }
             }
         }
     }
 
-    fn stamp(&self, position: Point2<f64>) -> RememberedPoint {
-        RememberedPoint { position, seen_cycle: self.cycle, seen_odometer_m: self.odometer_m }
+    fn stamp(&self, position: Point2<f64>, seen_by: SensorSet) -> RememberedPoint {
+        RememberedPoint { position, seen_cycle: self.cycle, seen_odometer_m: self.odometer_m, seen_by }
     }
 
     /// Adds a point; when full, it replaces the one seen longest ago.
     pub fn insert(&mut self, position: Point2<f64>) {
-        let point = self.stamp(position);
+        let point = self.stamp(position, SensorSet::EMPTY);
         if self.len < MEMORY_CAPACITY {
             self.points[self.len] = point;
             self.len += 1;
@@ -381,6 +423,8 @@ struct Sighting<'a> {
     /// Beyond this squared distance from the centre a point concerns no beam, no hit and no
     /// neighbourhood: see [`untouched_beyond_m`].
     reach_squared: f64,
+    /// A point seen in this cycle or after is fresh ([`FRESH_S`]).
+    fresh_since: u64,
 }
 
 impl<'a> Sighting<'a> {
@@ -405,6 +449,7 @@ impl<'a> Sighting<'a> {
             hits,
             clearing,
             reach_squared: (reach * reach).max(near_radius_squared),
+            fresh_since: memory.cycle.saturating_sub(model.fresh_cycles),
         }
     }
 }
@@ -445,6 +490,8 @@ fn untouched_beyond_m(model: &BeamModel, hits: &Hits, clearing: &ClearingBeams, 
 /// `max_hit_distance_m` as its arc of [`ARC_POINTS`] across the beam.
 struct Hits {
     points: [Point2<f64>; HIT_CAPACITY],
+    /// The sensor of each.
+    sensors: [usize; HIT_CAPACITY],
     count: usize,
     /// A point is compared only with the hits of the beams whose windows (see [`BeamModel`])
     /// hold its bearing sector.
@@ -462,6 +509,7 @@ impl Hits {
     fn empty(model: &BeamModel) -> Self {
         Self {
             points: [Point2::origin(); HIT_CAPACITY],
+            sensors: [0; HIT_CAPACITY],
             count: 0,
             sectors: SectorIndex::default(),
             low: Point2::new(f64::INFINITY, f64::INFINITY),
@@ -471,22 +519,25 @@ impl Hits {
         }
     }
 
-    /// Stores the hits of `beams` reading `distances` in an empty set.
+    /// Stores the hits of `beams` reading `distances`, but those of the `ignored` sensors, in an
+    /// empty set.
     fn fill(
         &mut self,
         model: &BeamModel,
         beams: &[(Point2<f64>, Vector2<f64>); SENSOR_COUNT],
         distances: &Distances,
+        ignored: SensorSet,
     ) {
         let hits = self;
         for (i, &(origin, axis)) in beams.iter().enumerate() {
-            if distances[i] < model.cfg.max_hit_distance_m {
+            if distances[i] < model.cfg.max_hit_distance_m && !ignored.contains(i) {
                 // At or below the sensor's shortest range the surface may be anywhere closer:
                 // it is stored on the sensor ring itself.
                 let d = if distances[i] <= model.shortest_reading_m { 0.0 } else { distances[i] };
                 let first = hits.count;
                 for rotation in &model.spread {
                     hits.points[hits.count] = origin + (rotation * axis) * d;
+                    hits.sensors[hits.count] = i;
                     hits.count += 1;
                 }
                 let beam_hits = (first..hits.count).fold(0, |set, k| set | 1 << k);
@@ -526,8 +577,8 @@ impl Hits {
 /// those whose lateral offset is at most along·tan(half) − [`CLEAR_LATERAL_MARGIN_M`]. A beam
 /// whose end·tan(half) is below the margin clears nothing (a short reading) and is left out.
 struct ClearingBeams {
-    /// Origin, unit axis and end of each clearing beam, packed at the front.
-    beams: [(Point2<f64>, Vector2<f64>, f64); SENSOR_COUNT],
+    /// Each clearing beam, packed at the front.
+    beams: [ClearingBeam; SENSOR_COUNT],
     /// A point is tested only against the beams whose windows hold its bearing sector.
     sectors: SectorIndex,
     /// The longest end, metres (0 with none).
@@ -537,26 +588,32 @@ struct ClearingBeams {
 impl ClearingBeams {
     /// None yet: [`fill`](Self::fill) stores them in place, as the hits are.
     fn empty() -> Self {
-        Self {
-            beams: [(Point2::origin(), Vector2::zeros(), 0.0); SENSOR_COUNT],
-            sectors: SectorIndex::default(),
-            longest_m: 0.0,
-        }
+        let none = ClearingBeam {
+            origin: Point2::origin(),
+            axis: Vector2::zeros(),
+            end: 0.0,
+            sensor: 0,
+            open: false,
+        };
+        Self { beams: [none; SENSOR_COUNT], sectors: SectorIndex::default(), longest_m: 0.0 }
     }
 
-    /// Stores those of `beams` reading `distances` that clear anything, in an empty set.
+    /// Stores those of `beams` reading `distances` that clear anything, but the `ignored`
+    /// sensors', in an empty set.
     fn fill(
         &mut self,
         model: &BeamModel,
         beams: &[(Point2<f64>, Vector2<f64>); SENSOR_COUNT],
         distances: &Distances,
+        ignored: SensorSet,
     ) {
         let clearing = self;
         let mut count = 0;
-        for (&(origin, axis), &d) in beams.iter().zip(distances) {
+        for (sensor, (&(origin, axis), &d)) in beams.iter().zip(distances).enumerate() {
             let end = d - model.cfg.clear_tolerance_m;
-            if end * model.tan_half >= CLEAR_LATERAL_MARGIN_M {
-                clearing.beams[count] = (origin, axis, end);
+            if end * model.tan_half >= CLEAR_LATERAL_MARGIN_M && !ignored.contains(sensor) {
+                let open = d >= model.cfg.max_hit_distance_m + OPEN_BEYOND_M;
+                clearing.beams[count] = ClearingBeam { origin, axis, end, sensor, open };
                 clearing.sectors.add(1 << count, model.clearing_window.around(&axis));
                 count += 1;
                 clearing.longest_m = clearing.longest_m.max(end);
@@ -566,16 +623,44 @@ impl ClearingBeams {
 
     /// Whether a beam clears `p`, in bearing sector `bearing`: a reading that passes through a
     /// stored point says nothing is there any more (a noisy reading, or an earlier smeared hit),
-    /// and a phantom wall would block the way.
-    fn clears(&self, p: &Point2<f64>, bearing: usize, model: &BeamModel) -> bool {
-        items(self.sectors.items_in(bearing)).any(|j| {
-            let (origin, axis, end) = &self.beams[j];
-            let w = p - origin;
-            let along = w.dot(axis);
-            let lateral = w.perp(axis).abs();
-            along > 0.0 && along < *end && lateral <= along * model.tan_half - CLEAR_LATERAL_MARGIN_M
-        })
+    /// and a phantom wall would block the way. A `fresh` point is kept by the beams reading open
+    /// space through it in their core, which contradict it, unless another beam clears it.
+    fn verdict(&self, p: &RememberedPoint, bearing: usize, model: &BeamModel, fresh: bool) -> Verdict {
+        let mut verdict = Verdict { cleared: false, contradicting: SensorSet::EMPTY };
+        for beam in items(self.sectors.items_in(bearing)).map(|j| &self.beams[j]) {
+            let w = p.position - beam.origin;
+            let along = w.dot(&beam.axis);
+            let lateral = w.perp(&beam.axis).abs();
+            if along > 0.0 && along < beam.end && lateral <= along * model.tan_half - CLEAR_LATERAL_MARGIN_M {
+                let core_open = beam.open && lateral <= along * model.tan_core;
+                if core_open && !p.seen_by.is_empty() && !p.seen_by.contains(beam.sensor) {
+                    verdict.contradicting = verdict.contradicting.with(beam.sensor);
+                }
+                verdict.cleared |= !(fresh && core_open);
+            }
+        }
+        verdict
     }
+}
+
+/// One beam of [`ClearingBeams`].
+#[derive(Clone, Copy)]
+struct ClearingBeam {
+    origin: Point2<f64>,
+    /// Its unit axis.
+    axis: Vector2<f64>,
+    /// How far along it points are cleared, metres.
+    end: f64,
+    sensor: usize,
+    /// It reads open space ([`OPEN_BEYOND_M`] beyond `max_hit_distance_m`).
+    open: bool,
+}
+
+/// What the clearing beams make of one point.
+struct Verdict {
+    cleared: bool,
+    /// The sensors reading open space through it, fresh, in their core (none when cleared).
+    contradicting: SensorSet,
 }
 /// The slots a full memory gives up for a cycle's new hits, oldest first: what
 /// [`ObstacleMemory::insert`] would pick hit after hit, from one pass over the memory instead of
@@ -762,7 +847,7 @@ mod tests {
 
     fn seen(memory: &mut ObstacleMemory, distances: Distances, pose: &Pose) {
         let beams = BeamModel::new(&SensorFrames::new(0.1), &MemoryConfig::default(), 0.03, 0.01);
-        memory.observe(&distances, pose, &beams, &mut Neighbourhood::new(0.5));
+        memory.observe(&distances, SensorSet::EMPTY, pose, &beams, &mut Neighbourhood::new(0.5));
     }
 
     #[test]
@@ -828,6 +913,57 @@ mod tests {
         assert!(memory.is_empty(), "travelled more than max_travel_m since seen");
     }
 
+    /// Advances `memory` until the points it holds are no longer fresh.
+    fn age_past_fresh(memory: &mut ObstacleMemory) {
+        for _ in 0..=(FRESH_S / 0.01).ceil() as usize {
+            memory.advance(0.0);
+        }
+    }
+
+    #[test]
+    fn a_fresh_point_in_the_core_of_another_sensors_open_reading_is_kept_and_the_sensor_named() {
+        let model = BeamModel::new(&SensorFrames::new(0.1), &MemoryConfig::default(), 0.03, 0.01);
+        let observe = |memory: &mut ObstacleMemory, distances: Distances, ignored: SensorSet, theta: f64| {
+            let pose = Pose::new(0.0, 0.0, theta);
+            memory.observe(&distances, ignored, &pose, &model, &mut Neighbourhood::new(0.5))
+        };
+        // S_3 sees a surface 0.15 m ahead; turned 30°, S_4 looks along the very same line.
+        let seen = |memory: &mut ObstacleMemory| {
+            observe(memory, [FAR, FAR, FAR, 0.15, FAR, FAR], SensorSet::EMPTY, 0.0);
+            memory.points().len()
+        };
+        let turned = std::f64::consts::FRAC_PI_6;
+        let mut memory = ObstacleMemory::default();
+        let stored = seen(&mut memory);
+        assert_eq!(observe(&mut memory, [FAR; 6], SensorSet::EMPTY, turned), SensorSet::EMPTY.with(4));
+        assert_eq!(memory.points().len(), stored, "seen moments ago by S_3: kept");
+        assert_eq!(
+            observe(&mut memory, [FAR; 6], SensorSet::EMPTY.with(4), turned),
+            SensorSet::EMPTY,
+            "ignored"
+        );
+        // S_3 itself reading open space through it contradicts no other sensor.
+        assert_eq!(observe(&mut memory, [FAR; 6], SensorSet::EMPTY, 0.0), SensorSet::EMPTY);
+        // Once it is no longer fresh, S_4 clears it (and still names itself).
+        let mut memory = ObstacleMemory::default();
+        let stored = seen(&mut memory);
+        age_past_fresh(&mut memory);
+        assert_eq!(observe(&mut memory, [FAR; 6], SensorSet::EMPTY, turned), SensorSet::EMPTY.with(4));
+        assert!(memory.points().len() < stored, "cleared");
+        // A reading of a surface beyond it sees through it, fresh or not: cleared.
+        let mut memory = ObstacleMemory::default();
+        let stored = seen(&mut memory);
+        assert_eq!(
+            observe(&mut memory, [FAR, FAR, FAR, FAR, 0.25, FAR], SensorSet::EMPTY, turned),
+            SensorSet::EMPTY
+        );
+        assert!(memory.points().len() < stored + ARC_POINTS, "the centre point cleared");
+        // An ignored sensor's hit is not stored.
+        let mut memory = ObstacleMemory::default();
+        observe(&mut memory, [FAR, FAR, FAR, 0.2, FAR, FAR], SensorSet::EMPTY.with(3), 0.0);
+        assert!(memory.is_empty());
+    }
+
     #[test]
     fn a_far_reading_clears_the_points_its_beam_passes_through() {
         let mut memory = ObstacleMemory::default();
@@ -836,6 +972,7 @@ mod tests {
         let origin = SensorFrames::new(0.1).origin(3);
         memory.insert(origin + axis * 0.15);
         memory.insert(origin + axis * 0.15 + Vector2::new(-axis.y, axis.x) * 0.05);
+        age_past_fresh(&mut memory);
         seen(&mut memory, [FAR; 6], &Pose::default());
         assert_eq!(memory.points().len(), 1, "only the point inside the cone is cleared");
         // A reading that ends at the point does not clear it.
@@ -928,7 +1065,7 @@ mod tests {
             });
             let before: Vec<_> = memory.points().iter().map(|p| p.position).collect();
             let mut near = Neighbourhood::new(radius);
-            memory.observe(&distances, &pose, &model, &mut near);
+            memory.observe(&distances, SensorSet::EMPTY, &pose, &model, &mut near);
             if short {
                 assert_eq!(memory.points().len(), MEMORY_CAPACITY);
                 replacing += usize::from(memory.points().iter().any(|p| !before.contains(&p.position)));
@@ -1001,7 +1138,7 @@ mod tests {
             for k in 0..2 * SENSOR_COUNT * ARC_POINTS {
                 let hit = Point2::new(-1.0, k as f64);
                 let slot = evictions.next(&memory);
-                memory.points[slot] = memory.stamp(hit);
+                memory.points[slot] = memory.stamp(hit, SensorSet::EMPTY);
                 by_insert.insert(hit);
                 assert_eq!(memory.points, by_insert.points, "hit {k} at cycle {current}");
             }
@@ -1101,9 +1238,9 @@ mod tests {
             for p in grid.iter().chain(&targeted) {
                 let mut memory = ObstacleMemory::default();
                 memory.insert(*p);
-                memory.advance(0.0);
+                age_past_fresh(&mut memory);
                 // No neighbourhood to list: the beams' and hits' reach alone decide what is tested.
-                memory.observe(&distances, &pose, &model, &mut Neighbourhood::new(0.0));
+                memory.observe(&distances, SensorSet::EMPTY, &pose, &model, &mut Neighbourhood::new(0.0));
                 let kept = memory.points().iter().find(|q| q.position == *p);
                 let cleared = exactly_cleared(&beams, distances, p);
                 assert_eq!(kept.is_none(), cleared, "{p} at heading {heading} with {distances:?}");

@@ -23,7 +23,7 @@ use nalgebra::{Point2, Vector2};
 
 /// The hash of every cycle of every run: work on the strategy's speed keeps it; a change of
 /// what the strategy does or holds records it anew, and its commit says why.
-const RECORDED: u64 = 0xecf3_4f9a_c456_8625;
+const RECORDED: u64 = 0x321c_1f00_2f1a_8403;
 
 /// FNV-1a over the `Debug` text of each cycle's output and the bits of every remembered point.
 struct Fnv {
@@ -53,6 +53,7 @@ impl Fnv {
         self.text = text;
         for p in s.memory.points() {
             self.bytes(&p.seen_cycle.to_le_bytes());
+            self.bytes(&[p.seen_by.bits()]);
             for x in [p.position.x, p.position.y, p.seen_odometer_m] {
                 self.bytes(&x.to_bits().to_le_bytes());
             }

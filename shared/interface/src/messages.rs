@@ -15,6 +15,7 @@
 
 use detour_core::avoidance::Strategy;
 use detour_core::boundary_following::Side;
+use detour_core::sensor_health::{SensorFaults, SensorSet};
 use iceoryx2::prelude::ZeroCopySend;
 use zerocopy::{FromBytes, Immutable, IntoBytes, KnownLayout};
 
@@ -103,13 +104,14 @@ pub struct DurationStats {
 /// The daemon's state and loop health, published at the status rate.
 ///
 /// Version 2 appends what the strategy is doing (`strategy` … `vy_m_s`) to version 1's fields,
-/// version 3 the state of the daemon's record (`record_state`, `record_dropped`); earlier
-/// fields keep their offsets.
+/// version 3 the state of the daemon's record (`record_state`, `record_dropped`), version 4 the
+/// sensors found dead or stuck in version 3's spare bytes (`dead_sensors`, `stuck_sensors`);
+/// earlier fields keep their offsets.
 #[derive(
     Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, IntoBytes, FromBytes, Immutable, KnownLayout,
 )]
 #[repr(C)]
-#[type_name("detour::DaemonStatus::v3")]
+#[type_name("detour::DaemonStatus::v4")]
 pub struct DaemonStatus {
     pub seq: u64,
     pub timestamp_ns: u64,
@@ -179,8 +181,11 @@ pub struct DaemonStatus {
     pub vy_m_s: f64,
     /// The daemon's record: [`RECORD_OFF`], [`RECORD_ON`] or [`RECORD_STOPPED`].
     pub record_state: u32,
-    /// Always 0.
-    pub reserved: u32,
+    /// (Guarded) the IR sensors found dead (reading open space through what others see) and
+    /// stuck (one reading while the robot moves), bit i for S_i; their readings are ignored
+    /// while they are (always 0 with the handout's strategy).
+    pub dead_sensors: u16,
+    pub stuck_sensors: u16,
     /// Record items dropped: the writer fell behind, or recording stopped.
     pub record_dropped: u64,
 }
@@ -237,6 +242,12 @@ impl DaemonStatus {
     /// The safety layer's clearance, if a point was near.
     pub fn clearance(&self) -> Option<f64> {
         (self.has_clearance == 1).then_some(self.clearance_m)
+    }
+
+    /// The sensors found dead and stuck (bits above S_5 ignored).
+    pub fn sensor_faults(&self) -> SensorFaults {
+        let set = |bits: u16| SensorSet::from_bits((bits & 0xff) as u8);
+        SensorFaults { dead: set(self.dead_sensors), stuck: set(self.stuck_sensors) }
     }
 
     /// The record's state as `detourctl status` names it (`unknown` for a value this version
@@ -327,10 +338,11 @@ mod tests {
                 offset_of!(DaemonStatus, vx_m_s),
                 offset_of!(DaemonStatus, vy_m_s),
                 offset_of!(DaemonStatus, record_state),
-                offset_of!(DaemonStatus, reserved),
+                offset_of!(DaemonStatus, dead_sensors),
+                offset_of!(DaemonStatus, stuck_sensors),
                 offset_of!(DaemonStatus, record_dropped),
             ],
-            [288, 292, 296, 300, 304, 312, 320, 328, 336, 340, 344]
+            [288, 292, 296, 300, 304, 312, 320, 328, 336, 340, 342, 344]
         );
     }
 
@@ -346,7 +358,8 @@ mod tests {
             + 6 * size_of::<u64>()
             + 4 * size_of::<u32>()
             + 4 * size_of::<f64>()
-            + 2 * size_of::<u32>()
+            + size_of::<u32>()
+            + 2 * size_of::<u16>()
             + size_of::<u64>();
         assert_eq!(fields, size_of_val(&s));
         assert_eq!(size_of::<DurationStats>(), 6 * size_of::<u64>());
@@ -383,7 +396,7 @@ mod tests {
             ]
         };
         for name in names {
-            let version = if name.starts_with("detour::DaemonStatus::") { "::v3" } else { "::v1" };
+            let version = if name.starts_with("detour::DaemonStatus::") { "::v4" } else { "::v1" };
             assert!(name.starts_with("detour::") && name.ends_with(version), "{name}");
         }
     }

@@ -3,7 +3,7 @@
 //! agree with it. `docs/interface.md` ("Over the network") documents every key.
 //!
 //! A payload travels as its `#[repr(C)]` bytes, little-endian, exactly as in shared memory,
-//! tagged with its iceoryx2 type name (e.g. `detour::DaemonStatus::v3`): a reader checks the
+//! tagged with its iceoryx2 type name (e.g. `detour::DaemonStatus::v4`): a reader checks the
 //! tag and the length before it reinterprets the bytes, so a layout change (a new `::vN`) is
 //! refused instead of misread.
 //!
@@ -122,7 +122,7 @@ mod tests {
         assert_eq!(&bytes[288..292], &1u32.to_le_bytes());
         assert_eq!(&bytes[328..336], &(-0.25f64).to_le_bytes());
         assert_eq!(&bytes[344..], &9u64.to_le_bytes());
-        assert_eq!(decode::<DaemonStatus>(bytes, Some("detour::DaemonStatus::v3")), Ok(status));
+        assert_eq!(decode::<DaemonStatus>(bytes, Some("detour::DaemonStatus::v4")), Ok(status));
     }
 
     #[test]

@@ -10,7 +10,7 @@
 //! | `/robot/scene` | `foxglove.SceneUpdate` | body, IR rays (`base_link`), path, active target and remembered obstacle points, faded by age (`world`) |
 //! | `/wheel_cmd` | `detour.WheelCommand` | the three commanded wheel speeds, rad/s, and the mode |
 //! | `/loop` | `detour.LoopStats` | deadline misses, lateness and execution p99 |
-//! | `/controller` | `detour.Controller` | strategy, mode (its sub-mode), boundary side, remembered points, the safety layer's clearance and speed scale, the velocity in the robot frame |
+//! | `/controller` | `detour.Controller` | strategy, mode (its sub-mode), boundary side, remembered points, the safety layer's clearance and speed scale, the velocity in the robot frame, the sensors found dead or stuck |
 //!
 //! ```
 //! let schema = detour_viz::schema("detour.WheelCommand");
@@ -21,6 +21,7 @@ use detour_core::avoidance::Strategy;
 use detour_core::boundary_following::Side;
 use detour_core::frames::{Pose, SENSOR_ANGLES_RAD, SENSOR_COUNT};
 use detour_core::kinematics::RobotGeometry;
+use detour_core::sensor_health::SensorFaults;
 use detour_interface::messages::{DaemonStatus, side_name};
 use detour_interface::mode::Mode;
 use serde_json::{Value, json};
@@ -73,6 +74,8 @@ pub fn schema(name: &str) -> Value {
             "follow_side": {"type": "string"}, "remembered_points": {"type": "integer"},
             "clearance_m": {"type": "number"}, "speed_scale": {"type": "number"},
             "vx_m_s": {"type": "number"}, "vy_m_s": {"type": "number"}, "omega_rad_s": {"type": "number"},
+            "dead_sensors": {"type": "array", "items": {"type": "integer"}},
+            "stuck_sensors": {"type": "array", "items": {"type": "integer"}},
         }),
         _ => json!({
             "deadline_misses": {"type": "integer"}, "lateness_p99_us": {"type": "number"}, "execution_p99_us": {"type": "number"},
@@ -159,6 +162,8 @@ pub struct ControllerView {
     pub vx_m_s: f64,
     pub vy_m_s: f64,
     pub omega_rad_s: f64,
+    /// The sensors found dead or stuck, whose readings are ignored.
+    pub sensor_faults: SensorFaults,
 }
 
 impl ControllerView {
@@ -174,6 +179,7 @@ impl ControllerView {
             vx_m_s: s.vx_m_s,
             vy_m_s: s.vy_m_s,
             omega_rad_s: s.omega,
+            sensor_faults: s.sensor_faults(),
         })
     }
 }
@@ -182,7 +188,9 @@ impl ControllerView {
 pub fn controller(c: &ControllerView) -> Value {
     let mut message = json!({"strategy": c.strategy.name(), "mode": c.mode.name(), "mode_value": c.mode as u32,
         "follow_side": side_name(c.follow_side), "remembered_points": c.remembered_points,
-        "speed_scale": c.speed_scale, "vx_m_s": c.vx_m_s, "vy_m_s": c.vy_m_s, "omega_rad_s": c.omega_rad_s});
+        "speed_scale": c.speed_scale, "vx_m_s": c.vx_m_s, "vy_m_s": c.vy_m_s, "omega_rad_s": c.omega_rad_s,
+        "dead_sensors": c.sensor_faults.dead.iter().collect::<Vec<_>>(),
+        "stuck_sensors": c.sensor_faults.stuck.iter().collect::<Vec<_>>()});
     if let Some(clearance) = c.clearance_m {
         message["clearance_m"] = json!(clearance);
     }
@@ -291,6 +299,7 @@ pub fn is_hit(distance_m: f64) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use detour_core::sensor_health::SensorSet;
 
     fn view(clearance_m: Option<f64>) -> ControllerView {
         ControllerView {
@@ -303,6 +312,7 @@ mod tests {
             vx_m_s: 0.1,
             vy_m_s: 0.2,
             omega_rad_s: 0.3,
+            sensor_faults: SensorFaults { dead: SensorSet::EMPTY.with(2), stuck: SensorSet::EMPTY },
         }
     }
 
@@ -313,6 +323,8 @@ mod tests {
         assert_eq!(message["mode"], "follow-boundary");
         assert_eq!(message["mode_value"], Mode::FollowBoundary as u32);
         assert_eq!(message["follow_side"], "right");
+        assert_eq!(message["dead_sensors"], json!([2]));
+        assert_eq!(message["stuck_sensors"], json!([]));
         assert_eq!(message["clearance_m"], 0.03);
         assert!(controller(&view(None)).get("clearance_m").is_none());
         let fields = schema("detour.Controller")["properties"].as_object().unwrap().clone();

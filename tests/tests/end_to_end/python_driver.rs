@@ -31,7 +31,7 @@ fn rust_layout() -> Value {
             seq, timestamp_ns, mode, has_goal, goal_x, goal_y, target_x, target_y, rho, alpha, goal_distance_m, v, omega,
             min_distance_m, period_ns, cycles, uptime_ns, missed_releases, deadline_misses, lateness, execution,
             ir_age_ns, pose_age_ns, rejected_ir, rejected_pose, rejected_goal, stale_events, strategy, follow_side,
-            remembered_points, has_clearance, clearance_m, speed_scale, vx_m_s, vy_m_s, record_state, reserved,
+            remembered_points, has_clearance, clearance_m, speed_scale, vx_m_s, vy_m_s, record_state, dead_sensors, stuck_sensors,
             record_dropped
         }),
     })
