@@ -42,7 +42,7 @@ use crate::frames::{Pose, SENSOR_ANGLES_RAD, wrap_angle};
 use crate::kinematics::WheelSpeeds;
 use crate::motion_estimate::{PoseFilter, VelocityEstimator};
 use crate::obstacle_memory::Neighbourhood;
-use crate::safety::limit;
+use crate::safety::{back_off, limit};
 use crate::sensor_health::{SensorHealth, SensorSet};
 
 /// The sensor kept on the direction of travel in the open: S_3, the middle of the three
@@ -120,6 +120,13 @@ pub const SQUEEZE_SEEN_RAD: f64 = PI / 9.0;
 /// A narrow way must be free for this many body diameters beyond the look-ahead (or to the
 /// goal): through a gap between two walls it is, into a dead end it is not.
 pub const SQUEEZE_THROUGH_BODIES: f64 = 2.0;
+/// A following episode ends after this much travel along the boundary, metres, and going to
+/// the goal begins anew (and with it, if the way is still blocked, a new episode measured from
+/// where the robot then is). Around standing obstacles the progress condition ends every episode
+/// well before (the longest boundary of the shipped sweeps' traps is under 2 m); a person who
+/// blocked the way where an episode began can leave the robot a progress condition that no
+/// boundary left standing meets.
+pub const FOLLOW_GIVE_UP_M: f64 = 4.0;
 /// A following episode may leave only for a deflection this much smaller than the largest.
 pub const LEAVE_HYSTERESIS_RAD: f64 = PI / 12.0;
 
@@ -272,10 +279,12 @@ pub enum Phase {
     #[default]
     Scan,
     GoToGoal,
-    /// Keeping the boundary on `side`; began `hit_distance_m` from the goal.
+    /// Keeping the boundary on `side`; began `hit_distance_m` from the goal, with the memory's
+    /// odometer at `from_odometer_m`.
     FollowBoundary {
         side: Side,
         hit_distance_m: f64,
+        from_odometer_m: f64,
     },
     Reached,
 }
@@ -342,6 +351,8 @@ struct Situation<'a> {
     faulty: SensorSet,
     /// The heading sway to add this cycle.
     sway: Sway,
+    /// The memory's odometer, metres.
+    odometer_m: f64,
     /// The pose, with the estimated position.
     pose: &'a Pose,
     goal: &'a Point2<f64>,
@@ -396,6 +407,7 @@ pub fn step(
         distances,
         faulty,
         sway,
+        odometer_m: state.memory.odometer_m(),
         pose: &here,
         goal,
     };
@@ -446,7 +458,13 @@ fn command(
         kinematics.sure_deceleration_m_s2(),
         &cfg.avoidance.safety,
     );
-    let velocity = intent.velocity * speed_scale;
+    let velocity = back_off(
+        near.offsets(),
+        &(intent.velocity * speed_scale),
+        cfg.robot.body_radius_m,
+        cfg.avoidance.memory.beam_half_angle_deg.to_radians(),
+        &cfg.avoidance.safety,
+    );
     let robot_frame = Rotation2::new(-theta) * velocity;
     let wanted = kinematics.saturate(kinematics.robot_wheels(robot_frame.x, robot_frame.y, intent.omega));
     let wheels = kinematics.limit_acceleration(wanted, &s.sent, cfg.avoidance.guarded.cycle_period_s);
@@ -480,13 +498,14 @@ fn plan(controller: &Controller, s: &mut GuardedState, at: &Situation<'_>) -> In
     // The way toward the goal, once searched this cycle (the searches are pure: when they run
     // changes nothing but the cost).
     let mut way_to_goal = None;
-    if let Phase::FollowBoundary { side, hit_distance_m } = s.phase {
+    if let Phase::FollowBoundary { side, hit_distance_m, from_odometer_m } = s.phase {
         // The way matters only once the progress condition holds: searched only then, and kept
         // for going to the goal below.
         if rho < hit_distance_m - g.progress_margin_m {
             way_to_goal = Some(ways.toward_goal(s.deflection_side));
         }
-        if !leaves_boundary(g, at, way_to_goal.flatten()) {
+        let given_up = at.odometer_m - from_odometer_m > FOLLOW_GIVE_UP_M;
+        if !given_up && !leaves_boundary(g, at, way_to_goal.flatten()) {
             return follow_boundary(controller, s, at, &ways, side);
         }
         s.phase = Phase::GoToGoal;
@@ -545,7 +564,11 @@ fn go_to_goal(
         Some(way) if way.deviation_rad <= g.max_deflection_rad => approach(controller, s, at, &way, ways.rho),
         Some(way) => {
             // The boundary is on the side away from the sweep that found the way round.
-            s.phase = Phase::FollowBoundary { side: way.side, hit_distance_m: ways.rho };
+            s.phase = Phase::FollowBoundary {
+                side: way.side,
+                hit_distance_m: ways.rho,
+                from_odometer_m: at.odometer_m,
+            };
             s.deflection_side = way.side;
             follow_boundary(controller, s, at, ways, way.side)
         }

@@ -141,6 +141,36 @@ pub fn limit(
     scale
 }
 
+/// Inside the stop zone the allowed closing speed is negative, and where the surface lies in
+/// the beam's cone is known only to within `beam_half_angle_rad`: for the points of `offsets`
+/// closer than `stop_margin_m` to the body, `velocity` (already scaled by [`limit`]) is kept
+/// only if it moves away from every one of them, whichever way in its cone the surface lies, and
+/// each adds a speed away from it of k·(c_stop − c). A robot never stays pressed against, or
+/// slides along, what touches it: a person who walks into it finds it giving way (a contact it
+/// did not cause), and a point a pose jump put inside the body pushes it back out.
+pub fn back_off(
+    offsets: &[Vector2<f64>],
+    velocity: &Vector2<f64>,
+    body_radius_m: f64,
+    beam_half_angle_rad: f64,
+    cfg: &SafetyConfig,
+) -> Vector2<f64> {
+    let inside = body_radius_m + cfg.stop_margin_m;
+    let inside_squared = inside * inside;
+    let (mut away, mut kept) = (Vector2::zeros(), true);
+    let clearly_away = -velocity.norm() * beam_half_angle_rad.sin();
+    for q in offsets.iter().filter(|q| q.norm_squared() < inside_squared) {
+        let r = q.norm();
+        if r <= 0.0 {
+            continue;
+        }
+        let toward = q / r;
+        kept &= velocity.dot(&toward) <= clearly_away;
+        away -= toward * cfg.allowed_closing_m_s(r - body_radius_m, f64::INFINITY).abs();
+    }
+    if kept { velocity + away } else { away }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -183,6 +213,25 @@ mod tests {
         let beyond = 0.1 + cfg.stop_margin_m + 0.3 * 0.3 / (2.0 * 0.2);
         assert_eq!(at(beyond + 1e-6, 0.2), 1.0);
         assert!(at(beyond - 1e-6, 0.2) < 1.0);
+    }
+
+    #[test]
+    fn inside_the_stop_zone_the_robot_only_moves_away() {
+        let cfg = SafetyConfig::default();
+        let k = cfg.approach_gain_per_s();
+        let half = 10f64.to_radians();
+        let at = |q: Vector2<f64>, v: Vector2<f64>| back_off(&[q], &v, 0.1, half, &cfg);
+        let touching = Vector2::new(0.1, 0.0);
+        let back = Vector2::new(-k * cfg.stop_margin_m, 0.0);
+        // Standing still, or sliding past it: away at k·c_stop, and no more sliding.
+        assert!((at(touching, Vector2::zeros()) - back).norm() < 1e-12);
+        assert!((at(touching, Vector2::new(0.0, 0.2)) - back).norm() < 1e-12);
+        // Moving away beyond the cone's doubt: kept, and faster.
+        let away = Vector2::new(-0.3, 0.1);
+        assert!((at(touching, away) - (away + back)).norm() < 1e-12);
+        // Beyond the stop zone: unchanged.
+        let ahead = Vector2::new(0.2, 0.0);
+        assert_eq!(at(Vector2::new(0.1 + cfg.stop_margin_m + 1e-9, 0.0), ahead), ahead);
     }
 
     #[test]

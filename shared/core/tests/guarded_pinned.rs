@@ -23,7 +23,7 @@ use nalgebra::{Point2, Vector2};
 
 /// The hash of every cycle of every run: work on the strategy's speed keeps it; a change of
 /// what the strategy does or holds records it anew, and its commit says why.
-const RECORDED: u64 = 0x321c_1f00_2f1a_8403;
+const RECORDED: u64 = 0x7b20_0c31_fa20_cb90;
 
 /// FNV-1a over the `Debug` text of each cycle's output and the bits of every remembered point.
 struct Fnv {
