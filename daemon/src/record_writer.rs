@@ -12,6 +12,7 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use detour_control::config::DaemonConfig;
+use detour_control::control_loop::LoopSettings;
 use detour_record::directory;
 use detour_record::events::Events;
 use detour_record::record::{Record, ResumedGoal, Start};
@@ -62,7 +63,7 @@ impl RecordWriter {
             segment_ns: (record.segment_s * 1e9) as u64,
             start,
             ring,
-            events: Events::new(config.deadline_ns()),
+            events: Events::new(&LoopSettings::from_config(config)),
             segment: None,
             opened_ns: 0,
             stopped: None,

@@ -23,26 +23,8 @@ use crate::monitor::{DeadlineMonitor, Decision, OverrunPolicy, Verdict};
 use crate::phase::PhaseLockSettings;
 use crate::ports::{PortError, Ports};
 use crate::release::{Released, Releaser};
+use crate::throttle::Throttle;
 use crate::wake::WakeSettings;
-
-/// Logs a repeated condition at most once a second, with the count of what was suppressed.
-#[derive(Debug, Clone, Copy, Default)]
-struct Throttle {
-    last_ns: Option<u64>,
-    suppressed: u64,
-}
-
-impl Throttle {
-    /// Whether to log now; if so, also how many occurrences were suppressed before.
-    fn admit(&mut self, now_ns: u64) -> Option<u64> {
-        if self.last_ns.is_some_and(|last| now_ns.saturating_sub(last) < 1_000_000_000) {
-            self.suppressed += 1;
-            return None;
-        }
-        self.last_ns = Some(now_ns);
-        Some(std::mem::take(&mut self.suppressed))
-    }
-}
 
 /// One input stream: its gate, its newest accepted sample, and its rejection count.
 #[derive(Debug, Clone, Copy, Default)]

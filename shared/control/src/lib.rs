@@ -17,6 +17,7 @@
 //! - [`wake`]: wake-on-sample, with the phase-locked release as the backstop.
 //! - [`monitor`]: deadline monitoring, latency histograms, and the overrun policy.
 //! - [`realtime`]: the `[realtime]` settings and how they are applied.
+//! - [`throttle`]: at most one report a second of a repeated condition.
 //!
 //! # Errors
 //! Set-up errors are typed enums whose messages say what to do. The loop itself does not fail:
@@ -32,4 +33,5 @@ pub mod ports;
 pub mod realtime;
 pub mod release;
 pub mod schedule;
+pub mod throttle;
 pub mod wake;
