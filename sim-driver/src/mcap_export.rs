@@ -22,10 +22,11 @@ use detour_record::json_channel;
 use detour_viz::{RobotScene, TOPICS, at, colour, entity, goal_entity, line, point, schema};
 use serde_json::{Value, json};
 
+use crate::map::RunMap;
 use crate::record::{Recorder, Row};
 use crate::scenario::Scenario;
 use crate::simulation::GOAL_BOX_M;
-use crate::world::Obstacle;
+use crate::world::{Obstacle, WorldObstacle};
 
 /// Obstacle `i` as a scene entity at `t_ns`: standing ones grey, moving ones orange.
 fn obstacle_entity(t_ns: u64, i: usize, o: &Obstacle, moving: bool) -> Value {
@@ -43,25 +44,25 @@ fn obstacle_entity(t_ns: u64, i: usize, o: &Obstacle, moving: bool) -> Value {
 }
 
 /// The world at the start: obstacles, goal and its ±1 cm box.
-fn world_scene(scenario: &Scenario) -> Value {
-    let mut all: Vec<Value> = scenario
+fn world_scene(map: &RunMap<'_>) -> Value {
+    let mut all: Vec<Value> = map
         .obstacles
         .iter()
         .enumerate()
         .map(|(i, o)| obstacle_entity(0, i, &o.shape, o.motion.is_some()))
         .collect();
-    all.push(goal_entity(scenario.goal.x, scenario.goal.y, GOAL_BOX_M));
+    all.extend(map.goal.map(|(x, y)| goal_entity(x, y, GOAL_BOX_M)));
     json!({"deletions": [], "entities": all})
 }
 
 /// The moving obstacles where they are at row `i`.
-fn moving_scene(t_ns: u64, scenario: &Scenario, recorder: &Recorder, i: usize) -> Value {
+fn moving_scene(t_ns: u64, obstacles: &[WorldObstacle], recorder: &Recorder, i: usize) -> Value {
     let entities: Vec<Value> = recorder
         .moving
         .iter()
         .zip(recorder.moving_at(i))
         .map(|(&k, now)| {
-            let spec = &scenario.obstacles[k];
+            let spec = &obstacles[k];
             obstacle_entity(t_ns, k, &spec.shape.translated(now - spec.shape.reference()), true)
         })
         .collect();
@@ -96,9 +97,19 @@ pub fn write(
     recorder: &Recorder,
     geometry: &RobotGeometry,
 ) -> Result<(), McapError> {
+    write_map(path, &RunMap::of_scenario(scenario), recorder, geometry)
+}
+
+/// Writes the rows of `recorder` on `map` to `path` (the map's obstacles and goal on `/world`).
+pub fn write_map(
+    path: &Path,
+    map: &RunMap<'_>,
+    recorder: &Recorder,
+    geometry: &RobotGeometry,
+) -> Result<(), McapError> {
     let file = std::fs::File::create(path)
         .map_err(|source| McapError::Create { path: path.to_path_buf(), source })?;
-    write_to(BufWriter::new(file), scenario, recorder, geometry)
+    write_to(BufWriter::new(file), map, recorder, geometry)
         .map_err(|source| McapError::Write { path: path.to_path_buf(), source })
 }
 
@@ -113,7 +124,7 @@ pub enum McapError {
 
 fn write_to<W: Write + Seek>(
     out: W,
-    scenario: &Scenario,
+    map: &RunMap<'_>,
     recorder: &Recorder,
     geometry: &RobotGeometry,
 ) -> mcap::McapResult<()> {
@@ -137,7 +148,7 @@ fn write_to<W: Write + Seek>(
         sequence += 1;
         json_channel::write(writer, channels[topic], sequence, t_ns, message.to_string().as_bytes())
     };
-    emit(&mut writer, "/world", 0, world_scene(scenario))?;
+    emit(&mut writer, "/world", 0, world_scene(map))?;
     let mut last_report: Option<f64> = None;
     let mut last_contacts = None;
     for (i, row) in rows.iter().enumerate() {
@@ -152,7 +163,7 @@ fn write_to<W: Write + Seek>(
             last_contacts = Some(contacts);
         }
         if !recorder.moving.is_empty() && (i % 10 == 0 || i + 1 == rows.len()) {
-            emit(&mut writer, "/world", t, moving_scene(t, scenario, recorder, i))?;
+            emit(&mut writer, "/world", t, moving_scene(t, map.obstacles, recorder, i))?;
         }
         emit(&mut writer, "/wheel_cmd", t, detour_viz::wheel_command(row.wheels, row.mode))?;
         // Each report once, at the time it was made (a live run's rows repeat the daemon's

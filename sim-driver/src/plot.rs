@@ -16,10 +16,11 @@ use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
+use crate::map::RunMap;
 use crate::record::{Recorder, Row};
 use crate::scenario::Scenario;
-use crate::simulation::{GOAL_BOX_M, Outcome, Report};
-use crate::world::Obstacle;
+use crate::simulation::{GOAL_BOX_M, Report};
+use crate::world::{Obstacle, WorldObstacle};
 
 /// Colour of the path in each mode.
 fn mode_colour(mode: Mode) -> RGBColor {
@@ -77,40 +78,38 @@ pub fn plot_run(
     report: &Report,
     robot: &RobotGeometry,
 ) -> Result<(), PlotError> {
-    draw(path, scenario, recorder, report, robot).map_err(PlotError::drawing(path))
+    plot_map(path, &RunMap::of_run(scenario, recorder, report), recorder, robot)
+}
+
+/// Draws the rows of `recorder` on `map` into an SVG file at `path`.
+pub fn plot_map(
+    path: &Path,
+    map: &RunMap<'_>,
+    recorder: &Recorder,
+    robot: &RobotGeometry,
+) -> Result<(), PlotError> {
+    draw(path, map, recorder, robot).map_err(PlotError::drawing(path))
 }
 
 fn draw(
     path: &Path,
-    scenario: &Scenario,
+    map: &RunMap<'_>,
     recorder: &Recorder,
-    report: &Report,
     robot: &RobotGeometry,
 ) -> Result<(), Box<dyn std::error::Error>> {
     let rows = &recorder.rows;
     let collision_rays = match rows.last() {
-        Some(last) if report.outcome == Outcome::Collision => rays(last, robot.sensor_ring_radius_m),
+        Some(last) if map.rays_at_end => rays(last, robot.sensor_ring_radius_m),
         _ => Vec::new(),
     };
-    let (x_range, y_range) = bounds(scenario, recorder, &collision_rays, robot.body_radius_m);
+    let hits =
+        map.ir_hits_below_m.map_or_else(Vec::new, |below| ir_hits(rows, robot.sensor_ring_radius_m, below));
+    let (x_range, y_range) = bounds(map, recorder, &collision_rays, &hits, robot.body_radius_m);
     let root = SVGBackend::new(path, (1100, 800)).into_drawing_area();
     root.fill(&WHITE)?;
-    let (map, legend_panel) = root.split_horizontally(800);
-    let strategy = rows.iter().find_map(|r| r.controller).map_or("", |c| c.view.strategy.name());
-    let contacts = if report.contacts_struck + report.contacts_at_fault > 0 {
-        format!(", contacts {} struck / {} at fault", report.contacts_struck, report.contacts_at_fault)
-    } else {
-        String::new()
-    };
-    let caption = format!(
-        "{} ({strategy}): {:?}, final error {:.1} mm, {:.1} s{contacts}",
-        scenario.name,
-        report.outcome,
-        report.final_error_m * 1000.0,
-        report.time_s
-    );
-    let mut chart = ChartBuilder::on(&map)
-        .caption(caption, ("sans-serif", 20))
+    let (area, legend_panel) = root.split_horizontally(800);
+    let mut chart = ChartBuilder::on(&area)
+        .caption(&map.title, ("sans-serif", 20))
         .margin(15)
         .x_label_area_size(40)
         .y_label_area_size(50)
@@ -119,9 +118,10 @@ fn draw(
     // Layers from the bottom up; each adds its legend entries.
     let mut legend = Vec::new();
     let standing: Vec<Obstacle> =
-        scenario.obstacles.iter().filter(|o| o.motion.is_none()).map(|o| o.shape).collect();
+        map.obstacles.iter().filter(|o| o.motion.is_none()).map(|o| o.shape).collect();
     draw_obstacles(&mut chart, &standing, &mut legend)?;
-    draw_moving(&mut chart, scenario, recorder, &mut legend)?;
+    draw_moving(&mut chart, map.obstacles, recorder, &mut legend)?;
+    draw_ir_hits(&mut chart, &hits, &mut legend)?;
     draw_path(&mut chart, rows, &mut legend)?;
     draw_memory(&mut chart, recorder, &mut legend)?;
     draw_bodies(&mut chart, rows, robot.body_radius_m, &mut legend)?;
@@ -129,7 +129,7 @@ fn draw(
         draw_rays(&mut chart, &collision_rays)?;
         legend.push(("IR rays at the collision".into(), Swatch::Line(RAY_COLOUR)));
     }
-    draw_start_and_goal(&mut chart, scenario, &mut legend)?;
+    draw_start_and_goal(&mut chart, map, &mut legend)?;
     draw_legend(&legend_panel, &legend)?;
     root.present()?;
     Ok(())
@@ -175,14 +175,19 @@ fn draw_shape(chart: &mut Chart, o: &Obstacle, colour: RGBAColor, filled: bool) 
 
 /// Each moving obstacle: its track (where its reference point went), its outline at each body
 /// snapshot, faint, and where it was at the end, solid.
-fn draw_moving(chart: &mut Chart, scenario: &Scenario, recorder: &Recorder, legend: &mut Legend) -> Drawn {
+fn draw_moving(
+    chart: &mut Chart,
+    obstacles: &[WorldObstacle],
+    recorder: &Recorder,
+    legend: &mut Legend,
+) -> Drawn {
     if recorder.moving.is_empty() || recorder.rows.is_empty() {
         return Ok(());
     }
     let snapshots = body_snapshots(&recorder.rows);
     let last = recorder.rows.len() - 1;
     for (k, &index) in recorder.moving.iter().enumerate() {
-        let spec = &scenario.obstacles[index];
+        let spec = &obstacles[index];
         let at = |row: usize| {
             let now = recorder.moving_at(row).get(k).copied().unwrap_or_else(|| spec.shape.reference());
             spec.shape.translated(now - spec.shape.reference())
@@ -266,12 +271,11 @@ fn draw_bodies(chart: &mut Chart, rows: &[Row], radius: f64, legend: &mut Legend
     Ok(())
 }
 
-/// The start as a dot, the goal as a cross in its ±1 cm box.
-fn draw_start_and_goal(chart: &mut Chart, scenario: &Scenario, legend: &mut Legend) -> Drawn {
-    let (sx, sy) = (scenario.start.x, scenario.start.y);
-    chart.draw_series(std::iter::once(Circle::new((sx, sy), START_DOT_PX, START_COLOUR.filled())))?;
+/// The start as a dot, the goal (when there is one) as a cross in its ±1 cm box.
+fn draw_start_and_goal(chart: &mut Chart, map: &RunMap<'_>, legend: &mut Legend) -> Drawn {
+    chart.draw_series(std::iter::once(Circle::new(map.start, START_DOT_PX, START_COLOUR.filled())))?;
     legend.push(("start".into(), Swatch::Dot(START_COLOUR, START_DOT_PX)));
-    let (gx, gy) = (scenario.goal.x, scenario.goal.y);
+    let Some((gx, gy)) = map.goal else { return Ok(()) };
     chart.draw_series(std::iter::once(Cross::new((gx, gy), 6, GOAL_COLOUR.stroke_width(2))))?;
     let b = GOAL_BOX_M;
     chart.draw_series(std::iter::once(Rectangle::new(
@@ -335,6 +339,34 @@ fn draw_rays(chart: &mut Chart, rays: &[Ray]) -> Result<(), Box<dyn std::error::
     Ok(())
 }
 
+/// The rows between two of which IR hits are drawn: 10 a second at the recording's 100 Hz,
+/// enough to outline what the beams met without hiding the path.
+const IR_HIT_EVERY_ROWS: usize = 10;
+
+/// Where the beams met something nearer than `below_m`, every [`IR_HIT_EVERY_ROWS`] rows.
+fn ir_hits(rows: &[Row], ring_radius_m: f64, below_m: f64) -> Vec<(f64, f64)> {
+    let frames = &SensorFrames::new(ring_radius_m);
+    rows.iter()
+        .step_by(IR_HIT_EVERY_ROWS)
+        .flat_map(|row| {
+            let to_base = row.pose.isometry();
+            (0..SENSOR_COUNT).filter(|&i| row.distances[i] < below_m).map(move |i| {
+                let hit = to_base * frames.measurement_point(i, row.distances[i]);
+                (hit.x, hit.y)
+            })
+        })
+        .collect()
+}
+
+fn draw_ir_hits(chart: &mut Chart, hits: &[(f64, f64)], legend: &mut Legend) -> Drawn {
+    if hits.is_empty() {
+        return Ok(());
+    }
+    chart.draw_series(hits.iter().map(|&p| Circle::new(p, MEMORY_DOT_PX, RAY_COLOUR.mix(0.7).filled())))?;
+    legend.push(("IR hits (where the beams met something)".into(), Swatch::Dot(RAY_COLOUR, MEMORY_DOT_PX)));
+    Ok(())
+}
+
 /// A legend entry's swatch: the same kind of mark, in the same colour, as on the map.
 enum Swatch {
     /// Paths, bodies and rays.
@@ -373,15 +405,17 @@ fn draw_legend(
 /// A square view around everything drawn, so metres look the same in x and y, with a margin
 /// beyond the farthest point, ray end included, so that nothing ends on the edge.
 fn bounds(
-    scenario: &Scenario,
+    map: &RunMap<'_>,
     recorder: &Recorder,
     rays: &[Ray],
+    hits: &[(f64, f64)],
     body_radius_m: f64,
 ) -> (std::ops::Range<f64>, std::ops::Range<f64>) {
     let rows = &recorder.rows;
-    let mut points = vec![(scenario.start.x, scenario.start.y), (scenario.goal.x, scenario.goal.y)];
+    let mut points: Vec<(f64, f64)> = std::iter::once(map.start).chain(map.goal).collect();
     points.extend(rows.iter().map(|r| (r.pose.x, r.pose.y)));
     points.extend(rays.iter().map(|&(_, to)| to));
+    points.extend_from_slice(hits);
     let extent = |o: &Obstacle, points: &mut Vec<(f64, f64)>| match *o {
         Obstacle::Circle { x, y, radius } => {
             points.extend([(x - radius, y - radius), (x + radius, y + radius)])
@@ -389,11 +423,11 @@ fn bounds(
         Obstacle::Box { .. } => points.extend(o.corners().iter().map(|p| (p.x, p.y))),
         Obstacle::Wall { x0, y0, x1, y1 } => points.extend([(x0, y0), (x1, y1)]),
     };
-    for o in &scenario.obstacles {
+    for o in map.obstacles {
         extent(&o.shape, &mut points);
     }
     for (k, &index) in recorder.moving.iter().enumerate() {
-        let shape = scenario.obstacles[index].shape;
+        let shape = map.obstacles[index].shape;
         for now in recorder.moving_positions.iter().filter_map(|row| row.get(k)) {
             extent(&shape.translated(now - shape.reference()), &mut points);
         }
@@ -462,8 +496,6 @@ mod tests {
 
     #[test]
     fn the_view_holds_every_ray_end_with_a_margin() {
-        let text = "name = \"rays\"\n[start]\nx = 0.0\ny = 0.0\n[goal]\nx = 0.1\ny = 0.0\n";
-        let scenario = Scenario::parse(text, "test").unwrap();
         let mut distances = [0.8; SENSOR_COUNT];
         distances[3] = f64::INFINITY;
         let row = Row {
@@ -481,7 +513,15 @@ mod tests {
         let rays = rays(&row, 0.1);
         assert_eq!(rays.len(), SENSOR_COUNT - 1, "a sensor that read nothing has no ray");
         let recorder = Recorder { rows: vec![row], ..Recorder::default() };
-        let (x, y) = bounds(&scenario, &recorder, &rays, 0.1);
+        let map = RunMap {
+            title: String::new(),
+            start: (0.0, 0.0),
+            goal: Some((0.1, 0.0)),
+            obstacles: &[],
+            rays_at_end: true,
+            ir_hits_below_m: None,
+        };
+        let (x, y) = bounds(&map, &recorder, &rays, &[], 0.1);
         for (_, (ex, ey)) in rays {
             let inside = x.start + 0.05 < ex && ex < x.end - 0.05 && y.start + 0.05 < ey && ey < y.end - 0.05;
             assert!(inside, "ray end ({ex}, {ey}) not well inside {x:?} × {y:?}");
