@@ -11,6 +11,7 @@ use detour_interface::exit::ExitCode as Exit;
 use detour_sim::demo::{passed, run_demo, table};
 use detour_sim::play::Play;
 use detour_sim::replay::{ReplayOptions, ReplayReport, replay};
+use detour_sim::replay_trace::TraceFiles;
 use detour_sim::simulation::Report;
 use detour_sim::sweep::{Summary, SweepConfig, render, summary::Strategies, sweep_strategies};
 
@@ -79,7 +80,8 @@ enum Command {
     },
     /// Replay a daemon's record (a segment, or the record directory) through the control loop
     /// and compare every command with the recorded one, bit for bit. Exits 0 when all are
-    /// equal, 5 when one differs (the first divergent cycle is named with both commands).
+    /// equal, 5 when one differs (the first divergent cycle is named with both commands), 6
+    /// when all compared are equal but the record lacks items the daemon dropped.
     Replay {
         /// A segment (detour-*.mcap) or a directory of them, e.g. /var/lib/detour/record.
         record: PathBuf,
@@ -96,6 +98,13 @@ enum Command {
         /// Print the result as one JSON object on the last line of stdout.
         #[arg(long)]
         json: bool,
+        /// Draw the replayed run as SVG: the recorded path coloured by the replayed modes, the
+        /// goal, and where the IR beams met something (a record holds no obstacles).
+        #[arg(long)]
+        plot: Option<PathBuf>,
+        /// Write the replayed run as MCAP with Foxglove schemas, as `run --mcap` does.
+        #[arg(long)]
+        mcap: Option<PathBuf>,
     },
     /// Demo 4.1: start detourd, run the free scenario, and the obstacle scenario with both
     /// strategies; draw every path. Exits 0 when every run but the handout's obstacle run
@@ -146,8 +155,9 @@ fn main() -> ExitCode {
             let paths = SweepPaths { sweep: sweep.as_deref(), config: config.as_deref(), out: &out };
             run_sweep(runs, paths, json, emit, &strategy, &shutdown)
         }
-        Command::Replay { record, config, from, to, json } => {
-            run_replay(&record, config.as_deref(), (from, to), json)
+        Command::Replay { record, config, from, to, json, plot, mcap } => {
+            let files = TraceFiles { plot: plot.as_deref(), mcap: mcap.as_deref() };
+            run_replay(&record, config.as_deref(), (from, to), files, json)
         }
         Command::Demo { out, daemon, config } => {
             let daemon = daemon.unwrap_or_else(|| {
@@ -216,13 +226,14 @@ fn run_replay(
     record: &Path,
     config: Option<&Path>,
     (from_s, to_s): (Option<f64>, Option<f64>),
+    files: TraceFiles<'_>,
     json: bool,
 ) -> ExitCode {
     let what_if = match config.map(DaemonConfig::load).transpose() {
         Ok(c) => c,
         Err(e) => return fail(Exit::Config, &e.to_string()),
     };
-    let options = ReplayOptions { what_if: what_if.as_ref(), from_s, to_s };
+    let options = ReplayOptions { what_if: what_if.as_ref(), from_s, to_s, files };
     match replay(record, options) {
         Ok(report) if json => {
             println!("{}", serde_json::to_string(&report).expect("reports serialise"));
@@ -237,7 +248,11 @@ fn run_replay(
 }
 
 fn replay_exit(report: &ReplayReport) -> ExitCode {
-    if report.equal { ExitCode::SUCCESS } else { Exit::Diverged.into() }
+    match (report.equal, report.incomplete) {
+        (false, _) => Exit::Diverged.into(),
+        (true, true) => Exit::Incomplete.into(),
+        (true, false) => ExitCode::SUCCESS,
+    }
 }
 
 /// The files a sweep reads and the directory it writes.

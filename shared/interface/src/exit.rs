@@ -13,6 +13,9 @@ pub enum ExitCode {
     Timeout = 4,
     /// `detour-sim replay`: a replayed command differs from the recorded one.
     Diverged = 5,
+    /// `detour-sim replay`: the commands compared are equal, but the record lacks items the
+    /// daemon dropped, and the cycles after them are not compared.
+    Incomplete = 6,
     /// A command-line argument is invalid (EX_USAGE).
     Usage = 64,
     /// An input file's data is unusable, e.g. a calibration table (EX_DATAERR).
