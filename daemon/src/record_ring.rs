@@ -51,9 +51,9 @@ impl RecordRing {
         self.queue.len()
     }
 
-    /// Counts an item taken but not written.
-    pub fn unwritten(&self) {
-        self.unwritten.fetch_add(1, Ordering::Relaxed);
+    /// Counts `items` taken but not written (or written, then lost with their chunk).
+    pub fn unwritten(&self, items: u64) {
+        self.unwritten.fetch_add(items, Ordering::Relaxed);
     }
 
     /// Recording stopped: what is taken from here on is dropped.
@@ -86,7 +86,7 @@ mod tests {
             ring.offer(Record::Command(WheelCommand { seq, ..Default::default() }));
         }
         assert_eq!(ring.take(), Some(Record::Command(WheelCommand { seq: 1, ..Default::default() })));
-        ring.unwritten();
+        ring.unwritten(1);
         ring.stopped();
         let status = ring.report(&DaemonStatus { seq: 4, ..Default::default() });
         assert_eq!((status.seq, status.record_state, status.record_dropped), (4, RECORD_STOPPED, 4));

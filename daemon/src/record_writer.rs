@@ -67,6 +67,7 @@ impl RecordWriter {
             segment: None,
             opened_ns: 0,
             stopped: None,
+            in_chunk: 0,
             reported: (0, 0),
         };
         let stop = Arc::new(AtomicBool::new(false));
@@ -105,6 +106,8 @@ struct Writer {
     opened_ns: u64,
     /// Why recording stopped, once it has.
     stopped: Option<String>,
+    /// Items written since the open chunk began: lost with it if the disk fails.
+    in_chunk: u64,
     /// The drop counts last logged: ring full, not written.
     reported: (u64, u64),
 }
@@ -158,13 +161,13 @@ impl Writer {
 
     fn write(&mut self, record: &Record) {
         let Some(segment) = &mut self.segment else {
-            self.ring.unwritten();
+            self.ring.unwritten(1);
             return;
         };
         let events = self.events.of(record);
         let written = segment.write(record).and_then(|()| events.iter().try_for_each(|e| segment.event(e)));
+        self.in_chunk += 1;
         if let Err(e) = written {
-            self.ring.unwritten();
             self.fail(&e);
         }
     }
@@ -182,6 +185,7 @@ impl Writer {
         if let Some(Err(e)) = self.segment.take().map(SegmentWriter::finish) {
             return self.fail(&e);
         }
+        self.in_chunk = 0;
         self.start.segment += 1;
         self.open();
     }
@@ -189,8 +193,9 @@ impl Writer {
     /// Ends the chunk (synced to disk) and logs what was dropped since the last time.
     fn end_chunk(&mut self) {
         self.report_drops();
-        if let Some(Err(e)) = self.segment.as_mut().map(SegmentWriter::finish_chunk) {
-            self.fail(&e);
+        match self.segment.as_mut().map(SegmentWriter::finish_chunk) {
+            Some(Err(e)) => self.fail(&e),
+            _ => self.in_chunk = 0,
         }
     }
 
@@ -221,13 +226,38 @@ impl Writer {
         }
     }
 
-    /// Stops recording for `error`: the record keeps what it has, the loop goes on.
+    /// Stops recording for `error`, the items of the open chunk lost and counted, unless the
+    /// disk is full and an old segment can go: then the run goes on in its next segment. The
+    /// record keeps what it has, the loop goes on.
     fn fail(&mut self, error: &WriteError) {
         self.segment = None;
+        self.ring.unwritten(std::mem::take(&mut self.in_chunk));
+        if error.is_no_space() && self.make_room() {
+            return;
+        }
         self.ring.stopped();
         if self.stopped.is_none() {
             tracing::warn!(%error, "recording stopped (check the disk and [record] directory); the loop goes on, and the records from here on are dropped and counted");
             self.stopped = Some(error.to_string());
+        }
+    }
+
+    /// Removes the oldest segment but the one just given up, and opens the run's next segment;
+    /// false when there is no other segment to remove.
+    fn make_room(&mut self) -> bool {
+        let given_up = directory::segment_path(&self.dir, &self.start.run, self.start.segment);
+        match directory::remove_oldest(&self.dir, &given_up) {
+            Ok(Some(removed)) => {
+                tracing::warn!(path = %removed.display(), "the disk is full: the oldest segment rotated out to go on recording");
+                self.start.segment += 1;
+                self.open();
+                true
+            }
+            Ok(None) => false,
+            Err(error) => {
+                tracing::warn!(%error, dir = %self.dir.display(), "the disk is full and no old segment could be removed");
+                false
+            }
         }
     }
 

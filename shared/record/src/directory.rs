@@ -60,6 +60,16 @@ pub fn rotate(dir: &Path, open: &Path, max_bytes: u64, reserve: u64) -> io::Resu
     Ok(removed)
 }
 
+/// Removes the oldest segment of `dir` but `keep`; returns it, or `None` when there is none.
+pub fn remove_oldest(dir: &Path, keep: &Path) -> io::Result<Option<PathBuf>> {
+    let Some(oldest) = segments(dir)?.into_iter().find(|p| p != keep) else { return Ok(None) };
+    match std::fs::remove_file(&oldest) {
+        Ok(()) => Ok(Some(oldest)),
+        Err(e) if e.kind() == io::ErrorKind::NotFound => Ok(Some(oldest)),
+        Err(e) => Err(e),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

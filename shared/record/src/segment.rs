@@ -31,6 +31,18 @@ pub enum WriteError {
     Sync { path: PathBuf, source: std::io::Error },
 }
 
+impl WriteError {
+    /// Whether the disk is full: removing an old segment may make room.
+    pub fn is_no_space(&self) -> bool {
+        let io = match self {
+            WriteError::Create { source, .. } | WriteError::Sync { source, .. } => Some(source),
+            WriteError::Write { source: mcap::McapError::Io(source), .. } => Some(source),
+            WriteError::Write { .. } => None,
+        };
+        io.is_some_and(|e| e.kind() == std::io::ErrorKind::StorageFull)
+    }
+}
+
 /// What went wrong beneath an MCAP error: the system's own words for an I/O error (a full
 /// disk, a read-only file system), which the MCAP error's message leaves out.
 fn cause(error: &mcap::McapError) -> String {
