@@ -212,12 +212,12 @@ fn segments_if_any(dir: &Path) -> Vec<PathBuf> {
 struct SmallDisk(PathBuf);
 
 impl SmallDisk {
-    /// Mounts a tmpfs of `size` (as `mount -o size=` takes it) at `path`; `None` when this
-    /// user cannot mount.
-    fn mount(path: PathBuf, size: &str) -> Option<Self> {
+    /// Mounts a tmpfs with `options` (as `mount -o` takes them: `size=256k`, `ro`) at `path`;
+    /// `None` when this user cannot mount.
+    fn mount(path: PathBuf, options: &str) -> Option<Self> {
         std::fs::create_dir_all(&path).unwrap();
         let mut mount = std::process::Command::new("mount");
-        mount.args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"]).arg(&path);
+        mount.args(["-t", "tmpfs", "-o", options, "tmpfs"]).arg(&path);
         mount.output().is_ok_and(|o| o.status.success()).then_some(Self(path))
     }
 }
@@ -231,7 +231,7 @@ impl Drop for SmallDisk {
 #[test]
 fn a_full_disk_stops_the_record_with_its_reason_and_count_while_commands_flow() {
     let sandbox = Sandbox::new("record-full-disk");
-    let Some(disk) = SmallDisk::mount(sandbox.root.join("small-disk"), "256k") else {
+    let Some(disk) = SmallDisk::mount(sandbox.root.join("small-disk"), "size=256k") else {
         eprintln!("skipped: cannot mount a tmpfs (mount -t tmpfs needs root)");
         return;
     };
@@ -277,4 +277,18 @@ fn a_record_turned_off_or_without_a_directory_leaves_the_loop_running_and_says_s
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert_eq!(exit_code(output.status), 0, "{stderr}");
     assert!(stderr.contains("recording stopped") && stderr.contains("/proc/detour-record"), "{stderr}");
+}
+
+mod damage;
+mod replay_outputs;
+
+/// A daemon's record of the lab's obstacle run, stopped `cycles` commands after it started to
+/// drive, in `sandbox`'s record directory.
+fn record_a_run(sandbox: &Sandbox, cycles: u64) {
+    let observer = Observer::new(sandbox);
+    let daemon = sandbox.daemon(&[]);
+    let sim = sandbox.sim(&repo_root().join("scenarios/lab-demo-obstacle.toml"));
+    drive(&observer, cycles);
+    assert_eq!(exit_code(daemon.stop().unwrap().status), 0);
+    drop(sim);
 }
