@@ -1,6 +1,6 @@
 //! Reading a record back: a segment, or a directory of them, as runs (one daemon start to its
 //! stop, over however many segments). A segment cut short (a crash, a power cut) is read up to
-//! its last whole chunk.
+//! its last whole chunk, and on through what of the cut chunk still decompresses.
 
 use std::path::{Path, PathBuf};
 

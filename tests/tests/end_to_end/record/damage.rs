@@ -1,7 +1,7 @@
 //! A record damaged as a robot damages one: a power cut at any byte, items the daemon dropped,
 //! a file system that turns read-only under the writer.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::HashMap;
 use std::path::Path;
 use std::time::Duration;
 
@@ -20,9 +20,9 @@ fn try_replay(sandbox: &Sandbox, record: &Path) -> (i32, Option<Value>, String) 
     (exit_code(output.status), report, String::from_utf8_lossy(&output.stderr).into_owned())
 }
 
-/// The `/record/cycle` messages of each whole chunk of a finished segment, by where the chunk
-/// ends: read from its summary's chunk index, not the way the replay reads it.
-fn cycles_by_chunk_end(bytes: &[u8]) -> BTreeMap<u64, usize> {
+/// Each chunk of a finished segment: where it starts and ends, and its `/record/cycle`
+/// messages. Read from the segment's summary (its chunk index), not the way the replay reads.
+fn chunks(bytes: &[u8]) -> Vec<(u64, u64, usize)> {
     let summary = mcap::Summary::read(bytes).unwrap().expect("a finished segment has a summary");
     summary
         .chunk_indexes
@@ -30,20 +30,20 @@ fn cycles_by_chunk_end(bytes: &[u8]) -> BTreeMap<u64, usize> {
         .map(|index| {
             let cycles = summary.stream_chunk(bytes, index).unwrap().map(Result::unwrap);
             let cycles = cycles.filter(|m| m.channel.topic == "/record/cycle").count();
-            (index.chunk_start_offset + index.chunk_length, cycles)
+            (index.chunk_start_offset, index.chunk_start_offset + index.chunk_length, cycles)
         })
         .collect()
 }
 
 #[test]
-fn a_power_cut_at_any_byte_reads_up_to_the_last_whole_chunk_and_replays_equal_to_it() {
+fn a_power_cut_at_any_byte_reads_at_least_up_to_the_last_whole_chunk_and_replays_equal_to_it() {
     let sandbox = Sandbox::new("record-power-cut");
     record_a_run(&sandbox, 300);
     let bytes = std::fs::read(&segments(&sandbox.record_dir())[0]).unwrap();
-    let chunks = cycles_by_chunk_end(&bytes);
+    let chunks = chunks(&bytes);
     assert!(chunks.len() >= 3, "a run of several seconds ends a chunk every second: {chunks:?}");
     // Every chunk's end and the bytes beside it, and offsets spread over the whole file.
-    let mut cuts: Vec<u64> = chunks.keys().flat_map(|&end| [end - 1, end, end + 1]).collect();
+    let mut cuts: Vec<u64> = chunks.iter().flat_map(|&(_, end, _)| [end - 1, end, end + 1]).collect();
     let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
     for _ in 0..40 {
         x = x.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
@@ -52,16 +52,20 @@ fn a_power_cut_at_any_byte_reads_up_to_the_last_whole_chunk_and_replays_equal_to
     let cut_path = sandbox.root.join("cut.mcap");
     for cut in cuts {
         std::fs::write(&cut_path, &bytes[..cut as usize]).unwrap();
-        let whole: usize = chunks.iter().filter(|&(&end, _)| end <= cut).map(|(_, n)| n).sum();
+        // The cycles of the chunks wholly before the cut, and of those begun before it: the
+        // reader may also take what of the cut chunk still decompresses.
+        let whole: usize = chunks.iter().filter(|c| c.1 <= cut).map(|c| c.2).sum();
+        let begun: usize = chunks.iter().filter(|c| c.0 < cut).map(|c| c.2).sum();
         let (code, report, stderr) = try_replay(&sandbox, &cut_path);
-        if whole == 0 {
-            assert_eq!(code, 65, "cut at {cut}: nothing whole to replay: {stderr}");
+        if code == 65 {
+            assert_eq!(whole, 0, "cut at {cut}: {whole} whole cycles not replayed: {stderr}");
             continue;
         }
         let report = report.unwrap_or_else(|| panic!("cut at {cut}: no report: {stderr}"));
         assert_eq!(code, 0, "cut at {cut}: {report}");
         let run = &report["runs"][0];
-        assert_eq!(run["cycles_compared"].as_u64(), Some(whole as u64), "cut at {cut}: {report}");
+        let compared = run["cycles_compared"].as_u64().unwrap() as usize;
+        assert!((whole..=begun).contains(&compared), "cut at {cut}: {whole}..={begun} expected: {report}");
         assert_eq!(run["cut_short"], true, "cut at {cut}: {report}");
     }
 }
@@ -100,7 +104,7 @@ fn rewrite(from: &Path, to: &Path, mut keep: impl FnMut(&str, &mut Vec<u8>) -> b
 }
 
 /// The segment `from` as `to` without IR samples 100 to 105 (six items); with `counted`, every
-/// status after them counts them in `record_dropped`, as the daemon's do.
+/// status after one of them counts those gone by then in `record_dropped`, as the daemon's do.
 fn drop_six_samples(from: &Path, to: &Path, counted: bool) {
     let (mut ir, mut missing) = (0, 0u64);
     let at = std::mem::offset_of!(DaemonStatus, record_dropped);
@@ -138,13 +142,15 @@ fn a_record_lacking_items_the_daemon_dropped_replays_as_incomplete_not_as_diverg
         "{report}"
     );
     let run = &report["runs"][0];
-    assert_eq!(run["incomplete"]["dropped"], 6, "{report}");
+    // The first status after the gap counts those dropped by then: some or all of the six.
+    let dropped = run["incomplete"]["dropped"].as_u64().unwrap();
+    assert!((1..=6).contains(&dropped), "{report}");
     let compared = run["cycles_compared"].as_u64().unwrap();
     assert!(compared > 50, "the cycles before the gap are compared: {report}");
     assert_eq!(run["incomplete"]["compared_to_cycle"].as_u64(), Some(compared), "{report}");
     let text = sandbox.command("detour-sim").arg("replay").arg(&damaged).output().unwrap();
     let stdout = String::from_utf8_lossy(&text.stdout);
-    assert!(stdout.contains("record incomplete: 6 items dropped at"), "{stdout}");
+    assert!(stdout.contains(&format!("record incomplete: {dropped} items dropped at")), "{stdout}");
 
     // The same gap the daemon did not count: a replay cannot tell it from a divergence.
     drop_six_samples(&segment, &damaged, false);
