@@ -458,6 +458,11 @@ pub enum AnnouncementError {
 }
 
 impl Announcement {
+    /// The runtime directory the namespace is announced in.
+    pub fn root(&self) -> &std::path::Path {
+        self.runtime_dir.path()
+    }
+
     pub fn verify(&self) -> Result<(), AnnouncementError> {
         self.runtime_dir.verify()?;
         let pattern = iceoryx2::service::messaging_pattern::MessagingPattern::PublishSubscribe;
