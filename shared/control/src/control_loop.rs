@@ -424,6 +424,7 @@ impl ControlLoop {
     /// The status message for the current state.
     pub fn status(&mut self, now: u64) -> DaemonStatus {
         self.status_seq += 1;
+        let (lateness, execution) = (self.monitor.lateness.stats(), self.monitor.execution.stats());
         let d = self.last_step().map(|s| &s.diagnostics);
         let goal = self.goal.unwrap_or_else(Point2::origin);
         // The translation the wheels sent realise, in the robot frame (θ = 0).
@@ -448,8 +449,8 @@ impl ControlLoop {
             uptime_ns: self.last_release_ns.saturating_sub(self.first_release_ns),
             missed_releases: self.monitor.missed_releases,
             deadline_misses: self.monitor.deadline_misses,
-            lateness: self.monitor.lateness.stats(),
-            execution: self.monitor.execution.stats(),
+            lateness,
+            execution,
             ir_age_ns: self.ages_ns.0,
             pose_age_ns: self.ages_ns.1,
             rejected_ir: self.ir.rejected,

@@ -15,11 +15,16 @@ use serde::{Deserialize, Serialize};
 /// Durations up to 10 s are resolved to 3 significant digits; longer ones saturate.
 const HISTOGRAM_MAX_NS: u64 = 10_000_000_000;
 
+/// The quantiles [`DurationHistogram::stats`] reports.
+const QUANTILES: [f64; 3] = [0.5, 0.99, 0.999];
+
 /// One duration's distribution.
 #[derive(Debug, Clone)]
 pub struct DurationHistogram {
     histogram: Histogram<u64>,
     sum_ns: u128,
+    /// p50, p99 and p99.9, followed as values are recorded.
+    cursors: [QuantileCursor; QUANTILES.len()],
 }
 
 impl Default for DurationHistogram {
@@ -27,37 +32,81 @@ impl Default for DurationHistogram {
         Self {
             histogram: Histogram::new_with_bounds(1, HISTOGRAM_MAX_NS, 3).expect("constant bounds are valid"),
             sum_ns: 0,
+            cursors: QUANTILES.map(QuantileCursor::new),
         }
     }
 }
 
 impl DurationHistogram {
     pub fn record(&mut self, ns: u64) {
-        self.histogram.saturating_record(ns.clamp(1, HISTOGRAM_MAX_NS));
+        let clamped = ns.clamp(1, HISTOGRAM_MAX_NS);
+        self.histogram.saturating_record(clamped);
         self.sum_ns += u128::from(ns);
+        for cursor in &mut self.cursors {
+            cursor.recorded(clamped);
+        }
     }
 
     pub fn count(&self) -> u64 {
         self.histogram.len()
     }
 
-    pub fn quantile_ns(&self, q: f64) -> u64 {
-        self.histogram.value_at_quantile(q)
-    }
-
-    pub fn stats(&self) -> DurationStats {
+    /// Exactly the figures of `Histogram::value_at_quantile`, which scans the histogram's
+    /// counters (tens of thousands) from the first each time: at the status rate that scan was
+    /// most of the loop's own cost when idle. The cursors move only as far as the quantiles did.
+    pub fn stats(&mut self) -> DurationStats {
         let n = self.histogram.len();
         if n == 0 {
             return DurationStats::default();
         }
+        let [p50_ns, p99_ns, p999_ns] = self.cursors.each_mut().map(|c| c.value(&self.histogram));
         DurationStats {
             min_ns: self.histogram.min(),
             mean_ns: (self.sum_ns / u128::from(n)) as u64,
-            p50_ns: self.quantile_ns(0.5),
-            p99_ns: self.quantile_ns(0.99),
-            p999_ns: self.quantile_ns(0.999),
+            p50_ns,
+            p99_ns,
+            p999_ns,
             max_ns: self.histogram.max(),
         }
+    }
+}
+
+/// Where one quantile of a histogram lies: the bucket starting at `start`, with `below` values
+/// recorded in the buckets under it. Recording a value updates `below`; reading the quantile
+/// walks from the bucket to the one that now holds it.
+#[derive(Debug, Clone, Copy)]
+struct QuantileCursor {
+    quantile: f64,
+    start: u64,
+    below: u64,
+}
+
+impl QuantileCursor {
+    fn new(quantile: f64) -> Self {
+        Self { quantile, start: 0, below: 0 }
+    }
+
+    /// `ns` was recorded (clamped to the histogram's range).
+    fn recorded(&mut self, ns: u64) {
+        if ns < self.start {
+            self.below += 1;
+        }
+    }
+
+    /// The highest value of the first bucket whose values and those below reach the quantile
+    /// of all values recorded (at least one), as `Histogram::value_at_quantile` defines it.
+    /// `histogram` holds at least one value.
+    fn value(&mut self, histogram: &Histogram<u64>) -> u64 {
+        let target = ((self.quantile * histogram.len() as f64).ceil() as u64).max(1);
+        while self.below >= target {
+            self.start = histogram.lowest_equivalent(self.start - 1);
+            self.below -= histogram.count_at(self.start);
+        }
+        while self.below + histogram.count_at(self.start) < target {
+            self.below += histogram.count_at(self.start);
+            self.start = histogram.next_non_equivalent(self.start);
+        }
+        histogram.highest_equivalent(self.start)
     }
 }
 
@@ -216,7 +265,33 @@ impl DeadlineMonitor {
 
 #[cfg(test)]
 mod tests {
+    use proptest::prelude::*;
+
     use super::*;
+
+    proptest! {
+        /// Whatever is recorded, and however often the figures are read in between, they are
+        /// those of a scan of the whole histogram.
+        #[test]
+        fn the_quantiles_are_those_of_a_full_scan(
+            batches in prop::collection::vec(prop::collection::vec(0u64..20_000_000_000, 0..40), 1..30),
+            scale in 0u32..30,
+        ) {
+            let mut h = DurationHistogram::default();
+            for batch in batches {
+                for ns in batch {
+                    h.record(ns >> scale);
+                }
+                let stats = h.stats();
+                if h.count() == 0 {
+                    prop_assert_eq!(stats, DurationStats::default());
+                    continue;
+                }
+                let scan = QUANTILES.map(|q| h.histogram.value_at_quantile(q));
+                prop_assert_eq!([stats.p50_ns, stats.p99_ns, stats.p999_ns], scan);
+            }
+        }
+    }
 
     #[test]
     fn lateness_and_execution_are_measured_from_release_and_wake_up() {
