@@ -98,11 +98,12 @@ impl QuantileCursor {
     /// `histogram` holds at least one value.
     fn value(&mut self, histogram: &Histogram<u64>) -> u64 {
         let target = ((self.quantile * histogram.len() as f64).ceil() as u64).max(1);
-        while self.below >= target {
+        // Bounded by the histogram's ends, so that the loop never spins whatever the counts say.
+        while self.below >= target && self.start > 0 {
             self.start = histogram.lowest_equivalent(self.start - 1);
-            self.below -= histogram.count_at(self.start);
+            self.below = self.below.saturating_sub(histogram.count_at(self.start));
         }
-        while self.below + histogram.count_at(self.start) < target {
+        while self.start <= histogram.max() && self.below + histogram.count_at(self.start) < target {
             self.below += histogram.count_at(self.start);
             self.start = histogram.next_non_equivalent(self.start);
         }
