@@ -17,7 +17,8 @@
 //!   was nearest, at `follow_clearance_m`. Leave only once ρ is `progress_margin_m` below its
 //!   value where following began and a direction toward the goal is free again (the progress
 //!   condition of Bug2 / TangentBug). Each following episode therefore ends closer to the goal
-//!   than the previous one began: no limit cycle between the phases.
+//!   than the previous one began: no limit cycle between the phases. Beyond Bug2, for a world
+//!   that moves: an episode also ends after [`FOLLOW_GIVE_UP_M`] along the boundary.
 //! - **Reached**: within `controller.goal_tolerance_m`, held until `controller.goal_release_m`.
 //!
 //! The robot keeps sensor S_3 (60°) on the direction of travel: its neighbours S_2 and S_4 then
