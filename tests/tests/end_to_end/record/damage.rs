@@ -5,12 +5,14 @@ use std::collections::HashMap;
 use std::path::Path;
 use std::time::Duration;
 
-use detour_interface::ipc::RECORD_DIR_ENV;
-use detour_interface::messages::{DaemonStatus, RECORD_ON, RECORD_STOPPED};
-use detour_testkit::process::{Observer, Reaped, Sandbox, TestSandbox, exit_code, spawn, wait_for};
+use detour_interface::messages::{DaemonStatus, RECORD_ON};
+use detour_testkit::process::{Observer, Sandbox, TestSandbox, exit_code, wait_for};
 use serde_json::Value;
 
-use super::{BUSY, SmallDisk, config, record_a_run, replay, segments};
+use super::{
+    BUSY, SmallDisk, config, daemon_recording_into, record_a_run, record_stopped_while_commands_flow, replay,
+    segments,
+};
 
 /// `detour-sim replay RECORD --json`: its exit code and, when it printed one, its report.
 fn try_replay(sandbox: &Sandbox, record: &Path) -> (i32, Option<Value>, String) {
@@ -158,14 +160,6 @@ fn a_record_lacking_items_the_daemon_dropped_replays_as_incomplete_not_as_diverg
     assert_eq!(code, 5, "{report}");
 }
 
-/// `detourd` with `args`, recording into `dir`.
-fn daemon_recording_into(sandbox: &Sandbox, dir: &Path, args: &[String]) -> Reaped {
-    let mut command = sandbox.command("detourd");
-    command.arg("--namespace").arg(&sandbox.namespace).args(args).env(RECORD_DIR_ENV, dir);
-    command.stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped());
-    spawn(command)
-}
-
 #[test]
 fn a_full_disk_rotates_the_oldest_segment_out_before_it_stops_the_record() {
     let sandbox = Sandbox::new("record-full-rotates");
@@ -206,18 +200,9 @@ fn a_file_system_turned_read_only_stops_the_record_with_its_reason_while_command
         eprintln!("skipped: cannot mount a tmpfs (mount -t tmpfs needs root)");
         return;
     };
-    let stopped = observer
-        .status_where(Duration::from_secs(20), |s| s.record_state == RECORD_STOPPED)
-        .expect("the record stops at the next segment");
-    let command = observer.command_where(Duration::from_secs(20), |c| c.seq > stopped.cycles + 300);
-    assert!(command.is_some(), "commands flow on after the record stopped");
-    let dropped =
-        observer.status_where(Duration::from_secs(20), |s| s.record_dropped > stopped.record_dropped);
-    assert!(dropped.is_some(), "what is no longer written is counted");
-    let output = daemon.stop().unwrap();
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    assert_eq!(exit_code(output.status), 0, "{stderr}");
-    assert!(stderr.contains("recording stopped") && stderr.contains("Read-only file system"), "{stderr}");
+    // The record stops at the next segment.
+    let within = Duration::from_secs(20);
+    record_stopped_while_commands_flow(&observer, daemon, within, 300, "Read-only file system");
     // What was written before is whole, and replays equal.
     drop(read_only);
     let (code, report) = replay(&sandbox, &dir, &[]);

@@ -236,24 +236,44 @@ fn a_full_disk_stops_the_record_with_its_reason_and_count_while_commands_flow() 
         return;
     };
     let args = config(&sandbox, "detourd.toml", BUSY);
-    let mut command = sandbox.command("detourd");
-    command.arg("--namespace").arg(&sandbox.namespace).args(&args).env(RECORD_DIR_ENV, &disk.0);
-    command.stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped());
-    let daemon = spawn(command);
+    let daemon = daemon_recording_into(&sandbox, &disk.0, &args);
     let observer = Observer::new(&sandbox);
-    let stopped = observer
-        .status_where(Duration::from_secs(60), |s| s.record_state == RECORD_STOPPED)
-        .expect("the disk fills and the record stops");
-    let command = observer.command_where(Duration::from_secs(20), |c| c.seq > stopped.cycles + 500);
+    let within = Duration::from_secs(60);
+    let stderr =
+        record_stopped_while_commands_flow(&observer, daemon, within, 500, "No space left on device");
+    assert!(stderr.contains("records dropped") && stderr.contains("dropped_not_written"), "{stderr}");
+}
+
+/// `detourd` with `args`, recording into `dir`.
+fn daemon_recording_into(sandbox: &Sandbox, dir: &Path, args: &[String]) -> Reaped {
+    let mut command = sandbox.command("detourd");
+    command.arg("--namespace").arg(&sandbox.namespace).args(args).env(RECORD_DIR_ENV, dir);
+    command.stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped());
+    spawn(command)
+}
+
+/// Once the record has stopped (within `within`): `commands` more commands flow, what is no
+/// longer written is counted, and `daemon` stops cleanly with a log naming `reason`, which it
+/// returns.
+fn record_stopped_while_commands_flow(
+    observer: &Observer,
+    daemon: Reaped,
+    within: Duration,
+    commands: u64,
+    reason: &str,
+) -> String {
+    let stopped =
+        observer.status_where(within, |s| s.record_state == RECORD_STOPPED).expect("the record stops");
+    let command = observer.command_where(Duration::from_secs(20), |c| c.seq > stopped.cycles + commands);
     assert!(command.is_some(), "commands flow on after the record stopped");
     let dropped =
         observer.status_where(Duration::from_secs(20), |s| s.record_dropped > stopped.record_dropped);
     assert!(dropped.is_some(), "what is no longer written is counted");
     let output = daemon.stop().unwrap();
-    let stderr = String::from_utf8_lossy(&output.stderr);
+    let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
     assert_eq!(exit_code(output.status), 0, "{stderr}");
-    assert!(stderr.contains("recording stopped") && stderr.contains("No space left on device"), "{stderr}");
-    assert!(stderr.contains("records dropped") && stderr.contains("dropped_not_written"), "{stderr}");
+    assert!(stderr.contains("recording stopped") && stderr.contains(reason), "{stderr}");
+    stderr
 }
 
 #[test]
